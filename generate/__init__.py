@@ -1,0 +1,1 @@
+"""Scenario sampling (paper section V-A) and SUMO-native scenario files."""

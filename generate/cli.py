@@ -1,0 +1,81 @@
+"""``junction generate`` and ``junction info``."""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+from pathlib import Path
+
+from generate.sampling import PAPER_COUNTS, default_settings
+from generate.scenario import ScenarioError, load_scenario_set
+from generate.writer import OutputExistsError, generate_set
+
+
+def _targets(text: str) -> tuple[int, int]:
+    try:
+        lo, _, hi = text.partition("-")
+        lo_i, hi_i = int(lo), int(hi or lo)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected MIN-MAX (e.g. 1-5), got {text!r}") from None
+    return lo_i, hi_i
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    g = sub.add_parser("generate", help="sample a scenario set (paper section V-A)")
+    g.add_argument("--layout", choices=sorted(PAPER_COUNTS), default="four-way")
+    g.add_argument("--count", type=int, help="number of scenarios (default: the paper's 2000 / 544)")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--out", type=Path, help="output directory (default: scenarios/LAYOUT)")
+    g.add_argument("--test-fraction", type=float, help="share in the test split (default: the paper's)")
+    g.add_argument("--targets", type=_targets, help="MIN-MAX targets per scenario, at most 5 (default: one per other arm)")
+    g.add_argument("--force", action="store_true", help="replace a non-empty output directory")
+    g.set_defaults(func=run_generate)
+    i = sub.add_parser("info", help="summarise a scenario set")
+    i.add_argument("dir", type=Path)
+    i.set_defaults(func=run_info)
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    try:
+        settings = default_settings(
+            args.layout, count=args.count, seed=args.seed, test_fraction=args.test_fraction, targets=args.targets
+        )
+    except ValueError as exc:
+        print(f"junction generate: error: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or Path("scenarios") / args.layout
+    try:
+        generate_set(settings, out, force=args.force, progress=lambda it: tqdm(it, desc=f"{args.layout}", unit="scenario"))
+    except OutputExistsError as exc:
+        print(f"junction generate: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {settings.count} scenarios ({settings.count - settings.n_test} train / {settings.n_test} test) to {out}")
+    return 0
+
+
+def run_info(args: argparse.Namespace) -> int:
+    try:
+        sset = load_scenario_set(args.dir)
+    except ScenarioError as exc:
+        print(f"junction info: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.dir}: {sset.layout.kind}, {len(sset.scenarios)} scenarios, seed {sset.settings.get('seed')}")
+    for split in ("train", "test"):
+        scs = sset.split(split)
+        if not scs:
+            print(f"  {split}: 0")
+            continue
+        goals = collections.Counter(s.goal.direction for s in scs)
+        ntargets = collections.Counter(len(s.targets) for s in scs)
+        speeds = [t.depart_speed for s in scs for t in s.targets]
+        print(f"  {split}: {len(scs)} scenarios")
+        print("    goal directions: " + ", ".join(f"{k} {v}" for k, v in sorted(goals.items())))
+        print("    targets per scenario: " + ", ".join(f"{k}: {v}" for k, v in sorted(ntargets.items())))
+        if speeds:
+            print(f"    target speeds: {min(speeds):.2f} .. {max(speeds):.2f} m/s")
+        ego = [s.ego.s for s in scs]
+        print(f"    ego start (arc length on its lane): {min(ego):.1f} .. {max(ego):.1f} m")
+    return 0

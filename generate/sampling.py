@@ -1,0 +1,168 @@
+"""Scenario sampling as in the paper, section V-A.
+
+The ego spawns at rest at a random position in lane 1 (the incoming lane of ``ego_arm``),
+heading along its lane; its goal is the left, straight or right exit lane, chosen at random.
+Targets spawn at random positions in the other arms' incoming lanes (lanes 2, 3, 4) with
+speeds uniform in [5, 10] m/s, each on a fixed route through the junction with a random turn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import sumolib.geomhelper as gh
+from shapely.geometry import Polygon
+
+from generate.scenario import DIRECTIONS, Ego, Goal, Scenario, Target, VType
+from sumo_net.geometry import GeometryError, read_net, route_lanes
+from sumo_net.layout import Layout
+
+#: Paper's set sizes: (scenarios, test scenarios) per layout.
+PAPER_COUNTS = {"four-way": (2000, 600), "t-junction": (544, 164)}
+MAX_TARGETS = 5
+
+
+@dataclass(frozen=True)
+class GeneratorSettings:
+    """Everything that determines a scenario set (with the seed, byte for byte)."""
+
+    layout: str = "four-way"
+    count: int = 2000
+    seed: int = 0
+    test_fraction: float = 0.3  # share of scenarios in the test split
+    targets: tuple[int, int] = (3, 3)  # (min, max) targets per scenario, at most 5
+    ego_arm: str = "S"  # lane 1: this arm's incoming lane
+    ego_stop_distance: tuple[float, float] = (5.0, 45.0)  # [m] ego centre to the stop line
+    target_stop_distance: tuple[float, float] = (15.0, 70.0)  # [m] target front to the stop line
+    target_speed: tuple[float, float] = (5.0, 10.0)  # [m/s]
+    target_spacing: float = 15.0  # [m] least gap between fronts of targets in one lane
+    goal_s: tuple[float, float] = (10.0, 30.0)  # [m] goal stretch along the exit lane
+    heading_tolerance: float = 0.2  # [rad]
+    ego_size: tuple[float, float] = (4.298, 1.674)  # [m] length, width (KS vehicle 1)
+    vtype: VType = field(default_factory=VType)
+
+    def __post_init__(self) -> None:
+        lo, hi = self.targets
+        if not (0 <= lo <= hi <= MAX_TARGETS):
+            raise ValueError(f"targets must satisfy 0 <= MIN <= MAX <= {MAX_TARGETS}, got {lo}-{hi}")
+        if not (0.0 <= self.test_fraction <= 1.0):
+            raise ValueError(f"test fraction must be in [0, 1], got {self.test_fraction}")
+        if self.count < 1:
+            raise ValueError(f"count must be >= 1, got {self.count}")
+        for name in ("ego_stop_distance", "target_stop_distance", "target_speed", "goal_s"):
+            a, b = getattr(self, name)
+            if not (0 <= a <= b):
+                raise ValueError(f"{name} must be an interval 0 <= a <= b, got {a}, {b}")
+
+    @property
+    def n_test(self) -> int:
+        return round(self.count * self.test_fraction)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def default_settings(layout: str, **overrides) -> GeneratorSettings:
+    """The paper's defaults for ``layout`` (set sizes, one target per other arm)."""
+    count, n_test = PAPER_COUNTS[layout]
+    n_other = 3 if layout == "four-way" else 2
+    base = {"layout": layout, "count": count, "test_fraction": n_test / count, "targets": (n_other, n_other)}
+    base.update({k: v for k, v in overrides.items() if v is not None})
+    return GeneratorSettings(**base)
+
+
+class Sampler:
+    """Draws scenarios on one net; geometry is read once."""
+
+    def __init__(self, layout: Layout, net_file: Path, settings: GeneratorSettings):
+        self.layout, self.settings, self.net_file = layout, settings, net_file
+        if settings.ego_arm not in layout.arms:
+            raise ValueError(f"ego_arm {settings.ego_arm!r} is not an arm of {layout.kind} {layout.arms}")
+        net = read_net(str(net_file))
+        self._net = net
+        self._exits: dict[str, dict[str, str]] = {}  # incoming edge -> direction -> outgoing edge
+        for arm in layout.arms:
+            edge = net.getEdge(f"{arm}_in")
+            dirs = {}
+            for conn in edge.getLanes()[0].getOutgoing():
+                d = {"l": "left", "s": "straight", "r": "right"}.get(conn.getDirection())
+                if d:
+                    dirs[d] = conn.getTo().getID()
+            self._exits[edge.getID()] = dirs
+        self.ego_edge = f"{settings.ego_arm}_in"
+        self.target_edges = [f"{a}_in" for a in layout.arms if a != settings.ego_arm]
+        self.goal_directions = [d for d in DIRECTIONS if d in self._exits[self.ego_edge]]
+
+    def _pose(self, lane_id: str, s: float) -> tuple[float, float, float]:
+        shape = self._net.getLane(lane_id).getShape()
+        x, y = gh.positionAtShapeOffset(shape, s)
+        angle = gh.angleTo2D(*_segment_at(shape, s))
+        return x, y, angle
+
+    def _footprint(self, lane_id: str, s_centre: float, length: float, width: float) -> Polygon:
+        x, y, h = self._pose(lane_id, s_centre)
+        c, s = math.cos(h), math.sin(h)
+        corners = [(dx, dy) for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+        return Polygon([(x + c * dx * length / 2 - s * dy * width / 2, y + s * dx * length / 2 + c * dy * width / 2) for dx, dy in corners])
+
+    def sample(self, rng: np.random.Generator, scenario_id: str, split: str) -> Scenario:
+        st = self.settings
+        ego_lane = f"{self.ego_edge}_{rng.integers(self.layout.lanes)}"
+        ego_len = self._net.getLane(ego_lane).getLength()
+        ego_s = ego_len - rng.uniform(*st.ego_stop_distance)
+        direction = self.goal_directions[rng.integers(len(self.goal_directions))]
+        goal_edge = self._exits[self.ego_edge][direction]
+        goal_lane = f"{goal_edge}_{rng.integers(self.layout.lanes)}"
+        route_lanes(self.net_file, ego_lane, goal_lane)  # raises if the goal is unreachable
+        goal = Goal(goal_lane, direction, st.goal_s[0], st.goal_s[1], st.heading_tolerance)
+        shapes = [self._footprint(ego_lane, ego_s, *st.ego_size)]
+        n = int(rng.integers(st.targets[0], st.targets[1] + 1))
+        # one target per other lane first (in random order), then the rest anywhere
+        order = list(rng.permutation(len(self.target_edges)))
+        picks = [self.target_edges[order[i % len(order)]] for i in range(n)]
+        targets: list[Target] = []
+        fronts: dict[str, list[float]] = {}
+        vt = st.vtype
+        for k, edge in enumerate(picks):
+            lane_idx = int(rng.integers(self.layout.lanes))
+            lane_id = f"{edge}_{lane_idx}"
+            length = self._net.getLane(lane_id).getLength()
+            for _ in range(100):
+                pos = length - rng.uniform(*st.target_stop_distance)
+                ok = all(abs(pos - f) >= st.target_spacing for f in fronts.get(lane_id, []))
+                shape = self._footprint(lane_id, pos - vt.length / 2, vt.length, vt.width)
+                if ok and not any(shape.intersects(o) for o in shapes):
+                    break
+            else:
+                raise RuntimeError(f"{scenario_id}: could not place target {k} on {lane_id} without overlap")
+            fronts.setdefault(lane_id, []).append(pos)
+            shapes.append(shape)
+            turns = sorted(self._exits[edge].items())
+            _, out_edge = turns[rng.integers(len(turns))]
+            out_lane = f"{out_edge}_{lane_idx}"
+            route_lanes(self.net_file, lane_id, out_lane)
+            targets.append(Target(
+                id=f"t{k}", vtype=vt.id, edges=(edge, out_edge), depart=0.0, depart_lane=lane_idx,
+                depart_pos=round(float(pos), 3), depart_speed=round(float(rng.uniform(*st.target_speed)), 3),
+            ))
+        return Scenario(
+            id=scenario_id, split=split, ego=Ego(ego_lane, round(float(ego_s), 3)), goal=goal,
+            targets=tuple(targets), vtypes=(vt,), routes_file=f"routes/{scenario_id}.rou.xml",
+        )
+
+
+def _segment_at(shape, s: float):
+    """Endpoints of the shape segment containing arc length ``s``."""
+    acc = 0.0
+    for p, q in zip(shape[:-1], shape[1:], strict=True):
+        seg = math.dist(p[:2], q[:2])
+        if acc + seg >= s:
+            return p[:2], q[:2]
+        acc += seg
+    return shape[-2][:2], shape[-1][:2]
+
+
+__all__ = ["PAPER_COUNTS", "GeneratorSettings", "GeometryError", "Sampler", "default_settings"]

@@ -1,0 +1,295 @@
+"""Scenario data model and its files.
+
+A scenario set is a directory::
+
+    DIR/manifest.json          schema, layout, generator settings, every scenario's ego and goal
+    DIR/net.net.xml            the junction (shared by all scenarios)
+    DIR/routes/<id>.rou.xml    one scenario's targets: vTypes, routes and vehicles
+
+Each routes file opens as is with ``sumo-gui -n DIR/net.net.xml -r DIR/routes/<id>.rou.xml``.
+:func:`load_scenario_set` validates everything and names the file and field of any problem.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from lxml import etree
+
+from sumo_net.layout import Layout, LayoutError
+
+SCHEMA = "sumo-junction-rl/scenario-set"
+SCHEMA_VERSION = 1
+MANIFEST = "manifest.json"
+NET_FILE = "net.net.xml"
+SPLITS = ("train", "test")
+DIRECTIONS = ("left", "straight", "right")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is missing, malformed or inconsistent with its net."""
+
+
+@dataclass(frozen=True)
+class VType:
+    """A SUMO vehicle type of the targets (deterministic drivers: ``sigma = 0``)."""
+
+    id: str = "target"
+    length: float = 4.5  # [m]
+    width: float = 1.8  # [m]
+    accel: float = 2.6  # [m/s^2]
+    decel: float = 4.5  # [m/s^2]
+    max_speed: float = 15.0  # [m/s]
+    min_gap: float = 2.5  # [m]
+    sigma: float = 0.0  # driver imperfection, 0 = deterministic
+    speed_dev: float = 0.0  # spread of speed factors, 0 = all follow the limit exactly
+
+
+@dataclass(frozen=True)
+class Target:
+    """One target vehicle: a SUMO vehicle on a fixed route."""
+
+    id: str
+    vtype: str
+    edges: tuple[str, ...]  # route, incoming edge first
+    depart: float  # [s]
+    depart_lane: int
+    depart_pos: float  # [m] front bumper along the first lane
+    depart_speed: float  # [m/s]
+
+
+@dataclass(frozen=True)
+class Ego:
+    """The ego's start: at rest, its centre at arc length ``s`` along ``lane``."""
+
+    lane: str
+    s: float  # [m]
+    speed: float = 0.0  # [m/s]
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Goal region: arc lengths [s_min, s_max] of ``lane``, heading within ``heading_tolerance``."""
+
+    lane: str
+    direction: str  # left | straight | right
+    s_min: float  # [m]
+    s_max: float  # [m]
+    heading_tolerance: float = 0.2  # [rad] (11.45 deg)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    id: str
+    split: str
+    ego: Ego
+    goal: Goal
+    targets: tuple[Target, ...]
+    vtypes: tuple[VType, ...] = field(default_factory=lambda: (VType(),))
+    routes_file: str = ""  # relative to the set's directory
+
+
+# ---------------------------------------------------------------- routes files (lxml)
+
+def routes_xml(scenario: Scenario) -> etree._Element:
+    root = etree.Element("routes")
+    for vt in scenario.vtypes:
+        etree.SubElement(
+            root, "vType", id=vt.id, length=_n(vt.length), width=_n(vt.width), accel=_n(vt.accel),
+            decel=_n(vt.decel), maxSpeed=_n(vt.max_speed), minGap=_n(vt.min_gap),
+            sigma=_n(vt.sigma), speedDev=_n(vt.speed_dev),
+        )
+    for t in scenario.targets:
+        etree.SubElement(root, "route", id=f"r_{t.id}", edges=" ".join(t.edges))
+    for t in sorted(scenario.targets, key=lambda t: (t.depart, t.id)):
+        etree.SubElement(
+            root, "vehicle", id=t.id, type=t.vtype, route=f"r_{t.id}", depart=_n(t.depart),
+            departLane=str(t.depart_lane), departPos=_n(t.depart_pos), departSpeed=_n(t.depart_speed),
+        )
+    return root
+
+
+def _n(value: float) -> str:
+    return f"{value:.4f}".rstrip("0").rstrip(".") if value != int(value) else str(int(value))
+
+
+def write_routes(scenario: Scenario, path: Path) -> None:
+    etree.ElementTree(routes_xml(scenario)).write(
+        str(path), pretty_print=True, xml_declaration=True, encoding="UTF-8"
+    )
+
+
+def _num(el: etree._Element, attr: str, path: Path, lo: float = -math.inf, hi: float = math.inf) -> float:
+    raw = el.get(attr)
+    where = f"{path}: <{el.tag} id={el.get('id')!r}> attribute {attr!r}"
+    if raw is None:
+        raise ScenarioError(f"{where} is missing")
+    try:
+        value = float(raw)
+    except ValueError:
+        raise ScenarioError(f"{where} is not a number: {raw!r}") from None
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ScenarioError(f"{where} = {raw!r} is out of range [{lo}, {hi}]")
+    return value
+
+
+def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[Target, ...]]:
+    """Parse and validate a routes file against the net's ``edges``."""
+    if not path.exists():
+        raise ScenarioError(f"routes file missing: {path}")
+    try:
+        root = etree.parse(str(path)).getroot()
+    except etree.XMLSyntaxError as exc:
+        raise ScenarioError(f"{path}: malformed XML: {exc}") from None
+    vtypes = tuple(
+        VType(
+            id=el.get("id"), length=_num(el, "length", path, 0.5, 30), width=_num(el, "width", path, 0.3, 5),
+            accel=_num(el, "accel", path, 0.01, 20), decel=_num(el, "decel", path, 0.01, 20),
+            max_speed=_num(el, "maxSpeed", path, 0.1, 100), min_gap=_num(el, "minGap", path, 0, 50),
+            sigma=_num(el, "sigma", path, 0, 1), speed_dev=_num(el, "speedDev", path, 0, 1),
+        )
+        for el in root.iter("vType")
+    )
+    type_ids = {vt.id for vt in vtypes}
+    routes: dict[str, tuple[str, ...]] = {}
+    for el in root.iter("route"):
+        route_edges = tuple((el.get("edges") or "").split())
+        unknown = [e for e in route_edges if e not in edges]
+        if not route_edges or unknown:
+            raise ScenarioError(f"{path}: <route id={el.get('id')!r}> has unknown edge(s) {unknown or route_edges}")
+        routes[el.get("id")] = route_edges
+    targets = []
+    for el in root.iter("vehicle"):
+        vid = el.get("id")
+        if el.get("type") not in type_ids:
+            raise ScenarioError(f"{path}: <vehicle id={vid!r}> attribute 'type' names unknown vType {el.get('type')!r}")
+        if el.get("route") not in routes:
+            raise ScenarioError(f"{path}: <vehicle id={vid!r}> attribute 'route' names unknown route {el.get('route')!r}")
+        targets.append(Target(
+            id=vid, vtype=el.get("type"), edges=routes[el.get("route")],
+            depart=_num(el, "depart", path, 0), depart_lane=int(_num(el, "departLane", path, 0, 16)),
+            depart_pos=_num(el, "departPos", path, 0), depart_speed=_num(el, "departSpeed", path, 0, 100),
+        ))
+    return vtypes, tuple(targets)
+
+
+# ---------------------------------------------------------------- manifest
+
+@dataclass(frozen=True)
+class ScenarioSet:
+    """A loaded, validated scenario directory."""
+
+    root: Path
+    layout: Layout
+    settings: dict
+    scenarios: tuple[Scenario, ...]
+
+    @property
+    def net_file(self) -> Path:
+        return self.root / NET_FILE
+
+    def split(self, name: str | None) -> tuple[Scenario, ...]:
+        if name is None:
+            return self.scenarios
+        if name not in SPLITS:
+            raise ScenarioError(f"unknown split {name!r}; choose one of {SPLITS}")
+        return tuple(s for s in self.scenarios if s.split == name)
+
+    def by_id(self, scenario_id: str) -> Scenario:
+        for s in self.scenarios:
+            if s.id == scenario_id:
+                return s
+        raise ScenarioError(f"no scenario {scenario_id!r} in {self.root / MANIFEST}")
+
+
+def manifest_dict(layout: Layout, settings: dict, scenarios: list[Scenario]) -> dict:
+    return {
+        "schema": SCHEMA,
+        "version": SCHEMA_VERSION,
+        "layout": layout.to_dict(),
+        "net": NET_FILE,
+        "settings": settings,
+        "scenarios": [
+            {"id": s.id, "split": s.split, "routes": s.routes_file, "ego": asdict(s.ego), "goal": asdict(s.goal)}
+            for s in scenarios
+        ],
+    }
+
+
+def _net_lanes(net_file: Path) -> tuple[set[str], dict[str, float]]:
+    """Edge ids and lane lengths of a net, read with lxml (fast, no sumolib)."""
+    try:
+        root = etree.parse(str(net_file)).getroot()
+    except (OSError, etree.XMLSyntaxError) as exc:
+        raise ScenarioError(f"{net_file}: cannot read the net: {exc}") from None
+    edges, lanes = set(), {}
+    for edge in root.iter("edge"):
+        if edge.get("function") == "internal":
+            continue
+        edges.add(edge.get("id"))
+        for lane in edge.iter("lane"):
+            lanes[lane.get("id")] = float(lane.get("length"))
+    return edges, lanes
+
+
+def load_scenario_set(root: str | Path) -> ScenarioSet:
+    """Load and validate a scenario directory; errors name the file and the field."""
+    root = Path(root)
+    mpath = root / MANIFEST
+    if not mpath.exists():
+        raise ScenarioError(f"not a scenario set: {mpath} is missing (make one with `junction generate`)")
+    try:
+        data = json.loads(mpath.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{mpath}: malformed JSON: {exc}") from None
+    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+        raise ScenarioError(f"{mpath}: field 'schema' must be {SCHEMA!r}, got {data.get('schema') if isinstance(data, dict) else data!r}")
+    if data.get("version") != SCHEMA_VERSION:
+        raise ScenarioError(
+            f"{mpath}: field 'version' is {data.get('version')!r}, this code reads version {SCHEMA_VERSION}; "
+            "regenerate the set with `junction generate`"
+        )
+    try:
+        layout = Layout.from_dict(data["layout"])
+    except (KeyError, TypeError, LayoutError) as exc:
+        raise ScenarioError(f"{mpath}: field 'layout': {exc}") from None
+    net_file = root / data.get("net", NET_FILE)
+    if not net_file.exists():
+        raise ScenarioError(f"net file missing: {net_file} (named by {mpath} field 'net')")
+    edges, lanes = _net_lanes(net_file)
+    scenarios = [_parse_entry(entry, i, mpath, root, edges, lanes) for i, entry in enumerate(data.get("scenarios", []))]
+    if not scenarios:
+        raise ScenarioError(f"{mpath}: field 'scenarios' is empty")
+    ids = [s.id for s in scenarios]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError(f"{mpath}: field 'scenarios' has duplicate ids")
+    return ScenarioSet(root, layout, data.get("settings", {}), tuple(scenarios))
+
+
+def _parse_entry(entry: dict, i: int, mpath: Path, root: Path, edges: set[str], lanes: dict[str, float]) -> Scenario:
+    where = f"{mpath}: scenarios[{i}]"
+    try:
+        sid, split = str(entry["id"]), entry["split"]
+        ego = Ego(**entry["ego"])
+        goal = Goal(**entry["goal"])
+        routes_file = entry["routes"]
+    except (KeyError, TypeError) as exc:
+        raise ScenarioError(f"{where}: missing or unknown field: {exc}") from None
+    if split not in SPLITS:
+        raise ScenarioError(f"{where}.split = {split!r}; must be one of {SPLITS}")
+    for name, lane, s in (("ego", ego.lane, ego.s), ("goal", goal.lane, goal.s_max)):
+        if lane not in lanes:
+            raise ScenarioError(f"{where}.{name}.lane = {lane!r} is not a lane of the net")
+        if not (isinstance(s, int | float) and math.isfinite(s) and 0 <= s <= lanes[lane]):
+            raise ScenarioError(f"{where}.{name}: arc length {s!r} is outside lane {lane!r} (0..{lanes[lane]})")
+    if not (0 <= goal.s_min < goal.s_max):
+        raise ScenarioError(f"{where}.goal: need 0 <= s_min < s_max, got {goal.s_min}, {goal.s_max}")
+    if not (isinstance(goal.heading_tolerance, int | float) and 0 < goal.heading_tolerance < math.pi):
+        raise ScenarioError(f"{where}.goal.heading_tolerance = {goal.heading_tolerance!r} must be in (0, pi)")
+    if goal.direction not in DIRECTIONS:
+        raise ScenarioError(f"{where}.goal.direction = {goal.direction!r}; must be one of {DIRECTIONS}")
+    vtypes, targets = read_routes(root / routes_file, edges)
+    return Scenario(sid, split, ego, goal, targets, vtypes, routes_file)

@@ -1,0 +1,85 @@
+"""Write a whole scenario set atomically: a temporary directory renamed at the end."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from generate.sampling import GeneratorSettings, Sampler
+from generate.scenario import MANIFEST, NET_FILE, Scenario, manifest_dict, write_routes
+from sumo_net.build import build_net
+from sumo_net.layout import LAYOUTS
+
+
+class OutputExistsError(FileExistsError):
+    """The output directory exists and is not empty."""
+
+
+def id_prefix(layout: str) -> str:
+    return {"four-way": "fw", "t-junction": "tj"}[layout]
+
+
+def sample_set(settings: GeneratorSettings, net_file: Path, progress: Iterable[int] | None = None) -> list[Scenario]:
+    """Draw ``settings.count`` scenarios; the test split is a random subset of ``n_test``."""
+    layout = LAYOUTS[settings.layout]
+    rng = np.random.default_rng(settings.seed)
+    test = np.zeros(settings.count, dtype=bool)
+    test[rng.permutation(settings.count)[: settings.n_test]] = True
+    sampler = Sampler(layout, net_file, settings)
+    width = max(5, len(str(settings.count - 1)))
+    indices = progress if progress is not None else range(settings.count)
+    return [
+        sampler.sample(rng, f"{id_prefix(settings.layout)}-{i:0{width}d}", "test" if test[i] else "train")
+        for i in indices
+    ]
+
+
+def generate_set(settings: GeneratorSettings, out: Path, force: bool = False, progress=None) -> Path:
+    """Generate and write a scenario set to ``out``.
+
+    Everything is written to a temporary sibling directory that is renamed to ``out`` only
+    when complete, so an interrupted run leaves nothing that looks like a finished set.
+    A non-empty ``out`` is refused unless ``force``.
+    """
+    out = Path(out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
+        raise OutputExistsError(f"{out} exists and is not empty; pass --force to replace it")
+    layout = LAYOUTS[settings.layout]
+    net_cached = build_net(layout)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        shutil.copyfile(net_cached, tmp / NET_FILE)
+        (tmp / "routes").mkdir()
+        indices = range(settings.count) if progress is None else progress(range(settings.count))
+        scenarios = sample_set(settings, tmp / NET_FILE, indices)
+        for sc in scenarios:
+            write_routes(sc, tmp / sc.routes_file)
+        manifest = manifest_dict(layout, _jsonable(settings.to_dict()), scenarios)
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+        os.chmod(tmp, 0o755)
+        if out.exists():
+            trash = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, trash)
+            os.replace(tmp, out)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    return obj

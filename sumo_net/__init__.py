@@ -1,0 +1,1 @@
+"""SUMO junction networks: parametric layouts, netconvert builds and road geometry."""

@@ -1,0 +1,1 @@
+"""PPO training with state-dropout curricula, the TTC baseline, evaluation and plots."""
