@@ -23,6 +23,7 @@ from sumo_net.layout import Layout
 #: Paper's set sizes: (scenarios, test scenarios) per layout.
 PAPER_COUNTS = {"four-way": (2000, 600), "t-junction": (544, 164)}
 MAX_TARGETS = 5
+_PLACEMENT_RESTARTS = 50  # fresh attempts at placing a scenario's targets
 
 
 @dataclass(frozen=True)
@@ -84,13 +85,20 @@ class Sampler:
         net = read_net(str(net_file))
         self._net = net
         self._exits: dict[str, dict[str, str]] = {}  # incoming edge -> direction -> outgoing edge
+        # incoming lane -> direction -> outgoing lanes it connects to (with several lanes per
+        # direction, each lane only has some of the turns: e.g. left turns from the leftmost lane)
+        self._lane_exits: dict[str, dict[str, list[str]]] = {}
         for arm in layout.arms:
             edge = net.getEdge(f"{arm}_in")
-            dirs = {}
-            for conn in edge.getLanes()[0].getOutgoing():
-                d = {"l": "left", "s": "straight", "r": "right"}.get(conn.getDirection())
-                if d:
-                    dirs[d] = conn.getTo().getID()
+            dirs: dict[str, str] = {}
+            for lane in edge.getLanes():
+                lane_dirs: dict[str, list[str]] = {}
+                for conn in lane.getOutgoing():
+                    d = {"l": "left", "s": "straight", "r": "right"}.get(conn.getDirection())
+                    if d:
+                        dirs.setdefault(d, conn.getTo().getID())
+                        lane_dirs.setdefault(d, []).append(conn.getToLane().getID())
+                self._lane_exits[lane.getID()] = {d: sorted(v) for d, v in lane_dirs.items()}
             self._exits[edge.getID()] = dirs
         self.ego_edge = f"{settings.ego_arm}_in"
         self.target_edges = [f"{a}_in" for a in layout.arms if a != settings.ego_arm]
@@ -113,19 +121,40 @@ class Sampler:
         ego_lane = f"{self.ego_edge}_{rng.integers(self.layout.lanes)}"
         ego_len = self._net.getLane(ego_lane).getLength()
         ego_s = ego_len - rng.uniform(*st.ego_stop_distance)
-        direction = self.goal_directions[rng.integers(len(self.goal_directions))]
-        goal_edge = self._exits[self.ego_edge][direction]
-        goal_lane = f"{goal_edge}_{rng.integers(self.layout.lanes)}"
+        ego_exits = self._lane_exits[ego_lane]
+        directions = [d for d in DIRECTIONS if d in ego_exits]
+        direction = directions[rng.integers(len(directions))]
+        goal_lanes = ego_exits[direction]
+        goal_lane = goal_lanes[rng.integers(len(goal_lanes))]
         route_lanes(self.net_file, ego_lane, goal_lane)  # raises if the goal is unreachable
         goal = Goal(goal_lane, direction, st.goal_s[0], st.goal_s[1], st.heading_tolerance)
-        shapes = [self._footprint(ego_lane, ego_s, *st.ego_size)]
+        ego_shape = self._footprint(ego_lane, ego_s, *st.ego_size)
         n = int(rng.integers(st.targets[0], st.targets[1] + 1))
         # one target per other lane first (in random order), then the rest anywhere
         order = list(rng.permutation(len(self.target_edges)))
         picks = [self.target_edges[order[i % len(order)]] for i in range(n)]
+        # Placing targets one after the other can paint itself into a corner (e.g. three
+        # targets in one lane whose first two leave no gap for the third): start over then.
+        for _ in range(_PLACEMENT_RESTARTS):
+            targets = self._place_targets(rng, picks, ego_shape)
+            if targets is not None:
+                break
+        else:
+            raise RuntimeError(
+                f"{scenario_id}: could not place {n} targets on {picks} without overlap "
+                f"(target_spacing {st.target_spacing} m, target_stop_distance {st.target_stop_distance} m)"
+            )
+        return Scenario(
+            id=scenario_id, split=split, ego=Ego(ego_lane, round(float(ego_s), 3)), goal=goal,
+            targets=tuple(targets), vtypes=(st.vtype,), routes_file=f"routes/{scenario_id}.rou.xml",
+        )
+
+    def _place_targets(self, rng: np.random.Generator, picks: list[str], ego_shape: Polygon) -> list[Target] | None:
+        """Targets on the incoming edges ``picks``, or None if one of them found no free spot."""
+        st, vt = self.settings, self.settings.vtype
+        shapes = [ego_shape]
         targets: list[Target] = []
         fronts: dict[str, list[float]] = {}
-        vt = st.vtype
         for k, edge in enumerate(picks):
             lane_idx = int(rng.integers(self.layout.lanes))
             lane_id = f"{edge}_{lane_idx}"
@@ -137,21 +166,19 @@ class Sampler:
                 if ok and not any(shape.intersects(o) for o in shapes):
                     break
             else:
-                raise RuntimeError(f"{scenario_id}: could not place target {k} on {lane_id} without overlap")
+                return None
             fronts.setdefault(lane_id, []).append(pos)
             shapes.append(shape)
-            turns = sorted(self._exits[edge].items())
-            _, out_edge = turns[rng.integers(len(turns))]
-            out_lane = f"{out_edge}_{lane_idx}"
+            turns = sorted(self._lane_exits[lane_id].items())
+            _, out_lanes = turns[rng.integers(len(turns))]
+            out_lane = out_lanes[rng.integers(len(out_lanes))]
             route_lanes(self.net_file, lane_id, out_lane)
+            out_edge = self._net.getLane(out_lane).getEdge().getID()
             targets.append(Target(
                 id=f"t{k}", vtype=vt.id, edges=(edge, out_edge), depart=0.0, depart_lane=lane_idx,
                 depart_pos=round(float(pos), 3), depart_speed=round(float(rng.uniform(*st.target_speed)), 3),
             ))
-        return Scenario(
-            id=scenario_id, split=split, ego=Ego(ego_lane, round(float(ego_s), 3)), goal=goal,
-            targets=tuple(targets), vtypes=(vt,), routes_file=f"routes/{scenario_id}.rou.xml",
-        )
+        return targets
 
 
 def _segment_at(shape, s: float):

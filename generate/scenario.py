@@ -159,7 +159,8 @@ def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[T
         route_edges = tuple((el.get("edges") or "").split())
         unknown = [e for e in route_edges if e not in edges]
         if not route_edges or unknown:
-            raise ScenarioError(f"{path}: <route id={el.get('id')!r}> has unknown edge(s) {unknown or route_edges}")
+            what = f"has unknown edge(s) {unknown}" if unknown else "is empty"
+            raise ScenarioError(f"{path}: <route id={el.get('id')!r}> attribute 'edges' {what}")
         routes[el.get("id")] = route_edges
     targets = []
     for el in root.iter("vehicle"):
@@ -221,6 +222,13 @@ def manifest_dict(layout: Layout, settings: dict, scenarios: list[Scenario]) -> 
 
 def _net_lanes(net_file: Path) -> tuple[set[str], dict[str, float]]:
     """Edge ids and lane lengths of a net, read with lxml (fast, no sumolib)."""
+    edges, lanes, _ = _net_index(net_file)
+    return edges, lanes
+
+
+def _net_index(net_file: Path) -> tuple[set[str], dict[str, float], set[tuple[str, str]]]:
+    """Edge ids, lane lengths and the (from, to) edge pairs joined by a connection (internal
+    edges left out), read with lxml."""
     try:
         root = etree.parse(str(net_file)).getroot()
     except (OSError, etree.XMLSyntaxError) as exc:
@@ -232,7 +240,8 @@ def _net_lanes(net_file: Path) -> tuple[set[str], dict[str, float]]:
         edges.add(edge.get("id"))
         for lane in edge.iter("lane"):
             lanes[lane.get("id")] = float(lane.get("length"))
-    return edges, lanes
+    connections = {(c.get("from"), c.get("to")) for c in root.iter("connection")}
+    return edges, lanes, connections
 
 
 def load_scenario_set(root: str | Path) -> ScenarioSet:
@@ -256,11 +265,16 @@ def load_scenario_set(root: str | Path) -> ScenarioSet:
         layout = Layout.from_dict(data["layout"])
     except (KeyError, TypeError, LayoutError) as exc:
         raise ScenarioError(f"{mpath}: field 'layout': {exc}") from None
+    if not isinstance(data.get("net", NET_FILE), str):
+        raise ScenarioError(f"{mpath}: field 'net' must be a file name, got {data.get('net')!r}")
     net_file = root / data.get("net", NET_FILE)
     if not net_file.exists():
         raise ScenarioError(f"net file missing: {net_file} (named by {mpath} field 'net')")
-    edges, lanes = _net_lanes(net_file)
-    scenarios = [_parse_entry(entry, i, mpath, root, edges, lanes) for i, entry in enumerate(data.get("scenarios", []))]
+    edges, lanes, connections = _net_index(net_file)
+    entries = data.get("scenarios", [])
+    if not isinstance(entries, list):
+        raise ScenarioError(f"{mpath}: field 'scenarios' must be a list, got {type(entries).__name__}")
+    scenarios = [_parse_entry(entry, i, mpath, root, edges, lanes, connections) for i, entry in enumerate(entries)]
     if not scenarios:
         raise ScenarioError(f"{mpath}: field 'scenarios' is empty")
     ids = [s.id for s in scenarios]
@@ -269,7 +283,10 @@ def load_scenario_set(root: str | Path) -> ScenarioSet:
     return ScenarioSet(root, layout, data.get("settings", {}), tuple(scenarios))
 
 
-def _parse_entry(entry: dict, i: int, mpath: Path, root: Path, edges: set[str], lanes: dict[str, float]) -> Scenario:
+def _parse_entry(
+    entry: dict, i: int, mpath: Path, root: Path, edges: set[str], lanes: dict[str, float],
+    connections: set[tuple[str, str]] = frozenset(),
+) -> Scenario:
     where = f"{mpath}: scenarios[{i}]"
     try:
         sid, split = str(entry["id"]), entry["split"]
@@ -285,11 +302,37 @@ def _parse_entry(entry: dict, i: int, mpath: Path, root: Path, edges: set[str], 
             raise ScenarioError(f"{where}.{name}.lane = {lane!r} is not a lane of the net")
         if not (isinstance(s, int | float) and math.isfinite(s) and 0 <= s <= lanes[lane]):
             raise ScenarioError(f"{where}.{name}: arc length {s!r} is outside lane {lane!r} (0..{lanes[lane]})")
-    if not (0 <= goal.s_min < goal.s_max):
+    if not (isinstance(ego.speed, int | float) and math.isfinite(ego.speed) and ego.speed >= 0):
+        raise ScenarioError(f"{where}.ego.speed = {ego.speed!r} must be a number >= 0")
+    if not (isinstance(goal.s_min, int | float) and 0 <= goal.s_min < goal.s_max):
         raise ScenarioError(f"{where}.goal: need 0 <= s_min < s_max, got {goal.s_min}, {goal.s_max}")
     if not (isinstance(goal.heading_tolerance, int | float) and 0 < goal.heading_tolerance < math.pi):
         raise ScenarioError(f"{where}.goal.heading_tolerance = {goal.heading_tolerance!r} must be in (0, pi)")
     if goal.direction not in DIRECTIONS:
         raise ScenarioError(f"{where}.goal.direction = {goal.direction!r}; must be one of {DIRECTIONS}")
+    if not isinstance(routes_file, str) or not (root / routes_file).is_file():
+        raise ScenarioError(f"{where}.routes: routes file missing: {root / str(routes_file)}")
     vtypes, targets = read_routes(root / routes_file, edges)
+    _check_targets(root / routes_file, targets, lanes, connections)
     return Scenario(sid, split, ego, goal, targets, vtypes, routes_file)
+
+
+def _check_targets(
+    path: Path, targets: tuple[Target, ...], lanes: dict[str, float], connections: set[tuple[str, str]]
+) -> None:
+    """What SUMO would refuse at insertion: a depart lane or position off the first edge, a
+    route through edges that are not connected."""
+    for t in targets:
+        where = f"{path}: <vehicle id={t.id!r}>"
+        lane = f"{t.edges[0]}_{t.depart_lane}"
+        if lane not in lanes:
+            raise ScenarioError(
+                f"{where} attribute 'departLane' = {t.depart_lane}: edge {t.edges[0]!r} has no such lane"
+            )
+        if t.depart_pos > lanes[lane]:
+            raise ScenarioError(
+                f"{where} attribute 'departPos' = {t.depart_pos} is beyond the end of lane {lane!r} ({lanes[lane]} m)"
+            )
+        for a, b in zip(t.edges[:-1], t.edges[1:], strict=True):
+            if connections and (a, b) not in connections:
+                raise ScenarioError(f"{where} attribute 'route': edge {a!r} is not connected to {b!r}")

@@ -108,7 +108,7 @@ def build_net(layout: Layout, tiles: int | None = None, out: Path | None = None)
         raise ValueError(f"tiles must be >= 1, got {tiles}")
     name = f"{layout.kind}-{layout.key()}" + ("" if tiles is None else f"-x{tiles}")
     target = Path(out) if out is not None else cache_dir() / f"{name}-sumo{SUMO_VERSION}.net.xml"
-    if target.exists():
+    if out is None and target.exists():  # an explicit ``out`` may hold another layout's net: rebuild
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="netbuild-", dir=target.parent) as tmp:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import numbers
 from dataclasses import asdict, dataclass
 from typing import Literal
 
@@ -65,7 +66,8 @@ class Layout:
             raise LayoutError(f"major_road must be one of {sorted(_AXES)}, got {self.major_road!r}")
         if self.kind == "t-junction" and self.major_road != "east-west":
             raise LayoutError("a T-junction's major road is its through road: 'east-west'")
-        if not 1 <= int(self.lanes) <= 4 or int(self.lanes) != self.lanes:
+        # an int, not 2.0 (netconvert refuses numLanes="2.0") nor "2"
+        if isinstance(self.lanes, bool) or not isinstance(self.lanes, numbers.Integral) or not 1 <= self.lanes <= 4:
             raise LayoutError(f"lanes must be an integer in [1, 4], got {self.lanes!r}")
         for name, lo, hi in (
             ("arm_length", 30.0, 2000.0),
@@ -73,6 +75,8 @@ class Layout:
             ("speed_limit", 1.0, 40.0),
         ):
             value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise LayoutError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
             if not (lo <= float(value) <= hi):
                 raise LayoutError(f"{name} must be in [{lo}, {hi}], got {value!r}")
 

@@ -1,0 +1,60 @@
+"""Typed, frozen configuration of the environment."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward constants (defaults: CommonRoad-RL 2022.1 hybrid reward)."""
+
+    rho_long: float = 5.0  # rho1, per metre of longitudinal advancement
+    rho_lat: float = 5.0  # rho2, per metre of lateral advancement (towards the path)
+    collision: float = -1000.0  # sigma1
+    off_road: float = -1000.0  # sigma1
+    dynamics: float = -1000.0  # sigma1 (friction circle violated)
+    time_out: float = -100.0  # sigma2
+    goal: float = 2000.0  # phi
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything the co-simulation needs besides the scenarios."""
+
+    step_length: float = 0.1  # [s] ego and SUMO step
+    lookahead: int = 4  # N future states of each target [steps]
+    time_out: float = 15.0  # [s]; the paper's "150 sec" is 150 CommonRoad steps of 0.1 s
+    waypoint_offsets: tuple[float, ...] = (2.0, 5.0, 10.0, 15.0, 25.0)  # [m] ahead of the projection
+    path_resolution: float = 0.25  # [m] spacing of the resampled reference path
+    max_targets: int = 5  # observed targets (nearest first)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        if len(self.waypoint_offsets) != 5:
+            raise ValueError(f"waypoint_offsets must have 5 values (15 observation entries), got {self.waypoint_offsets}")
+        if self.lookahead != 4 or self.max_targets != 5:
+            raise ValueError("the paper's 129-value observation needs lookahead=4 and max_targets=5")
+        if not self.time_out > 0 or not self.step_length > 0:
+            raise ValueError("time_out and step_length must be positive")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict, prefix: str = "") -> EnvConfig:
+        """Build from a plain dict; unknown keys raise with their dotted path."""
+        data = dict(data)
+        reward = data.pop("reward", {})
+        _check_keys(cls, data, prefix)
+        _check_keys(RewardConfig, reward, f"{prefix}reward.")
+        if "waypoint_offsets" in data:
+            data["waypoint_offsets"] = tuple(data["waypoint_offsets"])
+        return cls(**data, reward=RewardConfig(**reward))
+
+
+def _check_keys(cls, data: dict, prefix: str) -> None:
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"unknown config key(s): {', '.join(prefix + k for k in unknown)}")

@@ -1,0 +1,40 @@
+"""The one place where SUMO's frame meets ours.
+
+SUMO reports a vehicle's position at its front bumper and its angle in compass degrees
+(0 = north, clockwise). We use the vehicle's centre and radians counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def sumo_angle_to_heading(angle_deg: np.ndarray | float) -> np.ndarray | float:
+    """Compass degrees (clockwise from north) -> radians CCW from +x, wrapped to (-pi, pi]."""
+    return wrap_angle(np.pi / 2 - np.deg2rad(angle_deg))
+
+
+def heading_to_sumo_angle(heading: np.ndarray | float) -> np.ndarray | float:
+    """Radians CCW from +x -> compass degrees in [0, 360)."""
+    return np.mod(90.0 - np.rad2deg(heading), 360.0)
+
+
+def front_to_centre(x, y, heading, length):
+    """SUMO's front-bumper position -> the vehicle centre [m]."""
+    return x - 0.5 * length * np.cos(heading), y - 0.5 * length * np.sin(heading)
+
+
+def centre_to_front(x, y, heading, length):
+    """The vehicle centre -> SUMO's front-bumper position [m]."""
+    return x + 0.5 * length * np.cos(heading), y + 0.5 * length * np.sin(heading)
+
+
+def wrap_angle(a):
+    """Wrap to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+
+
+def to_frame(dx, dy, yaw):
+    """Rotate world offsets (dx, dy) into a frame with heading ``yaw`` (broadcasting)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return c * dx + s * dy, -s * dx + c * dy

@@ -1,0 +1,122 @@
+"""State-dropout curricula (paper section IV-B) as one registry of named entries.
+
+Each entry decides, per step, which of the N future target states the observation keeps, and
+whether the action carries a third component ``pred`` (curriculum 2). Dropping future state
+``i`` zeroes the observation block ``targets_future_i``.
+
+- ``none``: the paper's standard PPO; future states are always dropped.
+- ``c1``:   N + 1 phases; in phase p the last p future states are dropped (Algorithm 1).
+- ``c2``:   ``pred`` in [-1, 1]; for i = 1..N, if pred >= kappa_i future state i is dropped and
+            psi_i is added to the reward (Algorithm 2). kappa and psi strictly decrease in i.
+
+At evaluation (``evaluation=True``) every method sees no future state; curriculum 2's ``pred``
+is still reported, as a confidence score.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+N = 4
+
+
+@dataclass(frozen=True)
+class C2Config:
+    """Curriculum 2 thresholds and bonuses (defaults: evenly spaced over pred's range)."""
+
+    kappa: tuple[float, ...] = (0.75, 0.25, -0.25, -0.75)  # pred >= kappa_i drops future state i
+    psi: tuple[float, ...] = (0.4, 0.3, 0.2, 0.1)  # reward for dropping future state i (per step)
+
+    def __post_init__(self) -> None:
+        for name in ("kappa", "psi"):
+            v = getattr(self, name)
+            if len(v) != N:
+                raise ValueError(f"curriculum 2: {name} needs {N} values, got {len(v)}: {v}")
+            if any(not (a > b) for a, b in zip(v[:-1], v[1:], strict=True)):
+                raise ValueError(f"curriculum 2: {name} must be strictly decreasing in i (paper eqs. 1-2), got {v}")
+
+
+class Curriculum:
+    """Base: which future states to drop; ``action_dim`` 2 unless it reads ``pred``."""
+
+    name = "base"
+    action_dim = 2
+
+    def __init__(self, evaluation: bool = False):
+        self.evaluation = evaluation
+
+    def drop(self, action: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(E, N) bools of future states to drop and (E,) reward bonus, for actions (E, A) or
+        None at reset."""
+        raise NotImplementedError
+
+    def _all(self, e: int) -> tuple[np.ndarray, np.ndarray]:
+        return np.ones((e, N), dtype=bool), np.zeros(e)
+
+
+class NoCurriculum(Curriculum):
+    name = "none"
+
+    def drop(self, action):
+        return self._all(1 if action is None else len(action))
+
+
+class PhasedDropout(Curriculum):
+    """Curriculum 1: the phase is set from outside (``set_phase``) on a training schedule."""
+
+    name = "c1"
+    phases = N + 1
+
+    def __init__(self, evaluation: bool = False, phase: int = 0):
+        super().__init__(evaluation)
+        self.phase = 0
+        self.set_phase(phase)
+
+    def set_phase(self, phase: int) -> None:
+        if not 0 <= int(phase) <= N:
+            raise ValueError(f"curriculum 1 phase must be in [0, {N}], got {phase}")
+        self.phase = int(phase)
+
+    def drop(self, action):
+        e = 1 if action is None else len(action)
+        if self.evaluation:
+            return self._all(e)
+        i = np.arange(1, N + 1)
+        mask = i >= N - self.phase + 1  # Algorithm 1: drop i = N - phase + 1 .. N
+        return np.broadcast_to(mask, (e, N)).copy(), np.zeros(e)
+
+
+class PredictedDropout(Curriculum):
+    """Curriculum 2: the agent's ``pred`` chooses the dropout and earns psi."""
+
+    name = "c2"
+    action_dim = 3
+
+    def __init__(self, evaluation: bool = False, config: C2Config | None = None):
+        super().__init__(evaluation)
+        self.config = config or C2Config()
+        self.kappa = np.asarray(self.config.kappa)
+        self.psi = np.asarray(self.config.psi)
+
+    def drop(self, action):
+        if action is None:  # reset: no pred yet
+            return (np.ones((1, N), dtype=bool) if self.evaluation else np.zeros((1, N), dtype=bool)), np.zeros(1)
+        pred = np.clip(action[:, 2], -1.0, 1.0)
+        mask = pred[:, None] >= self.kappa[None, :]
+        bonus = (mask * self.psi).sum(axis=1)
+        if self.evaluation:
+            return np.ones_like(mask), np.zeros(len(action))
+        return mask, bonus
+
+
+CURRICULA: dict[str, type[Curriculum]] = {"none": NoCurriculum, "c1": PhasedDropout, "c2": PredictedDropout}
+
+
+def make_curriculum(name: str, evaluation: bool = False, **kwargs) -> Curriculum:
+    try:
+        cls = CURRICULA[name]
+    except KeyError:
+        raise ValueError(f"unknown curriculum {name!r}; choose one of {sorted(CURRICULA)}") from None
+    return cls(evaluation=evaluation, **kwargs)

@@ -1,0 +1,135 @@
+"""The Gymnasium adapter: wires traffic, dynamics, observation, reward and termination."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from env.config import EnvConfig
+from env.core import JunctionCore
+from env.curriculum import Curriculum, make_curriculum
+from env.observation import LAYOUT
+from env.reward import TERMS
+from env.road import scenario_road
+from env.termination import OUTCOMES
+from env.traffic import SumoTraffic
+from generate.scenario import ScenarioError, load_scenario_set
+from sumo_net.geometry import GeometryError, drivable_area
+
+
+class JunctionEnv(gym.Env):
+    """One ego at one unsignalized junction; targets are SUMO vehicles (libsumo).
+
+    Args:
+        scenarios: a scenario directory made by ``junction generate``.
+        split: ``"train"``, ``"test"`` or None (all).
+        layout: if given, the set's layout kind must match (``four-way`` / ``t-junction``).
+        curriculum: ``none`` | ``c1`` | ``c2`` (see :mod:`env.curriculum`), or an instance.
+        evaluation: no future state is ever observed.
+        config: :class:`EnvConfig`.
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(self, scenarios: str | Path, split: str | None = "train", layout: str | None = None,
+                 curriculum: str | Curriculum = "none", evaluation: bool = False,
+                 config: EnvConfig | None = None, sumo_api: str = "libsumo"):
+        self.config = config or EnvConfig()
+        self.scenario_set = load_scenario_set(scenarios)
+        if layout is not None and self.scenario_set.layout.kind != layout:
+            raise ScenarioError(
+                f"{self.scenario_set.root}: holds {self.scenario_set.layout.kind} scenarios, this env is {layout}"
+            )
+        self.pool = self.scenario_set.split(split)
+        if not self.pool:
+            raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")
+        self.curriculum = curriculum if isinstance(curriculum, Curriculum) else make_curriculum(curriculum, evaluation)
+        a = self.curriculum.action_dim
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (a,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (LAYOUT.size,), np.float32)
+        self._net = self.scenario_set.net_file
+        self._core: JunctionCore | None = None
+        self.traffic = SumoTraffic(self._net, self.config.max_targets, self.config.lookahead,
+                                   self.config.step_length, api=sumo_api)
+        self.scenario = None
+        self._sizes = np.zeros((1, self.config.max_targets, 2))
+        self._done = True
+
+    # ------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "scenario" in options:
+            self.scenario = self.scenario_set.by_id(options["scenario"])
+        else:
+            self.scenario = self.pool[int(self.np_random.integers(len(self.pool)))]
+        try:
+            road = scenario_road(self._net, self.scenario, self.config.path_resolution)
+        except GeometryError as exc:
+            raise ScenarioError(f"{self.scenario_set.root / self.scenario.routes_file}: {exc}") from None
+        if self._core is None:
+            self._core = JunctionCore(1, self.config, drivable_area(self._net))
+        self.traffic.load(self.scenario)
+        sc = self.scenario
+        self._core.reset(0, road, sc.ego.s, sc.ego.speed, sc.goal.heading_tolerance)
+        lengths, widths = self.traffic.sizes
+        self._sizes[0, :, 0], self._sizes[0, :, 1] = lengths, widths
+        obs, _, _, _ = self._observe(first=True)
+        drop, _ = self.curriculum.drop(None)
+        self._done = False
+        return self._mask(obs, drop)[0], {"scenario": sc.id}
+
+    def step(self, action):
+        if self._done:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        act = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        if act.shape[1] != self.action_space.shape[0]:
+            raise ValueError(f"action must have {self.action_space.shape[0]} values, got {np.asarray(action)!r}")
+        if not np.all(np.isfinite(act)):
+            raise ValueError(f"action contains NaN or infinite values: {np.asarray(action)!r}")
+        self._core.apply(act)
+        self.traffic.advance()
+        obs, code, terms, extra = self._observe(first=False)
+        drop, bonus = self.curriculum.drop(act)
+        reward = float(terms[0].sum() + bonus[0])
+        c = int(code[0])
+        terminated = c != 0
+        self._done = terminated
+        info = {name: float(v) for name, v in zip(TERMS, terms[0], strict=True)}
+        info["dropout_bonus"] = float(bonus[0])
+        info["dropped"] = drop[0].copy()
+        if self.curriculum.action_dim == 3:
+            info["pred"] = float(np.clip(act[0, 2], -1, 1))
+        if terminated:
+            info["outcome"] = OUTCOMES[c]
+            info["is_success"] = OUTCOMES[c] == "goal"
+            info["scenario"] = self.scenario.id
+        return self._mask(obs, drop)[0], reward, terminated, False, info
+
+    def close(self):
+        self.traffic.close()
+        super().close()
+
+    # ------------------------------------------------------------ helpers
+    def _observe(self, first: bool):
+        states, present = self.traffic.window()
+        return self._core.observe(states[None], present[None], self._sizes, first=np.array([first]))
+
+    @staticmethod
+    def _mask(obs: np.ndarray, drop: np.ndarray) -> np.ndarray:
+        for i in np.flatnonzero(drop[0]):
+            obs[:, LAYOUT.slices[f"targets_future_{i + 1}"]] = 0.0
+        return obs
+
+    # curriculum control, for VecEnv.env_method
+    def set_phase(self, phase: int) -> None:
+        if not hasattr(self.curriculum, "set_phase"):
+            raise TypeError(f"curriculum {self.curriculum.name!r} has no phases")
+        self.curriculum.set_phase(phase)
+
+    @property
+    def ego_state(self) -> np.ndarray:
+        """KS state [x, y, steer, v, yaw] at the rear axle (a copy)."""
+        return self._core.x[0].copy()

@@ -1,0 +1,113 @@
+"""The paper's 129-value observation (Table I), declared once as named blocks.
+
+Offsets, the Box space and dropout all derive from :data:`LAYOUT`. Empty target slots (fewer
+than 5 targets, a target not yet departed or gone from the network) are all zeros, the same
+value dropout writes: zero means "no information". A real target is never exactly at the
+ego's position with zero speed and heading, so the two cannot be confused.
+
+All functions work on arrays with a leading environment axis ``E``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from env.coordinates import to_frame, wrap_angle
+
+
+@dataclass(frozen=True)
+class Block:
+    name: str
+    size: int
+    doc: str
+
+
+N_FUTURE = 4
+N_TARGETS = 5
+TARGET_FIELDS = 4  # x, y, v, heading
+
+BLOCKS: tuple[Block, ...] = (
+    Block("ego", 4, "v [m/s], previous acceleration [m/s^2], previous steering angle [rad], heading [rad]"),
+    Block("path", 15, "5 reference-path waypoints (x [m], y [m], heading [rad]) in the ego frame"),
+    Block("goal", 4, "heading error to the path [rad], longitudinal and lateral advancement [m], time remaining [s]"),
+    Block("road", 6, "curvature [1/m], lane-centre offset [m], distance to left/right road and left/right lane boundary [m]"),
+    Block("targets_now", N_TARGETS * TARGET_FIELDS, "5 nearest targets now: (x, y, v, heading) in the ego frame"),
+    *(
+        Block(f"targets_future_{i}", N_TARGETS * TARGET_FIELDS, f"the same targets {i} step(s) ahead (0.1 s each)")
+        for i in range(1, N_FUTURE + 1)
+    ),
+)
+
+
+class ObservationLayout:
+    """Offsets of the named blocks in the flat observation vector."""
+
+    def __init__(self, blocks: tuple[Block, ...] = BLOCKS):
+        self.blocks = blocks
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for b in blocks:
+            self.slices[b.name] = slice(start, start + b.size)
+            start += b.size
+        self.size = start
+
+    def view(self, obs: np.ndarray, name: str) -> np.ndarray:
+        return obs[..., self.slices[name]]
+
+    def future_mask(self, drop: np.ndarray) -> np.ndarray:
+        """(E, size) multiplicative mask from (E, N) booleans: drop[e, i-1] zeroes future state i."""
+        drop = np.asarray(drop, dtype=bool)
+        mask = np.ones(drop.shape[:-1] + (self.size,), dtype=np.float32)
+        for i in range(1, N_FUTURE + 1):
+            mask[..., self.slices[f"targets_future_{i}"]] = np.where(drop[..., i - 1 : i], 0.0, 1.0)
+        return mask
+
+    def names(self) -> list[str]:
+        """One name per entry, e.g. ``targets_future_2[3].v`` (for docs and debugging)."""
+        fields = {"ego": ("v", "prev_accel", "prev_steer", "heading"),
+                  "goal": ("heading_error", "d_long", "d_lat", "time_remaining"),
+                  "road": ("curvature", "lane_offset", "road_left", "road_right", "lane_left", "lane_right")}
+        out = []
+        for b in self.blocks:
+            if b.name in fields:
+                out += [f"{b.name}.{f}" for f in fields[b.name]]
+            elif b.name == "path":
+                out += [f"path[{k}].{f}" for k in range(5) for f in ("x", "y", "heading")]
+            else:
+                out += [f"{b.name}[{k}].{f}" for k in range(N_TARGETS) for f in ("x", "y", "v", "heading")]
+        return out
+
+
+LAYOUT = ObservationLayout()
+assert LAYOUT.size == 129, LAYOUT.size
+
+
+def target_blocks(ego_xy: np.ndarray, ego_yaw: np.ndarray, states: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """The 100 target values for each env.
+
+    Args:
+        ego_xy: (E, 2) ego centre [m]; ego_yaw: (E,) [rad].
+        states: (E, N+1, M, 4) target [x, y, v, heading], now first; present: (E, N+1, M).
+
+    Returns:
+        (E, N+1, 5, 4): per time (now, +1..+N) the 5 nearest (by current distance) targets in the
+        ego frame; absent entries are zero.
+    """
+    e, h, m, _ = states.shape
+    dx = states[..., 0] - ego_xy[:, None, None, 0]
+    dy = states[..., 1] - ego_xy[:, None, None, 1]
+    yaw = ego_yaw[:, None, None]
+    rel = np.empty((e, h, m, TARGET_FIELDS))
+    rel[..., 0], rel[..., 1] = to_frame(dx, dy, yaw)
+    rel[..., 2] = states[..., 2]
+    rel[..., 3] = wrap_angle(states[..., 3] - yaw)
+    rel[~present] = 0.0
+    dist = np.where(present[:, 0], dx[:, 0] ** 2 + dy[:, 0] ** 2, np.inf)  # (E, M)
+    order = np.argsort(dist, axis=1, kind="stable")[:, :N_TARGETS]  # (E, <=5)
+    picked = rel[np.arange(e)[:, None], :, order].transpose(0, 2, 1, 3)  # (E, H, <=5, 4)
+    if picked.shape[2] < N_TARGETS:
+        pad = np.zeros((e, h, N_TARGETS - picked.shape[2], TARGET_FIELDS))
+        picked = np.concatenate([picked, pad], axis=2)
+    return picked

@@ -1,0 +1,13 @@
+"""Gymnasium registration of the namespaced ids."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+IDS = {"junction/FourWay-v0": "four-way", "junction/TJunction-v0": "t-junction"}
+
+
+def register_envs() -> None:
+    for env_id, layout in IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="env.junction_env:JunctionEnv", kwargs={"layout": layout})

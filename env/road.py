@@ -1,0 +1,141 @@
+"""Reference paths as uniform arc-length grids, stacked over environments.
+
+A :class:`RoadGeometry` is everything the observation needs of one route (ego lane -> goal
+lane): centreline samples every ``ds`` metres with heading, curvature, lane half-width and the
+lateral clearance to the road boundary on each side, plus the goal stretch in path arc length.
+:class:`PathBatch` stacks several (padded to one length) so that projection and look-ups run
+over a leading environment axis.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from generate.scenario import Scenario
+from sumo_net.geometry import GeometryError, drivable_area, lateral_clearance, route_lanes, route_path
+
+
+@dataclass(frozen=True)
+class RoadGeometry:
+    lanes: tuple[str, ...]
+    ds: float  # [m] grid spacing
+    xy: np.ndarray  # (n, 2) [m]
+    heading: np.ndarray  # (n,) [rad], unwrapped
+    curvature: np.ndarray  # (n,) [1/m]
+    half_width: np.ndarray  # (n,) [m]
+    clear_left: np.ndarray  # (n,) [m] centreline to the road boundary, left
+    clear_right: np.ndarray  # (n,) [m] ... right
+    goal_s: tuple[float, float]  # [m] goal stretch in path arc length
+    goal_half_width: float  # [m]
+
+    @property
+    def length(self) -> float:
+        return (len(self.xy) - 1) * self.ds
+
+
+def _smooth(a: np.ndarray, window: int) -> np.ndarray:
+    if window <= 1:
+        return a
+    kernel = np.ones(window) / window
+    padded = np.pad(a, (window // 2, window - 1 - window // 2), mode="edge")
+    return np.convolve(padded, kernel, mode="valid")
+
+
+@functools.lru_cache(maxsize=256)
+def road_geometry(net_file: str, ego_lane: str, goal_lane: str, goal_s: tuple[float, float], ds: float) -> RoadGeometry:
+    """The reference path from ``ego_lane`` to ``goal_lane`` (cached)."""
+    try:
+        lanes = route_lanes(net_file, ego_lane, goal_lane)
+    except GeometryError as exc:
+        raise GeometryError(f"goal lane unreachable: {exc}") from None
+    raw = route_path(net_file, lanes)
+    path = raw.resample(ds)
+    area = drivable_area(net_file)
+    left, right = lateral_clearance(path, area)
+    lane_idx = raw.lane_index_at(path.s)
+    half_width = raw.width[lane_idx] / 2.0
+    curvature = _smooth(path.curvature, max(1, round(2.0 / ds)))  # 2 m moving average
+    goal_start = float(raw.lane_start[-1])
+    return RoadGeometry(
+        lanes=lanes, ds=ds, xy=path.xy, heading=path.heading, curvature=curvature,
+        half_width=half_width, clear_left=left, clear_right=right,
+        goal_s=(goal_start + goal_s[0], goal_start + goal_s[1]), goal_half_width=float(raw.width[-1] / 2.0),
+    )
+
+
+def scenario_road(net_file: Path, scenario: Scenario, ds: float) -> RoadGeometry:
+    g = scenario.goal
+    return road_geometry(str(net_file), scenario.ego.lane, g.lane, (g.s_min, g.s_max), ds)
+
+
+class PathBatch:
+    """Reference paths of E environments on one uniform grid (padded with the last sample).
+
+    ``data[e, k]`` holds the fields :attr:`FIELDS` of sample ``k`` of env ``e``'s path.
+    """
+
+    FIELDS = ("x", "y", "heading", "curvature", "half_width", "clear_left", "clear_right")
+    WINDOW = 48  # samples searched around the previous projection (12 m at 0.25 m)
+
+    def __init__(self, n_envs: int, ds: float, capacity: int = 1024):
+        self.ds = ds
+        self.data = np.zeros((n_envs, capacity, len(self.FIELDS)))
+        self.n = np.ones(n_envs, dtype=np.int64)  # valid samples per env
+        self.last = np.zeros(n_envs, dtype=np.int64)  # sample index of the last projection
+        self.goal = np.zeros((n_envs, 2))
+        self.goal_half_width = np.zeros(n_envs)
+        self.env_index = np.arange(n_envs)
+        self._offsets = np.arange(self.WINDOW) - self.WINDOW // 4
+
+    def set(self, e: int, road: RoadGeometry) -> None:
+        n = len(road.xy)
+        if n > self.data.shape[1]:
+            grown = np.zeros((self.data.shape[0], n, self.data.shape[2]))
+            grown[:, : self.data.shape[1]] = self.data
+            grown[:, self.data.shape[1]:] = self.data[:, -1:]
+            self.data = grown
+        cols = np.column_stack([road.xy, road.heading, road.curvature, road.half_width, road.clear_left, road.clear_right])
+        self.data[e, :n] = cols
+        self.data[e, n:] = cols[-1]
+        self.n[e] = n
+        self.goal[e] = road.goal_s
+        self.goal_half_width[e] = road.goal_half_width
+        self.last[e] = -1  # next projection searches the whole path
+
+    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length s [m] and signed lateral offset (left positive) [m] of points (E, 2).
+
+        The nearest sample is searched in a window around the previous projection (the ego
+        moves less than 5 m per step); after a reset the whole path is searched.
+        """
+        e = self.env_index
+        if np.any(self.last < 0):
+            cand = np.broadcast_to(np.arange(self.data.shape[1]), (len(e), self.data.shape[1]))
+        else:
+            cand = np.clip(self.last[:, None] + self._offsets, 0, (self.n - 1)[:, None])
+        pts = self.data[e[:, None], cand]  # (E, K, F)
+        d2 = (pts[..., 0] - xy[:, :1]) ** 2 + (pts[..., 1] - xy[:, 1:2]) ** 2
+        j = np.argmin(d2, axis=1)
+        i = cand[e, j]
+        self.last = i
+        p = pts[e, j]
+        dx, dy = xy[:, 0] - p[:, 0], xy[:, 1] - p[:, 1]
+        c, s_ = np.cos(p[:, 2]), np.sin(p[:, 2])
+        s = np.clip(i * self.ds + c * dx + s_ * dy, 0.0, (self.n - 1) * self.ds)
+        return s, -s_ * dx + c * dy
+
+    def sample(self, s: np.ndarray) -> np.ndarray:
+        """Linear interpolation of every field at arc lengths ``s`` (E, K) -> (E, K, F).
+
+        Beyond the end the last sample holds.
+        """
+        u = np.clip(s / self.ds, 0.0, (self.n - 1)[:, None].astype(float))
+        k = np.minimum(u.astype(np.int64), np.maximum(self.n - 2, 0)[:, None])
+        f = (u - k)[..., None]
+        e = self.env_index[:, None]
+        lo = self.data[e, k]
+        return lo + (self.data[e, k + 1] - lo) * f

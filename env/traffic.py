@@ -1,0 +1,223 @@
+"""Traffic through the SUMO API: the only module that imports libsumo or traci.
+
+Targets are SUMO vehicles on fixed routes; the ego is not a SUMO vehicle, so targets never
+react to it. SUMO runs ``lookahead`` steps ahead of the ego's clock and a ring buffer keeps the
+targets' last ``lookahead + 1`` states, so the observation's future states are ground truth.
+"""
+
+from __future__ import annotations
+
+import atexit
+from pathlib import Path
+
+import numpy as np
+
+from env.coordinates import front_to_centre, sumo_angle_to_heading
+from generate.scenario import Scenario
+
+#: The libsumo simulation of this process, if one is running (libsumo holds one per process).
+_ACTIVE_LIBSUMO: SumoTraffic | None = None
+
+#: Columns of a target state.
+STATE_FIELDS = ("x", "y", "v", "heading")
+
+
+class SimulationAlreadyRunning(RuntimeError):
+    """A second libsumo simulation was started in one process."""
+
+
+def _api(name: str):
+    if name == "libsumo":
+        import libsumo
+
+        return libsumo
+    if name == "traci":
+        import traci
+
+        return traci
+    raise ValueError(f"unknown SUMO API {name!r}; choose 'libsumo' or 'traci'")
+
+
+class SumoTraffic:
+    """Targets of one scenario at a time in one running SUMO simulation.
+
+    Args:
+        net_file: the ``.net.xml``.
+        max_targets: slots in the state arrays (targets beyond it are refused).
+        lookahead: N, the number of future states kept [steps].
+        step_length: SUMO's step [s].
+        api: ``"libsumo"`` (training) or ``"traci"`` (replay).
+        sumo_binary: binary for traci (``"sumo"`` or ``"sumo-gui"``).
+    """
+
+    def __init__(
+        self,
+        net_file: str | Path,
+        max_targets: int = 5,
+        lookahead: int = 4,
+        step_length: float = 0.1,
+        api: str = "libsumo",
+        sumo_binary: str = "sumo",
+        extra_args: tuple[str, ...] = (),
+    ):
+        self.net_file = Path(net_file)
+        self.max_targets = max_targets
+        self.lookahead = lookahead
+        self.step_length = step_length
+        self.api_name = api
+        self.sumo_binary = sumo_binary
+        self.extra_args = tuple(extra_args)
+        self._sumo = None
+        self._episode = 0
+        h = lookahead + 1
+        self._states = np.zeros((h, max_targets, 4))  # ring buffer of [x, y, v, heading]
+        self._present = np.zeros((h, max_targets), dtype=bool)
+        self._head = 0  # ring index of the oldest frame (the ego's "now")
+        self._ids: list[str] = []
+        self._lengths = np.zeros(max_targets)
+        self._widths = np.zeros(max_targets)
+        self._known_types: set[str] = set()
+        self._known_routes: set[str] = set()
+
+    # ------------------------------------------------------------ lifecycle
+    @property
+    def running(self) -> bool:
+        return self._sumo is not None
+
+    def start(self) -> None:
+        """Start SUMO (called by the env's first ``reset``, never in ``__init__``)."""
+        global _ACTIVE_LIBSUMO
+        if self._sumo is not None:
+            return
+        if not self.net_file.exists():
+            raise FileNotFoundError(f"net file not found: {self.net_file}")
+        if self.api_name == "libsumo" and _ACTIVE_LIBSUMO is not None:
+            raise SimulationAlreadyRunning(
+                f"a libsumo simulation is already running in this process (net {_ACTIVE_LIBSUMO.net_file}); "
+                "libsumo holds one simulation per process and a second start would silently replace it. "
+                "Close the first env, or run envs in separate processes (SubprocVecEnv)."
+            )
+        sumo = _api(self.api_name)
+        args = [
+            self.sumo_binary, "-n", str(self.net_file),
+            "--step-length", repr(self.step_length),
+            "--no-step-log", "true", "--no-warnings", "true",
+            "--collision.check-junctions", "true", "--collision.action", "warn",
+            "--time-to-teleport", "-1", "--seed", "0",
+            *self.extra_args,
+        ]
+        sumo.start(args)
+        self._sumo = sumo
+        if self.api_name == "libsumo":
+            _ACTIVE_LIBSUMO = self
+            atexit.register(self.close)
+
+    def close(self) -> None:
+        """Stop SUMO; safe to call twice."""
+        global _ACTIVE_LIBSUMO
+        if self._sumo is None:
+            return
+        try:
+            self._sumo.close()
+        finally:
+            self._sumo = None
+            if _ACTIVE_LIBSUMO is self:
+                _ACTIVE_LIBSUMO = None
+
+    # ------------------------------------------------------------ episodes
+    def load(self, scenario: Scenario) -> None:
+        """Replace the running targets by the scenario's and fill the look-ahead buffer."""
+        if len(scenario.targets) > self.max_targets:
+            raise ValueError(f"scenario {scenario.id} has {len(scenario.targets)} targets; at most {self.max_targets}")
+        self.start()
+        sumo = self._sumo
+        alive = set(sumo.vehicle.getIDList())
+        for vid in self._ids:
+            if vid in alive:
+                sumo.vehicle.unsubscribe(vid)
+        for vid in (*alive, *sumo.simulation.getPendingVehicles()):
+            sumo.vehicle.remove(vid)
+        self._episode += 1
+        types = {vt.id: vt for vt in scenario.vtypes}
+        self._ids = []
+        self._lengths[:] = 0.0
+        self._widths[:] = 0.0
+        for slot, t in enumerate(scenario.targets):
+            self._ensure_type(types[t.vtype])
+            route_id = "r:" + ",".join(t.edges)
+            if route_id not in self._known_routes:
+                sumo.route.add(route_id, list(t.edges))
+                self._known_routes.add(route_id)
+            # a fresh id per episode: a removed pending vehicle lingers until the next step
+            vid = f"{t.id}.{self._episode}"
+            sumo.vehicle.add(
+                vid, route_id, typeID=t.vtype, depart="now", departLane=str(t.depart_lane),
+                departPos=repr(t.depart_pos), departSpeed=repr(t.depart_speed),
+            )
+            sumo.vehicle.subscribe(vid, (sumo.constants.VAR_POSITION, sumo.constants.VAR_ANGLE, sumo.constants.VAR_SPEED))
+            self._ids.append(vid)
+            self._lengths[slot] = types[t.vtype].length
+            self._widths[slot] = types[t.vtype].width
+        self._present[:] = False
+        self._head = 0
+        for k in range(self.lookahead + 1):
+            self._step_into(k)
+
+    def _ensure_type(self, vt) -> None:
+        if vt.id in self._known_types:
+            return
+        vtype = self._sumo.vehicletype
+        vtype.copy("DEFAULT_VEHTYPE", vt.id)
+        vtype.setLength(vt.id, vt.length)
+        vtype.setWidth(vt.id, vt.width)
+        vtype.setAccel(vt.id, vt.accel)
+        vtype.setDecel(vt.id, vt.decel)
+        vtype.setMaxSpeed(vt.id, vt.max_speed)
+        vtype.setMinGap(vt.id, vt.min_gap)
+        vtype.setImperfection(vt.id, vt.sigma)
+        vtype.setSpeedDeviation(vt.id, vt.speed_dev)
+        self._known_types.add(vt.id)
+
+    def _step_into(self, row: int) -> None:
+        sumo = self._sumo
+        sumo.simulationStep()
+        results = sumo.vehicle.getAllSubscriptionResults()
+        states, present = self._states[row], self._present[row]
+        present[:] = False
+        c = sumo.constants
+        for slot, vid in enumerate(self._ids):
+            r = results.get(vid)
+            if not r:
+                continue
+            (x, y), angle, speed = r[c.VAR_POSITION], r[c.VAR_ANGLE], r[c.VAR_SPEED]
+            states[slot] = (x, y, speed, angle)
+            present[slot] = True
+        n = len(self._ids)
+        heading = sumo_angle_to_heading(states[:n, 3])
+        cx, cy = front_to_centre(states[:n, 0], states[:n, 1], heading, self._lengths[:n])
+        states[:n, 0], states[:n, 1], states[:n, 3] = cx, cy, heading
+        states[~present] = 0.0
+
+    def advance(self) -> None:
+        """One SUMO step: the ego's clock moves by one step, the look-ahead window with it."""
+        self._step_into(self._head)
+        self._head = (self._head + 1) % (self.lookahead + 1)
+
+    def window(self) -> tuple[np.ndarray, np.ndarray]:
+        """States (N+1, max_targets, 4) and presence (N+1, max_targets), now first, in our frame."""
+        order = (self._head + np.arange(self.lookahead + 1)) % (self.lookahead + 1)
+        return self._states[order], self._present[order]
+
+    @property
+    def sizes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lengths and widths [m] of the target slots (0 for empty slots)."""
+        return self._lengths, self._widths
+
+    @property
+    def target_ids(self) -> list[str]:
+        return list(self._ids)
+
+    @property
+    def sumo(self):
+        """The SUMO API module of the running simulation (for tests and replay)."""
+        return self._sumo

@@ -1,0 +1,90 @@
+"""Shared fixtures: built nets and small scenario sets, made once per test session.
+
+Importing this file points ``SUMO_JUNCTION_CACHE`` at a fresh temporary directory (removed at
+exit), so tests never read or write the user's ``~/.cache/sumo-junction-rl`` and every build in
+a session really runs netconvert once.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import pytest
+
+_CACHE = tempfile.mkdtemp(prefix="sumo-junction-test-cache-")
+os.environ["SUMO_JUNCTION_CACHE"] = _CACHE
+atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
+
+#: Scenarios per fixture set (train + test).
+SET_COUNT = 60
+
+
+@pytest.fixture(scope="session")
+def sumo_cache() -> Path:
+    """The session's net cache directory (``$SUMO_JUNCTION_CACHE``)."""
+    return Path(_CACHE)
+
+
+@pytest.fixture(scope="session")
+def fourway_net(sumo_cache: Path) -> Path:
+    """``.net.xml`` of the default four-way junction (:data:`sumo_net.layout.FOUR_WAY`)."""
+    from sumo_net.build import build_net
+    from sumo_net.layout import FOUR_WAY
+
+    return build_net(FOUR_WAY)
+
+
+@pytest.fixture(scope="session")
+def tjunction_net(sumo_cache: Path) -> Path:
+    """``.net.xml`` of the default T-junction (:data:`sumo_net.layout.T_JUNCTION`)."""
+    from sumo_net.build import build_net
+    from sumo_net.layout import T_JUNCTION
+
+    return build_net(T_JUNCTION)
+
+
+def _make_set(tmp_path_factory: pytest.TempPathFactory, layout: str) -> Path:
+    from generate.sampling import default_settings
+    from generate.writer import generate_set
+
+    out = tmp_path_factory.mktemp(f"{layout}-set") / "set"
+    return generate_set(default_settings(layout, count=SET_COUNT, seed=0), out)
+
+
+@pytest.fixture(scope="session")
+def fourway_set(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> Path:
+    """Directory of a four-way scenario set (paper defaults, 60 scenarios, seed 0). Read only:
+    copy it before changing anything."""
+    return _make_set(tmp_path_factory, "four-way")
+
+
+@pytest.fixture(scope="session")
+def tjunction_set(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> Path:
+    """Directory of a T-junction scenario set (paper defaults, 60 scenarios, seed 0). Read only:
+    copy it before changing anything."""
+    return _make_set(tmp_path_factory, "t-junction")
+
+
+@pytest.fixture
+def sumo():
+    """``start(args)`` runs ``libsumo.start(["sumo", *args])`` and returns the libsumo module;
+    the simulation is closed at teardown whatever happens (libsumo runs one simulation per
+    process, so a test that leaves one open breaks every later test)."""
+    import libsumo
+
+    if libsumo.simulation.isLoaded():
+        libsumo.close()
+
+    def start(args: list[str]):
+        libsumo.start(["sumo", *map(str, args)])
+        return libsumo
+
+    try:
+        yield start
+    finally:
+        if libsumo.simulation.isLoaded():
+            libsumo.close()
