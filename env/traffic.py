@@ -107,6 +107,7 @@ class SumoTraffic:
             *self.extra_args,
         ]
         sumo.start(args)
+        self._known_types, self._known_routes = set(), set()  # a fresh simulation knows none
         self._sumo = sumo
         if self.api_name == "libsumo":
             _ACTIVE_LIBSUMO = self
@@ -132,8 +133,9 @@ class SumoTraffic:
         self.start()
         sumo = self._sumo
         alive = set(sumo.vehicle.getIDList())
+        pending = set(sumo.simulation.getPendingVehicles())
         for vid in self._ids:
-            if vid in alive:
+            if vid in alive or vid in pending:  # a removed pending vehicle's subscription breaks the next step
                 sumo.vehicle.unsubscribe(vid)
         for vid in (*alive, *sumo.simulation.getPendingVehicles()):
             sumo.vehicle.remove(vid)
@@ -187,7 +189,7 @@ class SumoTraffic:
         c = sumo.constants
         for slot, vid in enumerate(self._ids):
             r = results.get(vid)
-            if not r:
+            if not r or r[c.VAR_SPEED] == c.INVALID_DOUBLE_VALUE:  # pending (not inserted yet): absent
                 continue
             (x, y), angle, speed = r[c.VAR_POSITION], r[c.VAR_ANGLE], r[c.VAR_SPEED]
             states[slot] = (x, y, speed, angle)

@@ -14,8 +14,9 @@ from generate.writer import OutputExistsError, generate_set
 
 def _targets(text: str) -> tuple[int, int]:
     try:
-        lo, _, hi = text.partition("-")
-        lo_i, hi_i = int(lo), int(hi or lo)
+        lo, sep, hi = text.partition("-")
+        lo_i = int(lo)
+        hi_i = int(hi) if sep else lo_i  # "3" means 3-3, but "3-" is malformed
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected MIN-MAX (e.g. 1-5), got {text!r}") from None
     return lo_i, hi_i

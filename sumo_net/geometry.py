@@ -139,8 +139,9 @@ def _lane_polygon(shape: list, width: float) -> Polygon:
 
 @functools.lru_cache(maxsize=16)
 def drivable_areas(net_path: str | Path) -> tuple[Polygon, ...]:
-    """Drivable area of each connected component (tile) of the net, ordered by x then y of
-    its centroid; a single junction gives one polygon."""
+    """Drivable area of each connected component (tile) of the net, ordered by y then x of
+    its centroid, which is the tile order of :func:`sumo_net.build.tile_origin` (``k0_``,
+    ``k1_``, ...); a single junction gives one polygon."""
     net = read_net(str(net_path))
     parts = [
         _lane_polygon([p[:2] for p in lane.getShape()], lane.getWidth())

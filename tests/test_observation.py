@@ -1,0 +1,425 @@
+"""Pure unit tests (no SUMO, no scenario files) of the env's batched math.
+
+Covers :mod:`env.observation` (layout, target blocks), :mod:`env.collision` (corners,
+separating-axis overlap against shapely, off-road), :mod:`env.termination` (outcome priority,
+goal region), :mod:`env.reward`, :mod:`env.curriculum` (Algorithms 1 and 2) and
+:class:`env.road.PathBatch` on synthetic straight and circular paths.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import Polygon, box
+
+from env.collision import corners, outside, rectangles_overlap
+from env.config import RewardConfig
+from env.coordinates import (
+    centre_to_front,
+    front_to_centre,
+    heading_to_sumo_angle,
+    sumo_angle_to_heading,
+    to_frame,
+    wrap_angle,
+)
+from env.curriculum import (
+    CURRICULA,
+    N,
+    C2Config,
+    NoCurriculum,
+    PhasedDropout,
+    PredictedDropout,
+    make_curriculum,
+)
+from env.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
+from env.reward import TERMS, reward_terms, terminal_table
+from env.road import PathBatch, RoadGeometry
+from env.termination import CODE, OUTCOMES, goal_reached, outcome
+
+# ---------------------------------------------------------------- layout
+
+
+def test_layout_blocks_are_contiguous_and_129_long():
+    assert LAYOUT.size == 129
+    start = 0
+    for b in BLOCKS:
+        sl = LAYOUT.slices[b.name]
+        assert (sl.start, sl.stop) == (start, start + b.size)
+        start = sl.stop
+    assert start == 129
+    assert [b.name for b in BLOCKS] == [
+        "ego", "path", "goal", "road", "targets_now", *(f"targets_future_{i}" for i in range(1, N_FUTURE + 1))
+    ]
+    names = LAYOUT.names()
+    assert len(names) == len(set(names)) == 129
+    assert names[LAYOUT.slices["road"].start + 2] == "road.road_left"
+    assert names[LAYOUT.slices["targets_future_2"].start + 3 * 4 + 2] == "targets_future_2[3].v"
+
+
+def test_layout_view_and_future_mask():
+    obs = np.arange(2 * 129, dtype=np.float32).reshape(2, 129)
+    np.testing.assert_array_equal(LAYOUT.view(obs, "goal"), obs[:, 19:23])
+    drop = np.array([[False, True, False, True], [True, True, True, True]])
+    mask = LAYOUT.future_mask(drop)
+    assert mask.shape == (2, 129)
+    for e in range(2):
+        for i in range(1, N_FUTURE + 1):
+            expected = 0.0 if drop[e, i - 1] else 1.0
+            assert np.all(LAYOUT.view(mask, f"targets_future_{i}")[e] == expected)
+        np.testing.assert_array_equal(mask[e, : LAYOUT.slices["targets_future_1"].start], 1.0)
+
+
+# ---------------------------------------------------------------- coordinates
+
+
+def test_coordinates_round_trip():
+    rng = np.random.default_rng(0)
+    angle = rng.uniform(0, 360, 200)
+    h = sumo_angle_to_heading(angle)
+    assert np.all((h > -np.pi) & (h <= np.pi))
+    np.testing.assert_allclose(heading_to_sumo_angle(h), angle, atol=1e-9)
+    # compass: north (0 deg) = +y = pi/2, east (90 deg) = +x = 0, south = -pi/2, west = pi
+    np.testing.assert_allclose(sumo_angle_to_heading(np.array([0.0, 90.0, 180.0, 270.0])),
+                               [np.pi / 2, 0.0, -np.pi / 2, np.pi], atol=1e-12)
+    x, y, length = rng.normal(size=200), rng.normal(size=200), rng.uniform(1, 10, 200)
+    cx, cy = front_to_centre(x, y, h, length)
+    np.testing.assert_allclose(np.hypot(cx - x, cy - y), length / 2)
+    np.testing.assert_allclose(centre_to_front(cx, cy, h, length), (x, y), atol=1e-12)
+    assert wrap_angle(np.pi) == pytest.approx(np.pi) and wrap_angle(-np.pi) == pytest.approx(np.pi)
+    fx, fy = to_frame(1.0, 0.0, np.pi / 2)  # +x in a frame heading north is to the right
+    assert (fx, fy) == (pytest.approx(0.0), pytest.approx(-1.0))
+
+
+# ---------------------------------------------------------------- collision
+
+
+def test_corners_order_and_rotation():
+    c = corners(1.0, 2.0, 0.0, 4.0, 2.0)
+    np.testing.assert_allclose(c, [[3, 3], [3, 1], [-1, 1], [-1, 3]])  # FL, FR, RR, RL
+    c = corners(0.0, 0.0, np.pi / 2, 4.0, 2.0)
+    np.testing.assert_allclose(c, [[-1, 2], [1, 2], [1, -2], [-1, -2]], atol=1e-12)
+    # batched centres with per-rectangle sizes
+    cx = np.zeros((3, 2))
+    c = corners(cx, cx, cx, np.full((3, 2), 4.0), np.full((3, 2), 2.0))
+    assert c.shape == (3, 2, 4, 2)
+    np.testing.assert_allclose(c[2, 1], [[2, 1], [2, -1], [-2, -1], [-2, 1]])
+
+
+def _poly(x, y, yaw, length, width) -> Polygon:
+    return Polygon(corners(x, y, yaw, length, width))
+
+
+def test_rectangles_overlap_matches_shapely_on_random_rectangles():
+    rng = np.random.default_rng(1234)
+    e, m = 6, 120  # 720 pairs
+    a_pose = np.column_stack([rng.uniform(-3, 3, e), rng.uniform(-3, 3, e), rng.uniform(-np.pi, np.pi, e)])
+    a_size = np.column_stack([rng.uniform(1, 6, e), rng.uniform(0.5, 2.5, e)])
+    b_pose = np.stack([rng.uniform(-8, 8, (e, m)), rng.uniform(-8, 8, (e, m)), rng.uniform(-np.pi, np.pi, (e, m))], -1)
+    b_size = np.stack([rng.uniform(1, 6, (e, m)), rng.uniform(0.3, 2.5, (e, m))], -1)
+    got = rectangles_overlap(a_pose, a_size, b_pose, b_size)
+    assert got.shape == (e, m) and got.dtype == bool
+    want = np.array([[_poly(*a_pose[i], *a_size[i]).intersects(_poly(*b_pose[i, j], *b_size[i, j])) for j in range(m)]
+                     for i in range(e)])
+    np.testing.assert_array_equal(got, want)
+    assert 0.1 < want.mean() < 0.9  # both outcomes well represented
+
+
+def test_rectangles_overlap_special_cases():
+    a = np.array([[0.0, 0.0, 0.0]])
+    size = np.array([4.0, 2.0])  # (2,) broadcast to every env
+    sizes = np.full((1, 5, 2), [4.0, 2.0])
+    b = np.array([[
+        [100.0, 0.0, 0.0],  # far: decided by the bounding circles
+        [3.9, 0.0, 0.0],  # nose to tail, overlapping by 0.1 m
+        [4.1, 0.0, 0.0],  # 0.1 m apart
+        [0.0, 0.0, np.pi / 2],  # crossing
+        [2.0 + 1.0 + 0.01, 2.0 + 1.0 + 0.01, np.pi / 4],  # diagonal, corners circles overlap, SAT separates
+    ]])
+    got = rectangles_overlap(a, size, b, sizes)
+    np.testing.assert_array_equal(got, [[False, True, False, True, False]])
+    # every pair far apart: the early return
+    assert not rectangles_overlap(a, size, b[:, :1], sizes[:, :1]).any()
+    # exactly touching edges count as overlap
+    assert rectangles_overlap(a, size, np.array([[[4.0, 0.0, 0.0]]]), sizes[:, :1])[0, 0]
+
+
+def test_outside_polygon():
+    area = box(0, 0, 10, 5)
+    shapely.prepare(area)
+    pts = np.array([[[1.0, 1.0], [11.0, 1.0], [5.0, -0.1]], [[9.9, 4.9], [5.0, 2.5], [-1.0, -1.0]]])
+    np.testing.assert_array_equal(outside(area, pts), [[False, True, True], [False, False, True]])
+
+
+# ---------------------------------------------------------------- termination and reward
+
+
+def test_outcome_priority_all_combinations():
+    combos = np.array(list(itertools.product([False, True], repeat=5)))
+    code = outcome(*combos.T)
+    for flags, c in zip(combos, code, strict=True):
+        expected = next((i + 1 for i, f in enumerate(flags) if f), 0)
+        assert c == expected, (flags, c)
+    assert OUTCOMES[outcome(*[np.array([True])] * 5)[0]] == "collision"
+    assert CODE == {"none": 0, "collision": 1, "off_road": 2, "dynamics": 3, "goal": 4, "time_out": 5}
+
+
+def test_goal_reached_boundaries():
+    s = np.array([10.0, 30.0, 9.99, 30.01, 20.0, 20.0, 20.0, 20.0])
+    lat = np.array([0.0, 0.0, 0.0, 0.0, 1.75, 1.76, 0.0, 0.0])
+    herr = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.2, 0.21])
+    goal = np.tile([10.0, 30.0], (8, 1))
+    got = goal_reached(s, lat, herr, goal, np.full(8, 1.75), np.full(8, 0.2))
+    np.testing.assert_array_equal(got, [True, True, False, False, True, False, True, False])
+
+
+def test_reward_terms_and_terminal_table():
+    cfg = RewardConfig()
+    table = terminal_table(cfg)
+    assert dict(zip(OUTCOMES, table, strict=True)) == {
+        "none": 0.0, "collision": -1000.0, "off_road": -1000.0, "dynamics": -1000.0, "goal": 2000.0,
+        "time_out": -100.0}
+    terms = reward_terms(cfg, table, np.array([0.5, 1.0]), np.array([-0.1, 0.2]), np.array([0, CODE["goal"]]))
+    assert TERMS == ("advance_long", "advance_lat", "terminal")
+    np.testing.assert_allclose(terms, [[2.5, -0.5, 0.0], [5.0, 1.0, 2000.0]])
+
+
+# ---------------------------------------------------------------- target blocks
+
+
+def test_target_blocks_order_frame_and_padding():
+    ego_xy = np.array([[10.0, 20.0], [0.0, 0.0]])
+    ego_yaw = np.array([np.pi / 2, 0.0])
+    h, m = N_FUTURE + 1, 3
+    states = np.zeros((2, h, m, 4))
+    present = np.ones((2, h, m), dtype=bool)
+    # env 0: targets at distances 30, 5, 12 now (ego heading north)
+    for k in range(h):
+        states[0, k, 0] = (10.0 + 30.0, 20.0 + k, 7.0, 0.0)  # 30 m east
+        states[0, k, 1] = (10.0, 25.0 + k, 5.0, np.pi)  # 5 m north
+        states[0, k, 2] = (10.0 - 12.0, 20.0, 3.0, -np.pi / 2)  # 12 m west
+    present[0, 3:, 1] = False  # target 1 gone in the last two future states
+    present[1, :, 2] = False  # env 1: one slot never present
+    states[1, :, 2] = 99.0  # garbage in an absent slot must not leak
+    states[1, :, 0] = (3.0, 4.0, 1.0, 0.5)
+    states[1, :, 1] = (-1.0, 0.0, 2.0, -0.5)
+    out = target_blocks(ego_xy, ego_yaw, states, present)
+    assert out.shape == (2, h, N_TARGETS, 4)
+    # env 0: nearest first: target 1 (5 m), target 2 (12 m), target 0 (30 m); then zero padding
+    np.testing.assert_allclose(out[0, 0, 0], [5.0, 0.0, 5.0, np.pi / 2], atol=1e-12)  # ahead, heading south
+    np.testing.assert_allclose(out[0, 0, 1], [0.0, 12.0, 3.0, np.pi], atol=1e-12)  # west = to the left
+    np.testing.assert_allclose(out[0, 0, 2], [0.0, -30.0, 7.0, -np.pi / 2], atol=1e-12)  # east = to the right
+    np.testing.assert_allclose(out[0, 2, 0], [7.0, 0.0, 5.0, np.pi / 2], atol=1e-12)  # future keeps now's order
+    np.testing.assert_array_equal(out[0, 3:, 0], 0.0)  # gone in the future: zeros, slot kept
+    np.testing.assert_allclose(out[0, 4, 2], [4.0, -30.0, 7.0, -np.pi / 2], atol=1e-12)
+    np.testing.assert_array_equal(out[0, :, 3:], 0.0)
+    # env 1: nearest first, absent and padding slots all zero
+    np.testing.assert_allclose(out[1, 0, 0], [-1.0, 0.0, 2.0, -0.5])
+    np.testing.assert_allclose(out[1, 0, 1], [3.0, 4.0, 1.0, 0.5])
+    np.testing.assert_array_equal(out[1, :, 2:], 0.0)
+
+
+def test_target_blocks_keeps_the_five_nearest():
+    rng = np.random.default_rng(7)
+    m = 8
+    states = np.zeros((1, N_FUTURE + 1, m, 4))
+    dist = rng.permutation(np.arange(1, m + 1) * 3.0)
+    states[0, :, :, 0] = dist
+    states[0, :, :, 2] = dist  # speed tags the target
+    present = np.ones((1, N_FUTURE + 1, m), dtype=bool)
+    out = target_blocks(np.zeros((1, 2)), np.zeros(1), states, present)
+    np.testing.assert_array_equal(out[0, 0, :, 2], np.sort(dist)[:N_TARGETS])
+    np.testing.assert_array_equal(out[0, 0, :, 0], np.sort(dist)[:N_TARGETS])
+
+
+# ---------------------------------------------------------------- curricula
+
+
+def test_c1_phase_drops_the_last_p_future_states():
+    """Algorithm 1: in phase p, future states N-p+1..N are dropped, the rest kept."""
+    c = PhasedDropout()
+    action = np.zeros((3, 2))
+    for p in range(N + 1):
+        c.set_phase(p)
+        drop, bonus = c.drop(action)
+        expected = [i >= N - p + 1 for i in range(1, N + 1)]
+        assert drop.shape == (3, N)
+        assert (drop == expected).all(), (p, drop)
+        assert drop[0].sum() == p
+        np.testing.assert_array_equal(bonus, 0.0)
+        assert (c.drop(None)[0] == expected).all()
+    for bad in (-1, N + 1):
+        with pytest.raises(ValueError, match="phase"):
+            c.set_phase(bad)
+    assert PhasedDropout(phase=3).phase == 3
+    assert PhasedDropout.phases == N + 1
+
+
+def test_c2_drops_where_pred_reaches_kappa_and_adds_psi():
+    """Algorithm 2: future state i is dropped iff pred >= kappa_i; each drop adds psi_i."""
+    cfg = C2Config()
+    c = PredictedDropout(config=cfg)
+    preds = np.array([-1.0, -0.75, -0.7, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0, 5.0, -5.0])
+    action = np.column_stack([np.zeros_like(preds), np.zeros_like(preds), preds])
+    drop, bonus = c.drop(action)
+    for k, pred in enumerate(preds):
+        p = min(max(pred, -1.0), 1.0)
+        expected = [p >= kap for kap in cfg.kappa]
+        assert list(drop[k]) == expected, pred
+        assert bonus[k] == pytest.approx(sum(psi for psi, d in zip(cfg.psi, expected, strict=True) if d))
+    # kappa decreasing: the dropped states are always a suffix (i = j..N)
+    for row in drop:
+        assert list(row) == sorted(row)
+    assert bonus[list(preds).index(1.0)] == pytest.approx(1.0)
+    assert bonus[list(preds).index(-1.0)] == 0.0
+    # at reset there is no pred: nothing is dropped in training
+    d0, b0 = c.drop(None)
+    assert not d0.any() and d0.shape == (1, N) and b0.tolist() == [0.0]
+    assert c.action_dim == 3 and PhasedDropout.action_dim == 2
+
+
+def test_c2_custom_config():
+    c = PredictedDropout(config=C2Config(kappa=(0.9, 0.1, 0.0, -0.9), psi=(4.0, 3.0, 2.0, 1.0)))
+    drop, bonus = c.drop(np.array([[0.0, 0.0, 0.05]]))
+    assert drop.tolist() == [[False, False, True, True]]
+    assert bonus.tolist() == [3.0]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"kappa": (0.75, 0.25, 0.25, -0.75)}, "kappa must be strictly decreasing"),
+        ({"kappa": (-0.75, -0.25, 0.25, 0.75)}, "kappa must be strictly decreasing"),
+        ({"psi": (0.1, 0.2, 0.3, 0.4)}, "psi must be strictly decreasing"),
+        ({"psi": (0.4, 0.3, 0.3, 0.1)}, "psi must be strictly decreasing"),
+        ({"kappa": (0.5, 0.0, -0.5)}, "kappa needs 4 values"),
+        ({"psi": (0.4, 0.3, 0.2, 0.1, 0.0)}, "psi needs 4 values"),
+    ],
+)
+def test_c2_config_rejects_bad_thresholds(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        C2Config(**kwargs)
+
+
+@pytest.mark.parametrize("name", sorted(CURRICULA))
+def test_evaluation_mode_drops_everything(name):
+    c = make_curriculum(name, evaluation=True)
+    action = np.array([[0.1, 0.2, -1.0], [0.0, 0.0, 1.0]])[:, : c.action_dim]
+    drop, bonus = c.drop(action)
+    assert drop.shape == (2, N) and drop.all()
+    np.testing.assert_array_equal(bonus, 0.0)
+    assert c.drop(None)[0].all()
+    if name == "c1":
+        c.set_phase(0)  # even phase 0 (nothing dropped in training) sees nothing at evaluation
+        assert c.drop(action)[0].all()
+
+
+def test_none_always_drops_everything():
+    c = NoCurriculum()
+    for action in (None, np.zeros((4, 2))):
+        drop, bonus = c.drop(action)
+        assert drop.all()
+        np.testing.assert_array_equal(bonus, 0.0)
+    assert c.drop(np.zeros((4, 2)))[0].shape == (4, N)
+
+
+def test_make_curriculum():
+    assert isinstance(make_curriculum("c1", phase=2), PhasedDropout)
+    assert make_curriculum("c1", phase=2).phase == 2
+    assert make_curriculum("c2").evaluation is False
+    with pytest.raises(ValueError, match="unknown curriculum 'c3'"):
+        make_curriculum("c3")
+
+
+# ---------------------------------------------------------------- PathBatch
+
+
+def _road(xy: np.ndarray, heading: np.ndarray, curvature: np.ndarray, ds: float, half=1.75, left=5.25, right=1.75):
+    n = len(xy)
+    return RoadGeometry(
+        lanes=("a", "b"), ds=ds, xy=xy, heading=heading, curvature=curvature, half_width=np.full(n, half),
+        clear_left=np.full(n, left), clear_right=np.full(n, right), goal_s=(10.0, 20.0), goal_half_width=half,
+    )
+
+
+DS = 0.25
+
+
+def _straight(length=50.0, y0=0.0):
+    s = np.arange(0.0, length + 1e-9, DS)
+    return _road(np.column_stack([s, np.full_like(s, y0)]), np.zeros_like(s), np.zeros_like(s), DS)
+
+
+R = 20.0
+
+
+def _circle(angle=np.pi):
+    """CCW quarter-to-half circle of radius R about the origin, starting at (R, 0)."""
+    s = np.arange(0.0, R * angle + 1e-9, DS)
+    th = s / R
+    xy = R * np.column_stack([np.cos(th), np.sin(th)])
+    return _road(xy, th + np.pi / 2, np.full_like(s, 1 / R), DS, left=3.0, right=2.0)
+
+
+def test_pathbatch_straight_project_and_sample():
+    pb = PathBatch(1, DS)
+    pb.set(0, _straight())
+    np.testing.assert_array_equal(pb.goal, [[10.0, 20.0]])
+    for x, y in [(0.0, 0.0), (12.3, 1.2), (30.01, -0.7), (49.9, 0.3)]:
+        s, lat = pb.project(np.array([[x, y]]))
+        assert s[0] == pytest.approx(x, abs=1e-12) and lat[0] == pytest.approx(y, abs=1e-12)
+    # the windowed search follows the point along the path
+    for x in np.arange(0.0, 50.0, 3.7):
+        s, lat = pb.project(np.array([[x, -0.5]]))
+        assert s[0] == pytest.approx(x, abs=1e-12) and lat[0] == pytest.approx(-0.5)
+    # clipped to the path's ends
+    pb.set(0, _straight())
+    assert pb.project(np.array([[-3.0, 0.0]]))[0][0] == 0.0
+    pb.set(0, _straight())
+    assert pb.project(np.array([[60.0, 0.0]]))[0][0] == pytest.approx(50.0)
+    at = pb.sample(np.array([[0.0, 2.0, 7.125, 50.0, 80.0, -5.0]]))
+    assert at.shape == (1, 6, len(PathBatch.FIELDS))
+    np.testing.assert_allclose(at[0, :, 0], [0.0, 2.0, 7.125, 50.0, 50.0, 0.0])
+    np.testing.assert_allclose(at[0, :, 1:4], 0.0)
+    np.testing.assert_allclose(at[0, :, 4:], np.tile([1.75, 5.25, 1.75], (6, 1)))
+
+
+def test_pathbatch_circle_project_and_sample():
+    pb = PathBatch(1, DS)
+    road = _circle()
+    pb.set(0, road)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        pb.set(0, road)  # whole-path search
+        phi = rng.uniform(0.05, np.pi - 0.05)
+        r = R + rng.uniform(-3, 3)
+        s, lat = pb.project(np.array([[r * np.cos(phi), r * np.sin(phi)]]))
+        assert lat[0] == pytest.approx(R - r, abs=1e-3)  # left (towards the centre) is positive
+        assert s[0] == pytest.approx(R * phi, abs=abs(R - r) * DS / (2 * R) + 1e-3)
+    s = np.array([[0.0, 1.0, 10.3, 33.33, 62.5]])
+    at = pb.sample(s)
+    th = s[0] / R
+    np.testing.assert_allclose(at[0, :, 0], R * np.cos(th), atol=DS**2 / (8 * R) + 1e-9)
+    np.testing.assert_allclose(at[0, :, 1], R * np.sin(th), atol=DS**2 / (8 * R) + 1e-9)
+    np.testing.assert_allclose(at[0, :, 2], th + np.pi / 2, atol=1e-12)  # heading is linear in s
+    np.testing.assert_allclose(at[0, :, 3], 1 / R)
+    np.testing.assert_allclose(at[0, :, 5:], np.tile([3.0, 2.0], (5, 1)))
+
+
+def test_pathbatch_several_envs_of_different_length():
+    pb = PathBatch(2, DS, capacity=8)  # grows to the longest path
+    pb.set(0, _circle(np.pi / 2))
+    pb.set(1, _straight(length=60.0, y0=2.0))
+    assert pb.data.shape[1] >= 241
+    assert pb.n.tolist() == [len(_circle(np.pi / 2).xy), 241]
+    s, lat = pb.project(np.array([[(R - 1.0) * np.cos(1.2), (R - 1.0) * np.sin(1.2)], [30.0, 1.0]]))
+    assert s[0] == pytest.approx(R * 1.2, abs=1e-2) and lat[0] == pytest.approx(1.0, abs=1e-3)
+    assert s[1] == pytest.approx(30.0) and lat[1] == pytest.approx(-1.0)
+    # beyond its own end env 0 holds its last sample, though env 1's grid goes further
+    at = pb.sample(np.array([[50.0], [50.0]]))
+    np.testing.assert_allclose(at[0, 0, :2], pb.data[0, pb.n[0] - 1, :2])
+    np.testing.assert_allclose(at[1, 0, :2], [50.0, 2.0])
+    assert math.isclose(at[0, 0, 2], np.pi, abs_tol=DS / R)

@@ -1,0 +1,56 @@
+"""Vectorised environments for training and evaluation."""
+
+from __future__ import annotations
+
+import functools
+import multiprocessing as mp
+from pathlib import Path
+
+from env.config import EnvConfig
+
+
+def _make(scenarios: str, split: str, curriculum: str, evaluation: bool, config: EnvConfig, c2):
+    import signal
+
+    from env.curriculum import make_curriculum
+    from env.junction_env import JunctionEnv
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the trainer's to handle, not each worker's
+
+    kwargs = {"config": c2} if curriculum == "c2" and c2 is not None else {}
+    cur = make_curriculum(curriculum, evaluation, **kwargs)
+    return JunctionEnv(scenarios, split=split, curriculum=cur, evaluation=evaluation, config=config)
+
+
+def env_factory(scenarios: Path, split: str, curriculum: str, config: EnvConfig, c2=None, evaluation: bool = False):
+    """A picklable zero-argument env constructor (seeding happens through ``VecEnv.seed``)."""
+    return functools.partial(_make, str(scenarios), split, curriculum, evaluation, config, c2)
+
+
+def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfig, c2=None, split: str = "train",
+                 vec: str = "subproc"):
+    """``n_envs`` monitored envs, one libsumo simulation per subprocess (``vec="subproc"``), or
+    in this process (``vec="dummy"``, one env only: libsumo holds one simulation per process)."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [
+        _monitored(env_factory(scenarios, split, curriculum, config, c2), Monitor) for _ in range(n_envs)
+    ]
+    if vec == "dummy":
+        if n_envs != 1:
+            raise ValueError("vec='dummy' runs envs in this process; libsumo allows one, so n_envs must be 1")
+        return DummyVecEnv(fns)
+    if vec != "subproc":
+        raise ValueError(f"unknown vec {vec!r}; choose 'subproc' or 'dummy'")
+    # fork starts workers in well under a second each (the parent has not started torch work or SUMO yet)
+    method = "fork" if "fork" in mp.get_all_start_methods() else None
+    return SubprocVecEnv(fns, start_method=method)
+
+
+def _monitored(fn, monitor_cls):
+    return functools.partial(_wrap, fn, monitor_cls)
+
+
+def _wrap(fn, monitor_cls):
+    return monitor_cls(fn(), info_keywords=("outcome",))

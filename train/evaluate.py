@@ -1,0 +1,145 @@
+"""``junction eval``: every scenario of a split once, deterministic policy, no future states.
+
+Writes a JSON report with the success rate, the breakdown by outcome and, for curriculum 2,
+statistics of ``pred`` (the agent's confidence score).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import multiprocessing as mp
+import shlex
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from env.termination import OUTCOMES
+
+REPORT_OUTCOMES = OUTCOMES[1:]
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="success rate on a scenario split (a run, or --policy ttc|random)")
+    p.add_argument("run_dir", nargs="?", type=Path, help="run directory of `junction train`")
+    p.add_argument("--policy", choices=("ttc", "random"), help="a baseline instead of a run")
+    p.add_argument("--scenarios", type=Path, required=True)
+    p.add_argument("--split", default="test", choices=("train", "test"))
+    p.add_argument("--limit", type=int, help="only the first N scenarios of the split")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random policy")
+    p.add_argument("--out", type=Path, help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json)")
+    p.add_argument("--record", type=Path, help="save every episode to this directory")
+    p.set_defaults(func=run_eval)
+
+
+def evaluate_chunk(spec: str, scenarios: str, ids: list[str], seed: int = 0, record: str | None = None) -> list[dict]:
+    """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each."""
+    import torch
+
+    from env.junction_env import JunctionEnv
+    from train.policies import load_policy
+
+    torch.set_num_threads(1)
+    policy, curriculum = load_policy(spec, seed)
+    env = JunctionEnv(scenarios, split=None, curriculum=curriculum, evaluation=True)
+    recorder = None
+    if record:
+        from env.recording import EpisodeRecorder
+
+        recorder = EpisodeRecorder(env, Path(record))
+    results = []
+    try:
+        for sid in ids:
+            obs, _ = (recorder or env).reset(options={"scenario": sid})
+            total, steps, preds = 0.0, 0, []
+            while True:
+                action, _ = policy.predict(obs, deterministic=True)
+                obs, reward, terminated, truncated, info = (recorder or env).step(np.asarray(action)[0])
+                total += reward
+                steps += 1
+                if "pred" in info:
+                    preds.append(info["pred"])
+                if terminated or truncated:
+                    break
+            results.append({"scenario": sid, "outcome": info.get("outcome", "time_out"), "reward": round(total, 3),
+                            "length": steps, "mean_pred": float(np.mean(preds)) if preds else None})
+    finally:
+        env.close()
+    return results
+
+
+def summarize(results: list[dict]) -> dict:
+    counts = collections.Counter(r["outcome"] for r in results)
+    n = len(results)
+    report = {
+        "episodes": n,
+        "success_rate": counts["goal"] / n if n else float("nan"),
+        "outcomes": {o: counts.get(o, 0) for o in REPORT_OUTCOMES},
+        "rates": {o: counts.get(o, 0) / n for o in REPORT_OUTCOMES} if n else {},
+        "mean_reward": float(np.mean([r["reward"] for r in results])) if n else float("nan"),
+        "mean_length": float(np.mean([r["length"] for r in results])) if n else float("nan"),
+    }
+    preds = [r["mean_pred"] for r in results if r["mean_pred"] is not None]
+    if preds:
+        report["pred"] = {
+            "mean": float(np.mean(preds)), "std": float(np.std(preds)),
+            "by_outcome": {o: float(np.mean([r["mean_pred"] for r in results if r["outcome"] == o]))
+                           for o in REPORT_OUTCOMES if counts.get(o)},
+        }
+    return report
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from generate.scenario import ScenarioError, load_scenario_set
+
+    if (args.run_dir is None) == (args.policy is None):
+        print("junction eval: error: give either RUN_DIR or --policy ttc|random", file=sys.stderr)
+        return 2
+    spec = args.policy or str(args.run_dir)
+    try:
+        sset = load_scenario_set(args.scenarios)
+        if args.run_dir is not None:
+            from train.policies import RunPolicy  # fail early, with a clear message, on a bad run dir
+
+            RunPolicy(args.run_dir)
+    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+        print(f"junction eval: error: {exc}", file=sys.stderr)
+        return 2
+    ids = [s.id for s in sset.split(args.split)][: args.limit]
+    workers = max(1, min(args.workers, len(ids)))
+    chunks = [ids[i::workers] for i in range(workers)]
+    record = str(args.record) if args.record else None
+    if workers == 1:
+        results = evaluate_chunk(spec, str(args.scenarios), ids, args.seed, record)
+    else:
+        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            futures = [pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record)
+                       for i, c in enumerate(chunks)]
+            results = [r for f in futures for r in f.result()]
+        order = {sid: i for i, sid in enumerate(ids)}
+        results.sort(key=lambda r: order[r["scenario"]])
+    report = {"policy": spec, "scenarios": str(args.scenarios), "layout": sset.layout.kind, "split": args.split,
+              "command": shlex.join(["junction", *sys.argv[1:]]), **summarize(results), "results": results}
+    if args.run_dir is not None:
+        from train.config import TrainConfig
+
+        report["curriculum"] = TrainConfig.load(args.run_dir / "config.json").curriculum
+        report["iteration"] = json.loads((args.run_dir / "checkpoint" / "state.json").read_text())["iteration"]
+    else:
+        report["curriculum"] = args.policy
+    out = args.out or ((args.run_dir / f"eval-{args.split}.json") if args.run_dir else Path(f"eval-{args.policy}-{args.split}.json"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(out.suffix + ".tmp")
+    tmp.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    tmp.replace(out)
+    o = report["outcomes"]
+    print(f"{spec} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of {len(results)} "
+          f"(" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}")
+    if "pred" in report:
+        print(f"  pred (confidence): mean {report['pred']['mean']:.3f}, std {report['pred']['std']:.3f}")
+    return 0

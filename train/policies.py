@@ -1,0 +1,59 @@
+"""Policies usable by evaluation: a trained run, the TTC driver, random actions."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from train.callbacks import CHECKPOINT
+from train.config import TrainConfig
+
+
+class RunPolicy:
+    """A trained run's checkpoint: PPO model plus its frozen VecNormalize observation statistics."""
+
+    def __init__(self, run_dir: Path):
+        import pickle
+
+        from stable_baselines3 import PPO
+
+        ck = Path(run_dir) / CHECKPOINT
+        if not (ck / "model.zip").exists():
+            raise FileNotFoundError(f"no trained model in {ck} (model.zip missing)")
+        self.config = TrainConfig.load(Path(run_dir) / "config.json")
+        self.state = json.loads((ck / "state.json").read_text())
+        self.model = PPO.load(ck / "model.zip", device="cpu")
+        self.obs_rms, self.clip_obs, self.epsilon = None, 10.0, 1e-8
+        norm = ck / "vecnormalize.pkl"
+        if norm.exists():
+            with norm.open("rb") as f:
+                vn = pickle.load(f)
+            if vn.norm_obs:
+                self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
+
+    @property
+    def curriculum(self) -> str:
+        return self.config.curriculum
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.obs_rms is None:
+            return obs
+        z = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        return self.model.predict(self.normalize(np.atleast_2d(obs)), deterministic=deterministic)
+
+
+def load_policy(spec: str | Path, seed: int = 0):
+    """``"ttc"``, ``"random"`` or a run directory."""
+    from train.ttc import RandomPolicy, TTCPolicy
+
+    if spec == "ttc":
+        return TTCPolicy(), "none"
+    if spec == "random":
+        return RandomPolicy(seed=seed), "none"
+    pol = RunPolicy(Path(spec))
+    return pol, pol.curriculum
