@@ -76,13 +76,28 @@ def _check_newest_row(traffic: SumoTraffic) -> int:
     return checked
 
 
+def _check_now_row(traffic: SumoTraffic, reported: dict) -> None:
+    """The "now" row equals what SUMO reported N steps earlier, converted by hand."""
+    states, present = traffic.window()
+    for slot, vid in enumerate(traffic.target_ids):
+        assert present[0, slot] == (vid in reported)
+        if vid in reported:
+            np.testing.assert_allclose(states[0, slot, :3], reported[vid][:3], rtol=0, atol=1e-9)
+            assert wrap_angle(states[0, slot, 3] - reported[vid][3]) == pytest.approx(0.0, abs=1e-12)
+
+
 def test_frame_conversion_matches_sumo(fw, closing):
     """Our target centre is SUMO's front bumper moved back half a length along the heading, and
-    our heading is pi/2 - radians(SUMO angle), at reset and while targets turn in the junction."""
+    our heading is pi/2 - radians(SUMO angle), at reset and while targets turn in the junction.
+
+    SUMO runs N steps ahead of the ego: its current report is the window's newest row, and the
+    "now" row (``window()[0][0]``) is its report from N steps earlier.
+    """
     traffic = closing(SumoTraffic(fw.net_file))
     headings = set()
     for scenario in fw.scenarios[:3]:
         traffic.load(scenario)
+        reported = [_sumo_centres(traffic)]
         lengths, widths = traffic.sizes
         for slot, t in enumerate(scenario.targets):
             vt = next(v for v in scenario.vtypes if v.id == t.vtype)
@@ -90,9 +105,12 @@ def test_frame_conversion_matches_sumo(fw, closing):
             assert traffic.sumo.vehicle.getLength(traffic.target_ids[slot]) == vt.length
         assert not lengths[len(scenario.targets):].any()
         assert _check_newest_row(traffic) == len(scenario.targets)
-        for _ in range(60):
+        for k in range(1, 61):
             traffic.advance()
             _check_newest_row(traffic)
+            reported.append(_sumo_centres(traffic))
+            if k >= N:
+                _check_now_row(traffic, reported[k - N])
             states, present = traffic.window()
             headings.update(np.round(states[-1, present[-1], 3], 2))
     assert len(headings) > 8  # turning targets: not only the four axis headings
@@ -272,7 +290,7 @@ def test_second_simulation_in_one_process_is_refused(fourway_set, tjunction_set,
 
 def test_missing_net_file(tmp_path):
     traffic = SumoTraffic(tmp_path / "nope.net.xml")
-    with pytest.raises(FileNotFoundError, match="nope.net.xml"):
+    with pytest.raises(FileNotFoundError, match=r"nope\.net\.xml"):
         traffic.start()
     assert not traffic.running
 
