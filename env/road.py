@@ -106,36 +106,39 @@ class PathBatch:
         self.goal_half_width[e] = road.goal_half_width
         self.last[e] = -1  # next projection searches the whole path
 
-    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Arc length s [m] and signed lateral offset (left positive) [m] of points (E, 2).
+    def project(self, xy: np.ndarray, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length s [m] and signed lateral offset (left positive) [m] of points (E', 2) of the
+        envs ``idx`` (default: all).
 
         The nearest sample is searched in a window around the previous projection (the ego
         moves less than 5 m per step); after a reset the whole path is searched.
         """
-        e = self.env_index
-        if np.any(self.last < 0):
+        e = self.env_index if idx is None else idx
+        rows = np.arange(len(e))
+        last, n = self.last[e], self.n[e]
+        if np.any(last < 0):
             cand = np.broadcast_to(np.arange(self.data.shape[1]), (len(e), self.data.shape[1]))
         else:
-            cand = np.clip(self.last[:, None] + self._offsets, 0, (self.n - 1)[:, None])
-        pts = self.data[e[:, None], cand]  # (E, K, F)
+            cand = np.clip(last[:, None] + self._offsets, 0, (n - 1)[:, None])
+        pts = self.data[e[:, None], cand]  # (E', K, F)
         d2 = (pts[..., 0] - xy[:, :1]) ** 2 + (pts[..., 1] - xy[:, 1:2]) ** 2
         j = np.argmin(d2, axis=1)
-        i = cand[e, j]
-        self.last = i
-        p = pts[e, j]
+        i = cand[rows, j]
+        self.last[e] = i
+        p = pts[rows, j]
         dx, dy = xy[:, 0] - p[:, 0], xy[:, 1] - p[:, 1]
         c, s_ = np.cos(p[:, 2]), np.sin(p[:, 2])
-        s = np.clip(i * self.ds + c * dx + s_ * dy, 0.0, (self.n - 1) * self.ds)
+        s = np.clip(i * self.ds + c * dx + s_ * dy, 0.0, (n - 1) * self.ds)
         return s, -s_ * dx + c * dy
 
-    def sample(self, s: np.ndarray) -> np.ndarray:
-        """Linear interpolation of every field at arc lengths ``s`` (E, K) -> (E, K, F).
-
-        Beyond the end the last sample holds.
-        """
-        u = np.clip(s / self.ds, 0.0, (self.n - 1)[:, None].astype(float))
-        k = np.minimum(u.astype(np.int64), np.maximum(self.n - 2, 0)[:, None])
+    def sample(self, s: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
+        """Linear interpolation of every field at arc lengths ``s`` (E', K) of the envs ``idx``
+        (default: all) -> (E', K, F). Beyond the end the last sample holds."""
+        e = self.env_index if idx is None else idx
+        n = self.n[e]
+        u = np.clip(s / self.ds, 0.0, (n - 1)[:, None].astype(float))
+        k = np.minimum(u.astype(np.int64), np.maximum(n - 2, 0)[:, None])
         f = (u - k)[..., None]
-        e = self.env_index[:, None]
+        e = e[:, None]
         lo = self.data[e, k]
         return lo + (self.data[e, k + 1] - lo) * f

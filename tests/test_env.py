@@ -274,10 +274,6 @@ def test_dynamics_violation_when_steering_hard_at_speed(fw_env):
     assert prev[S["ego"]][1] ** 2 + (v * v / VEHICLE1.wheelbase * math.tan(steer)) ** 2 <= VEHICLE1.a_max**2 + 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "env/core.py JunctionCore.apply: prev_accel is the finite difference (v1 - v0) / dt, which for full "
-    "throttle below v_switch comes out as 11.500000000000004 > a_max, so the friction check "
-    "'prev_accel**2 + ... > a_max**2' flags a legal input as a dynamics violation (step 4)"))
 def test_full_throttle_straight_is_not_a_dynamics_violation(fw_env):
     fw_env.reset(options={"scenario": fw_env.scenario_set.scenarios[0].id})
     for _ in range(6):  # 0.6 s: no target is near yet
@@ -615,9 +611,6 @@ def test_unreachable_goal_lane_is_an_error_naming_the_scenario(set_copy, closing
     assert obs.shape == (129,)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "env/junction_env.py reset(): the unreachable-goal ScenarioError names the routes file "
-    "(routes/<id>.rou.xml), but the goal lane is defined in manifest.json scenarios[i].goal.lane"))
 def test_unreachable_goal_error_names_the_manifest(set_copy, closing):
     sid = _unreachable_goal(set_copy)
     env = closing(JunctionEnv(set_copy, split=None))

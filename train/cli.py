@@ -14,7 +14,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     generate_parsers(sub)
-    for name in ("train_parsers", "eval_parsers", "plot_parsers"):
+    for name in ("train_parsers", "eval_parsers", "plot_parsers", "replay_parsers"):
         adder = _optional(name)
         if adder is not None:
             adder(sub)
@@ -25,7 +25,8 @@ def _optional(name: str):
     """Subcommands of the train package (registered once they exist)."""
     import importlib
 
-    module = {"train_parsers": "train.run", "eval_parsers": "train.evaluate", "plot_parsers": "train.plot"}[name]
+    module = {"train_parsers": "train.run", "eval_parsers": "train.evaluate", "plot_parsers": "train.plot",
+              "replay_parsers": "train.replay_cli"}[name]
     try:
         return importlib.import_module(module).add_parsers
     except ModuleNotFoundError as exc:

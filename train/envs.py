@@ -29,10 +29,20 @@ def env_factory(scenarios: Path, split: str, curriculum: str, config: EnvConfig,
 
 def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfig, c2=None, split: str = "train",
                  vec: str = "subproc"):
-    """``n_envs`` monitored envs, one libsumo simulation per subprocess (``vec="subproc"``), or
-    in this process (``vec="dummy"``, one env only: libsumo holds one simulation per process)."""
+    """``n_envs`` monitored envs: all batched in this process (``vec="batched"``, the fastest), one
+    live libsumo simulation per subprocess (``vec="subproc"``), or one live env in this process
+    (``vec="dummy"``: libsumo holds one simulation per process)."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    if vec == "batched":
+        from env.curriculum import make_curriculum
+        from env.vector import BatchedJunctionVecEnv
+
+        kwargs = {"config": c2} if curriculum == "c2" and c2 is not None else {}
+        venv = BatchedJunctionVecEnv(scenarios, n_envs, split=split, curriculum=make_curriculum(curriculum, **kwargs),
+                                     config=config)
+        return VecMonitor(venv, info_keywords=("outcome",))
 
     fns = [
         _monitored(env_factory(scenarios, split, curriculum, config, c2), Monitor) for _ in range(n_envs)
@@ -42,7 +52,7 @@ def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfi
             raise ValueError("vec='dummy' runs envs in this process; libsumo allows one, so n_envs must be 1")
         return DummyVecEnv(fns)
     if vec != "subproc":
-        raise ValueError(f"unknown vec {vec!r}; choose 'subproc' or 'dummy'")
+        raise ValueError(f"unknown vec {vec!r}; choose 'batched', 'subproc' or 'dummy'")
     # fork starts workers in well under a second each (the parent has not started torch work or SUMO yet)
     method = "fork" if "fork" in mp.get_all_start_methods() else None
     return SubprocVecEnv(fns, start_method=method)

@@ -37,7 +37,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--n-steps", type=int, help="steps per env and iteration (default 512)")
     p.add_argument("--batch-size", type=int, help="SB3 minibatch (default 2048)")
     p.add_argument("--checkpoint-every", type=int, help="iterations between checkpoints (default 10)")
+    p.add_argument("--vec", choices=("batched", "subproc", "dummy"),
+                   help="batched: all envs in this process (default, fastest); subproc: one live SUMO per process")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its checkpoint")
+    p.add_argument("--threads", type=int, help="torch threads (default: all cores)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
 
@@ -51,6 +54,8 @@ def _config_from_args(args, layout: str) -> TrainConfig:
     else:
         iterations = args.iterations or PAPER_ITERATIONS[layout]
     kw = {"checkpoint_every": args.checkpoint_every} if args.checkpoint_every else {}
+    if args.vec:
+        kw["vec"] = args.vec
     return TrainConfig(curriculum=args.curriculum, iterations=iterations, seed=args.seed, ppo=ppo, **kw)
 
 
@@ -88,7 +93,8 @@ def run_train(args: argparse.Namespace) -> int:
             (run_dir / "run.json").write_text(json.dumps({"scenarios": str(Path(scenarios).resolve())}) + "\n")
         with (run_dir / "command.txt").open("a") as f:
             f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
-        return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress)
+        return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress,
+                     threads=args.threads)
     except (ScenarioError, ValueError, FileNotFoundError) as exc:
         print(f"junction train: error: {exc}", file=sys.stderr)
         return 2
@@ -111,7 +117,8 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path):
     )
 
 
-def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False, progress: bool = True) -> int:
+def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False, progress: bool = True,
+          threads: int | None = None) -> int:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -119,11 +126,10 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
     from train.envs import make_vec_env
 
     p = cfg.ppo
-    vec = "dummy" if p.n_envs == 1 else "subproc"
-    venv = make_vec_env(scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, vec=vec)
+    venv = make_vec_env(scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, vec=cfg.vec)
     import torch
 
-    torch.set_num_threads(os.cpu_count() or 1)
+    torch.set_num_threads(threads or os.cpu_count() or 1)
     start_iteration = 0
     try:
         if resume:

@@ -1,0 +1,82 @@
+"""The batched vector env against separate JunctionEnvs with live SUMO: bit for bit (real SUMO)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from env.junction_env import JunctionEnv
+from env.trajectories import TrajectoryBank
+from env.vector import BatchedJunctionVecEnv
+from generate.scenario import load_scenario_set
+
+
+@pytest.mark.parametrize("curriculum", ["none", "c1", "c2"])
+def test_batched_equals_separate_envs_bit_for_bit(fourway_set, curriculum):
+    n_envs, steps, seed = 4, 400, 7
+    vec = BatchedJunctionVecEnv(fourway_set, n_envs, curriculum=curriculum)
+    if curriculum == "c1":
+        vec.env_method("set_phase", 2)
+    vec.seed(seed)
+    rng = np.random.default_rng(0)
+    actions = np.clip(rng.normal(scale=0.4, size=(steps, n_envs, vec.action_space.shape[0])), -1, 1).astype(np.float32)
+    obs0 = vec.reset()
+    trace = []
+    for t in range(steps):
+        obs, rew, done, infos = vec.step(actions[t])
+        trace.append((obs.copy(), rew.copy(), done.copy(), infos))
+    vec.close()
+    episodes = 0
+    for e in range(n_envs):
+        env = JunctionEnv(fourway_set, split="train", curriculum=curriculum)
+        if curriculum == "c1":
+            env.set_phase(2)
+        try:
+            obs, _ = env.reset(seed=seed + e)
+            np.testing.assert_array_equal(obs, obs0[e])
+            for t in range(steps):
+                obs, rew, term, trunc, info = env.step(actions[t, e])
+                v_obs, v_rew, v_done, v_infos = trace[t]
+                assert v_done[e] == term and not trunc
+                assert np.float32(rew) == v_rew[e], (t, e)
+                if term:
+                    episodes += 1
+                    assert v_infos[e]["outcome"] == info["outcome"]
+                    assert v_infos[e]["scenario"] == info["scenario"]
+                    np.testing.assert_array_equal(v_infos[e]["terminal_observation"], obs)
+                    obs, _ = env.reset()
+                np.testing.assert_array_equal(v_obs[e], obs, err_msg=f"step {t} env {e}")
+        finally:
+            env.close()
+    assert episodes >= 4  # auto-resets were exercised
+
+
+def test_bank_equals_live_sumo(fourway_set):
+    sset = load_scenario_set(fourway_set)
+    scenarios = sset.split("test")[:3]
+    bank = TrajectoryBank(sset.net_file, scenarios, JunctionEnv(fourway_set).config)
+    env = JunctionEnv(fourway_set, split=None)
+    try:
+        for i, sc in enumerate(scenarios):
+            env.reset(options={"scenario": sc.id})
+            for k in range(60):
+                states, present = env.traffic.window()
+                b_states, b_present = bank.windows(np.array([i]), np.array([k]))
+                np.testing.assert_array_equal(b_states[0], states)
+                np.testing.assert_array_equal(b_present[0], present)
+                env.traffic.advance()
+    finally:
+        env.close()
+
+
+def test_vector_env_errors(fourway_set):
+    vec = BatchedJunctionVecEnv(fourway_set, 2)
+    vec.reset()
+    with pytest.raises(ValueError, match="NaN"):
+        vec.step(np.array([[0.0, np.nan], [0.0, 0.0]]))
+    with pytest.raises(AttributeError, match="set_phase"):
+        vec.env_method("render")
+    with pytest.raises(TypeError):
+        vec.env_method("set_phase", 1)  # curriculum "none" has no phases
+    vec.close()
+    vec.close()
