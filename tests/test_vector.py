@@ -80,3 +80,22 @@ def test_vector_env_errors(fourway_set):
         vec.env_method("set_phase", 1)  # curriculum "none" has no phases
     vec.close()
     vec.close()
+
+
+def test_worker_processes_give_the_same_as_one_batched_env(fourway_set):
+    from env.vector_workers import WorkerVecEnv
+
+    workers = WorkerVecEnv(2, 2, scenarios=fourway_set, split="train", curriculum="c2")
+    single = BatchedJunctionVecEnv(fourway_set, 4, curriculum="c2")
+    try:
+        workers.seed(3)
+        single.seed(3)
+        np.testing.assert_array_equal(workers.reset(), single.reset())
+        rng = np.random.default_rng(1)
+        for _ in range(200):
+            a = np.clip(rng.normal(scale=0.4, size=(4, 3)), -1, 1).astype(np.float32)
+            for x, y in zip(workers.step(a)[:3], single.step(a)[:3], strict=True):
+                np.testing.assert_array_equal(x, y)
+    finally:
+        workers.close()
+        workers.close()

@@ -48,7 +48,8 @@ class PPOConfig:
 class TrainConfig:
     curriculum: str = "c1"
     iterations: int = 650
-    vec: str = "batched"  # batched (all envs in one process), subproc (one live SUMO per process) or dummy
+    vec: str = "batched"  # batched (all envs in this process), workers, subproc (one live SUMO per process), dummy
+    workers: int = 1  # processes for vec="workers"
     seed: int = 0
     checkpoint_every: int = 10  # [iterations]
     c1_phase_shares: tuple[float, ...] = (0.2, 0.2, 0.2, 0.2, 0.2)  # share of the budget per phase 0..N

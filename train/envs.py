@@ -28,7 +28,7 @@ def env_factory(scenarios: Path, split: str, curriculum: str, config: EnvConfig,
 
 
 def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfig, c2=None, split: str = "train",
-                 vec: str = "subproc"):
+                 vec: str = "batched", workers: int = 1):
     """``n_envs`` monitored envs: all batched in this process (``vec="batched"``, the fastest), one
     live libsumo simulation per subprocess (``vec="subproc"``), or one live env in this process
     (``vec="dummy"``: libsumo holds one simulation per process)."""
@@ -42,6 +42,16 @@ def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfi
         kwargs = {"config": c2} if curriculum == "c2" and c2 is not None else {}
         venv = BatchedJunctionVecEnv(scenarios, n_envs, split=split, curriculum=make_curriculum(curriculum, **kwargs),
                                      config=config)
+        return VecMonitor(venv, info_keywords=("outcome",))
+    if vec == "workers":
+        from env.curriculum import make_curriculum
+        from env.vector_workers import WorkerVecEnv
+
+        if n_envs % workers:
+            raise ValueError(f"{n_envs} envs do not split evenly over {workers} workers")
+        kwargs = {"config": c2} if curriculum == "c2" and c2 is not None else {}
+        venv = WorkerVecEnv(workers, n_envs // workers, scenarios=scenarios, split=split,
+                            curriculum=make_curriculum(curriculum, **kwargs), config=config)
         return VecMonitor(venv, info_keywords=("outcome",))
 
     fns = [

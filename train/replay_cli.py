@@ -47,7 +47,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 def run_replay(args: argparse.Namespace) -> int:
     from env.recording import EpisodeFormatError, load_episode
     from env.replay import ReplayError, SumoGuiReplay, virtual_display, write_fcd, write_video
-    from generate.scenario import ScenarioError
+    from generate.scenario import ScenarioError, load_scenario_set
 
     try:
         episode = load_episode(args.episode)
@@ -55,6 +55,7 @@ def run_replay(args: argparse.Namespace) -> int:
         if scenarios is None and not Path(episode.header["scenarios_dir"]).is_dir():
             raise ScenarioError(f"{args.episode}: its scenario set {episode.header['scenarios_dir']} is gone; "
                                 "pass --scenarios DIR")
+        load_scenario_set(scenarios or episode.header["scenarios_dir"]).by_id(episode.scenario)  # fail early
         print(f"{args.episode}: scenario {episode.scenario}, {episode.steps} steps, outcome {episode.outcome}, "
               f"reward {episode.header['total_reward']:.1f}")
         if args.fcd:

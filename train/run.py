@@ -37,8 +37,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--n-steps", type=int, help="steps per env and iteration (default 512)")
     p.add_argument("--batch-size", type=int, help="SB3 minibatch (default 2048)")
     p.add_argument("--checkpoint-every", type=int, help="iterations between checkpoints (default 10)")
-    p.add_argument("--vec", choices=("batched", "subproc", "dummy"),
-                   help="batched: all envs in this process (default, fastest); subproc: one live SUMO per process")
+    p.add_argument("--vec", choices=("batched", "workers", "subproc", "dummy"),
+                   help="batched: all envs in this process (default, fastest); workers: batched envs split over "
+                        "--workers processes; subproc: SB3's SubprocVecEnv, one live SUMO per env")
+    p.add_argument("--workers", type=int, help="processes for --vec workers (envs split evenly)")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its checkpoint")
     p.add_argument("--threads", type=int, help="torch threads (default: all cores)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -56,6 +58,8 @@ def _config_from_args(args, layout: str) -> TrainConfig:
     kw = {"checkpoint_every": args.checkpoint_every} if args.checkpoint_every else {}
     if args.vec:
         kw["vec"] = args.vec
+    if args.workers:
+        kw["workers"] = args.workers
     return TrainConfig(curriculum=args.curriculum, iterations=iterations, seed=args.seed, ppo=ppo, **kw)
 
 
@@ -126,7 +130,7 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
     from train.envs import make_vec_env
 
     p = cfg.ppo
-    venv = make_vec_env(scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, vec=cfg.vec)
+    venv = make_vec_env(scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, vec=cfg.vec, workers=cfg.workers)
     import torch
 
     torch.set_num_threads(threads or os.cpu_count() or 1)
