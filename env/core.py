@@ -20,7 +20,7 @@ from env.reward import reward_terms, terminal_table
 from env.road import PathBatch, RoadGeometry
 from env.termination import goal_reached, outcome
 
-_X, _Y, _HEAD, _CURV, _HALF, _CL, _CR = range(7)
+_X, _Y, _HEAD, _CURV, _HALF, _CL, _CR, _BOUND = range(8)
 
 
 class JunctionCore:
@@ -38,6 +38,9 @@ class JunctionCore:
         self.size = np.array([params.length, params.width])
         self.offsets = np.concatenate([[0.0], config.waypoint_offsets])
         self.table = terminal_table(config.reward)
+        # a footprint corner is at most this far from the centre; with the path-sample spacing and a
+        # margin for the projection, envs farther from the road boundary skip the polygon test
+        self.offroad_safe = 0.5 * np.hypot(params.length, params.width) + config.path_resolution / 2 + 0.1
 
     # ------------------------------------------------------------ episodes
     def reset(self, e: int, road: RoadGeometry, ego_s: float, ego_speed: float, tolerance: float) -> None:
@@ -56,12 +59,28 @@ class JunctionCore:
         """Advance every ego by one step; ``action`` (E, 2) in [-1, 1] (clipped; NaN raises)."""
         u = scale_action(action[:, :2], self.params)
         # the acceleration actually applied: the CommonRoad constraints at the step's start state
-        self.prev_accel = constrain_input(self.x, u, self.params)[:, 1]
-        if self.n == 1:  # step_ks has a scalar fast path for one state
+        if self.n == 1:  # step_ks and constrain_input have scalar fast paths for one state
+            self.prev_accel = constrain_input(self.x[0], u[0], self.params)[None, 1]
             self.x = step_ks(self.x[0], u[0], self.cfg.step_length, self.params)[None]
         else:
+            self.prev_accel = constrain_input(self.x, u, self.params)[:, 1]
             self.x = step_ks(self.x, u, self.cfg.step_length, self.params)
         self.t = self.t + self.cfg.step_length
+
+    def off_road(self, cx, cy, yaw, boundary, lat) -> np.ndarray:
+        """True where a corner of the ego's footprint lies outside the drivable area.
+
+        ``boundary`` is the path's distance to the road boundary at the ego's projection and
+        ``lat`` the ego's lateral offset. That distance is 1-Lipschitz along the path, so the centre
+        is at least ``boundary - ds/2 - |lat|`` from the boundary; envs farther away than the
+        footprint's half-diagonal cannot be off the road and skip the polygon test.
+        """
+        near_edge = boundary - np.abs(lat) <= self.offroad_safe
+        result = np.zeros(len(cx), dtype=bool)
+        if near_edge.any():
+            c = corners(cx[near_edge], cy[near_edge], yaw[near_edge], self.params.length, self.params.width)
+            result[near_edge] = np.any(outside(self.area, c), axis=1)
+        return result
 
     # ------------------------------------------------------------ observation
     def observe(self, states: np.ndarray, present: np.ndarray, sizes: np.ndarray, first: bool = False,
@@ -117,7 +136,7 @@ class JunctionCore:
         ego_pose = np.stack([cx, cy, yaw], axis=-1)
         hit = rectangles_overlap(ego_pose, self.size, states[:, 0][..., [0, 1, 3]], sizes)
         collision = np.any(hit & present[:, 0], axis=1)
-        off_road = np.any(outside(self.area, corners(cx, cy, yaw, self.params.length, self.params.width)), axis=1)
+        off_road = self.off_road(cx, cy, yaw, at[:, 0, _BOUND], lat)
         dynamics = friction_violation(x, self.prev_accel[e], self.params)
         goal = goal_reached(s, lat, heading_err, self.paths.goal[e], self.paths.goal_half_width[e], self.tolerance[e])
         time_out = np.full(n_e, False) if first else t >= self.cfg.time_out - 1e-9

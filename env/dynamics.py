@@ -88,6 +88,8 @@ def constrain_input(x: np.ndarray, u: np.ndarray, params: VehicleParams = VEHICL
     p = params
     x = np.asarray(x, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
+    if x.shape == (5,) and u.shape == (2,):  # scalar fast path, the same IEEE operations
+        return np.array(_constrain_single(float(x[2]), float(x[3]), float(u[0]), float(u[1]), p))
     delta, v, sv, acc = x[..., 2], x[..., 3], u[..., 0], u[..., 1]
     stop = ((delta <= p.steer_min) & (sv <= 0)) | ((delta >= p.steer_max) & (sv >= 0))
     sv = np.where(stop, 0.0, np.clip(sv, p.steer_rate_min, p.steer_rate_max))
@@ -95,6 +97,19 @@ def constrain_input(x: np.ndarray, u: np.ndarray, params: VehicleParams = VEHICL
     stop = ((v <= p.v_min) & (acc <= 0)) | ((v >= p.v_max) & (acc >= 0))
     acc = np.where(stop, 0.0, np.minimum(np.maximum(acc, -p.a_max), pos_limit))
     return np.stack(np.broadcast_arrays(sv, acc), axis=-1)
+
+
+def _constrain_single(delta: float, v: float, sv: float, acc: float, p: VehicleParams) -> tuple[float, float]:
+    if (delta <= p.steer_min and sv <= 0) or (delta >= p.steer_max and sv >= 0):
+        sv = 0.0
+    else:
+        sv = min(max(sv, p.steer_rate_min), p.steer_rate_max)
+    pos_limit = p.a_max * p.v_switch / max(v, p.v_switch) if v > p.v_switch else p.a_max
+    if (v <= p.v_min and acc <= 0) or (v >= p.v_max and acc >= 0):
+        acc = 0.0
+    else:
+        acc = min(max(acc, -p.a_max), pos_limit)
+    return sv, acc
 
 
 def step_ks(

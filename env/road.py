@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import shapely
 
 from generate.scenario import Scenario
 from sumo_net.geometry import GeometryError, drivable_area, lateral_clearance, route_lanes, route_path
@@ -29,6 +30,7 @@ class RoadGeometry:
     half_width: np.ndarray  # (n,) [m]
     clear_left: np.ndarray  # (n,) [m] centreline to the road boundary, left
     clear_right: np.ndarray  # (n,) [m] ... right
+    boundary: np.ndarray  # (n,) [m] Euclidean distance from the centreline sample to the road boundary
     goal_s: tuple[float, float]  # [m] goal stretch in path arc length
     goal_half_width: float  # [m]
 
@@ -56,13 +58,14 @@ def road_geometry(net_file: str, ego_lane: str, goal_lane: str, goal_s: tuple[fl
     path = raw.resample(ds)
     area = drivable_area(net_file)
     left, right = lateral_clearance(path, area)
+    boundary = shapely.distance(area.boundary, shapely.points(path.xy))
     lane_idx = raw.lane_index_at(path.s)
     half_width = raw.width[lane_idx] / 2.0
     curvature = _smooth(path.curvature, max(1, round(2.0 / ds)))  # 2 m moving average
     goal_start = float(raw.lane_start[-1])
     return RoadGeometry(
         lanes=lanes, ds=ds, xy=path.xy, heading=path.heading, curvature=curvature,
-        half_width=half_width, clear_left=left, clear_right=right,
+        half_width=half_width, clear_left=left, clear_right=right, boundary=boundary,
         goal_s=(goal_start + goal_s[0], goal_start + goal_s[1]), goal_half_width=float(raw.width[-1] / 2.0),
     )
 
@@ -78,7 +81,7 @@ class PathBatch:
     ``data[e, k]`` holds the fields :attr:`FIELDS` of sample ``k`` of env ``e``'s path.
     """
 
-    FIELDS = ("x", "y", "heading", "curvature", "half_width", "clear_left", "clear_right")
+    FIELDS = ("x", "y", "heading", "curvature", "half_width", "clear_left", "clear_right", "boundary")
     WINDOW = 48  # samples searched around the previous projection (12 m at 0.25 m)
 
     def __init__(self, n_envs: int, ds: float, capacity: int = 1024):
@@ -98,7 +101,8 @@ class PathBatch:
             grown[:, : self.data.shape[1]] = self.data
             grown[:, self.data.shape[1]:] = self.data[:, -1:]
             self.data = grown
-        cols = np.column_stack([road.xy, road.heading, road.curvature, road.half_width, road.clear_left, road.clear_right])
+        cols = np.column_stack([road.xy, road.heading, road.curvature, road.half_width, road.clear_left,
+                                road.clear_right, road.boundary])
         self.data[e, :n] = cols
         self.data[e, n:] = cols[-1]
         self.n[e] = n

@@ -265,3 +265,17 @@ def test_center_pose() -> None:
     np.testing.assert_array_equal(yaw, x[:, 4])
     cx1, cy1, _ = center_pose(x[0], VehicleParams(b=2.0))
     assert (cx1, cy1) == (3.0, 2.0)
+
+
+def test_constrain_input_scalar_path_equals_batch_path():
+    """The one-state fast path performs the same IEEE operations as the vectorised one."""
+    from env.dynamics import constrain_input
+
+    rng = np.random.default_rng(5)
+    x = np.zeros((400, 5))
+    x[:, 2] = rng.choice([-0.91, 0.91, 0.0, 0.5], 400) + rng.normal(scale=1e-3, size=400) * (rng.random(400) < 0.5)
+    x[:, 3] = rng.choice([-13.9, 45.8, 4.755, 10.0, 0.0], 400) + rng.normal(size=400) * (rng.random(400) < 0.5)
+    u = np.column_stack([rng.uniform(-0.6, 0.6, 400), rng.uniform(-15, 15, 400)])
+    batch = constrain_input(x, u)
+    single = np.array([constrain_input(xi, ui) for xi, ui in zip(x, u, strict=True)])
+    np.testing.assert_array_equal(single, batch)
