@@ -31,7 +31,7 @@ def rectangles_overlap(a_pose: np.ndarray, a_size: np.ndarray, b_pose: np.ndarra
     Returns:
         (E, M) bool, True where the rectangles overlap (touching counts).
     """
-    a_size = np.broadcast_to(a_size, a_pose.shape[:-1] + (2,))
+    a_size = np.broadcast_to(a_size, (*a_pose.shape[:-1], 2))
     dx = b_pose[..., 0] - a_pose[:, None, 0]
     dy = b_pose[..., 1] - a_pose[:, None, 1]
     reach = 0.5 * (np.hypot(a_size[:, 0], a_size[:, 1])[:, None] + np.hypot(b_size[..., 0], b_size[..., 1]))

@@ -32,7 +32,7 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         if len(self.waypoint_offsets) != 5:
-            raise ValueError(f"waypoint_offsets must have 5 values (15 observation entries), got {self.waypoint_offsets}")
+            raise ValueError(f"waypoint_offsets needs 5 values (15 observation entries): {self.waypoint_offsets}")
         if self.lookahead != 4 or self.max_targets != 5:
             raise ValueError("the paper's 129-value observation needs lookahead=4 and max_targets=5")
         if not self.time_out > 0 or not self.step_length > 0:

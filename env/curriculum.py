@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import itertools
 
 N = 4
 
@@ -34,7 +35,7 @@ class C2Config:
             v = getattr(self, name)
             if len(v) != N:
                 raise ValueError(f"curriculum 2: {name} needs {N} values, got {len(v)}: {v}")
-            if any(not (a > b) for a, b in zip(v[:-1], v[1:], strict=True)):
+            if any(not (a > b) for a, b in itertools.pairwise(v)):
                 raise ValueError(f"curriculum 2: {name} must be strictly decreasing in i (paper eqs. 1-2), got {v}")
 
 

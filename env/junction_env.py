@@ -29,13 +29,19 @@ class JunctionEnv(gym.Env):
         curriculum: ``none`` | ``c1`` | ``c2`` (see :mod:`env.curriculum`), or an instance.
         evaluation: no future state is ever observed.
         config: :class:`EnvConfig`.
+        render_mode: None or ``"rgb_array"`` (a top-down frame, see :mod:`env.render`).
     """
 
-    metadata = {"render_modes": []}  # noqa: RUF012
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012
 
     def __init__(self, scenarios: str | Path, split: str | None = "train", layout: str | None = None,
                  curriculum: str | Curriculum = "none", evaluation: bool = False,
-                 config: EnvConfig | None = None, sumo_api: str = "libsumo"):
+                 config: EnvConfig | None = None, sumo_api: str = "libsumo", render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self._renderer = None
+        self._dropped = None
         self.config = config or EnvConfig()
         self.scenario_set = load_scenario_set(scenarios)
         if layout is not None and self.scenario_set.layout.kind != layout:
@@ -68,7 +74,10 @@ class JunctionEnv(gym.Env):
         try:
             road = scenario_road(self._net, self.scenario, self.config.path_resolution)
         except GeometryError as exc:
-            raise ScenarioError(f"{self.scenario_set.root / self.scenario.routes_file}: {exc}") from None
+            raise ScenarioError(
+                f"{self.scenario_set.root / 'manifest.json'}: scenario {self.scenario.id!r} field 'goal.lane' = "
+                f"{self.scenario.goal.lane!r}: {exc}"
+            ) from None
         if self._core is None:
             self._core = JunctionCore(1, self.config, drivable_area(self._net))
         self.traffic.load(self.scenario)
@@ -78,6 +87,7 @@ class JunctionEnv(gym.Env):
         self._sizes[0, :, 0], self._sizes[0, :, 1] = lengths, widths
         obs, _, _, _ = self._observe(first=True)
         drop, _ = self.curriculum.drop(None)
+        self._dropped = drop[0].copy()
         self._done = False
         return self._mask(obs, drop)[0], {"scenario": sc.id}
 
@@ -91,8 +101,9 @@ class JunctionEnv(gym.Env):
             raise ValueError(f"action contains NaN or infinite values: {np.asarray(action)!r}")
         self._core.apply(act)
         self.traffic.advance()
-        obs, code, terms, extra = self._observe(first=False)
+        obs, code, terms, _extra = self._observe(first=False)
         drop, bonus = self.curriculum.drop(act)
+        self._dropped = drop[0].copy()
         reward = float(terms[0].sum() + bonus[0])
         c = int(code[0])
         terminated = c != 0
@@ -108,14 +119,28 @@ class JunctionEnv(gym.Env):
             info["scenario"] = self.scenario.id
         return self._mask(obs, drop)[0], reward, terminated, False, info
 
+    def render(self):
+        """A top-down RGB frame (H, W, 3) uint8 with ``render_mode="rgb_array"``, else None."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; make the env with render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            from env.render import EnvRenderer
+
+            self._renderer = EnvRenderer(self)
+        return self._renderer.frame()
+
     def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
         self.traffic.close()
         super().close()
 
     # ------------------------------------------------------------ helpers
     def _observe(self, first: bool):
         states, present = self.traffic.window()
-        return self._core.observe(states[None], present[None], self._sizes, first=np.array([first]))
+        return self._core.observe(states[None], present[None], self._sizes, first=first)
 
     @staticmethod
     def _mask(obs: np.ndarray, drop: np.ndarray) -> np.ndarray:

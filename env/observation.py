@@ -32,7 +32,7 @@ BLOCKS: tuple[Block, ...] = (
     Block("ego", 4, "v [m/s], previous acceleration [m/s^2], previous steering angle [rad], heading [rad]"),
     Block("path", 15, "5 reference-path waypoints (x [m], y [m], heading [rad]) in the ego frame"),
     Block("goal", 4, "heading error to the path [rad], longitudinal and lateral advancement [m], time remaining [s]"),
-    Block("road", 6, "curvature [1/m], lane-centre offset [m], distance to left/right road and left/right lane boundary [m]"),
+    Block("road", 6, "curvature [1/m], lane-centre offset [m], distance to left/right road and lane boundary [m]"),
     Block("targets_now", N_TARGETS * TARGET_FIELDS, "5 nearest targets now: (x, y, v, heading) in the ego frame"),
     *(
         Block(f"targets_future_{i}", N_TARGETS * TARGET_FIELDS, f"the same targets {i} step(s) ahead (0.1 s each)")
@@ -59,7 +59,7 @@ class ObservationLayout:
     def future_mask(self, drop: np.ndarray) -> np.ndarray:
         """(E, size) multiplicative mask from (E, N) booleans: drop[e, i-1] zeroes future state i."""
         drop = np.asarray(drop, dtype=bool)
-        mask = np.ones(drop.shape[:-1] + (self.size,), dtype=np.float32)
+        mask = np.ones((*drop.shape[:-1], self.size), dtype=np.float32)
         for i in range(1, N_FUTURE + 1):
             mask[..., self.slices[f"targets_future_{i}"]] = np.where(drop[..., i - 1 : i], 0.0, 1.0)
         return mask

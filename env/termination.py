@@ -21,4 +21,5 @@ def outcome(collision: np.ndarray, off_road: np.ndarray, dynamics: np.ndarray, g
 def goal_reached(s: np.ndarray, lat: np.ndarray, heading_error: np.ndarray, goal_s: np.ndarray,
                  goal_half_width: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
     """Inside the goal stretch (path arc length and lane width) with heading within tolerance."""
-    return (s >= goal_s[:, 0]) & (s <= goal_s[:, 1]) & (np.abs(lat) <= goal_half_width) & (np.abs(heading_error) <= tolerance)
+    inside = (s >= goal_s[:, 0]) & (s <= goal_s[:, 1]) & (np.abs(lat) <= goal_half_width)
+    return inside & (np.abs(heading_error) <= tolerance)

@@ -156,7 +156,8 @@ class SumoTraffic:
                 vid, route_id, typeID=t.vtype, depart="now", departLane=str(t.depart_lane),
                 departPos=repr(t.depart_pos), departSpeed=repr(t.depart_speed),
             )
-            sumo.vehicle.subscribe(vid, (sumo.constants.VAR_POSITION, sumo.constants.VAR_ANGLE, sumo.constants.VAR_SPEED))
+            c = sumo.constants
+            sumo.vehicle.subscribe(vid, (c.VAR_POSITION, c.VAR_ANGLE, c.VAR_SPEED))
             self._ids.append(vid)
             self._lengths[slot] = types[t.vtype].length
             self._widths[slot] = types[t.vtype].width

@@ -29,7 +29,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--out", type=Path, help="output directory (default: scenarios/LAYOUT)")
     g.add_argument("--test-fraction", type=float, help="share in the test split (default: the paper's)")
-    g.add_argument("--targets", type=_targets, help="MIN-MAX targets per scenario, at most 5 (default: one per other arm)")
+    g.add_argument("--targets", type=_targets,
+                   help="MIN-MAX targets per scenario, at most 5 (default: one per other arm)")
     g.add_argument("--force", action="store_true", help="replace a non-empty output directory")
     g.set_defaults(func=run_generate)
     i = sub.add_parser("info", help="summarise a scenario set")
@@ -49,11 +50,13 @@ def run_generate(args: argparse.Namespace) -> int:
         return 2
     out = args.out or Path("scenarios") / args.layout
     try:
-        generate_set(settings, out, force=args.force, progress=lambda it: tqdm(it, desc=f"{args.layout}", unit="scenario"))
+        generate_set(settings, out, force=args.force,
+                     progress=lambda it: tqdm(it, desc=f"{args.layout}", unit="scenario"))
     except OutputExistsError as exc:
         print(f"junction generate: error: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {settings.count} scenarios ({settings.count - settings.n_test} train / {settings.n_test} test) to {out}")
+    n_train = settings.count - settings.n_test
+    print(f"wrote {settings.count} scenarios ({n_train} train / {settings.n_test} test) to {out}")
     return 0
 
 

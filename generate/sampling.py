@@ -19,6 +19,7 @@ from shapely.geometry import Polygon
 from generate.scenario import DIRECTIONS, Ego, Goal, Scenario, Target, VType
 from sumo_net.geometry import GeometryError, read_net, route_lanes
 from sumo_net.layout import Layout
+import itertools
 
 #: Paper's set sizes: (scenarios, test scenarios) per layout.
 PAPER_COUNTS = {"four-way": (2000, 600), "t-junction": (544, 164)}
@@ -113,8 +114,9 @@ class Sampler:
     def _footprint(self, lane_id: str, s_centre: float, length: float, width: float) -> Polygon:
         x, y, h = self._pose(lane_id, s_centre)
         c, s = math.cos(h), math.sin(h)
-        corners = [(dx, dy) for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
-        return Polygon([(x + c * dx * length / 2 - s * dy * width / 2, y + s * dx * length / 2 + c * dy * width / 2) for dx, dy in corners])
+        hl, hw = length / 2, width / 2
+        return Polygon([(x + c * dx * hl - s * dy * hw, y + s * dx * hl + c * dy * hw)
+                        for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
 
     def sample(self, rng: np.random.Generator, scenario_id: str, split: str) -> Scenario:
         st = self.settings
@@ -184,7 +186,7 @@ class Sampler:
 def _segment_at(shape, s: float):
     """Endpoints of the shape segment containing arc length ``s``."""
     acc = 0.0
-    for p, q in zip(shape[:-1], shape[1:], strict=True):
+    for p, q in itertools.pairwise(shape):
         seg = math.dist(p[:2], q[:2])
         if acc + seg >= s:
             return p[:2], q[:2]

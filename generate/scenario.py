@@ -168,7 +168,9 @@ def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[T
         if el.get("type") not in type_ids:
             raise ScenarioError(f"{path}: <vehicle id={vid!r}> attribute 'type' names unknown vType {el.get('type')!r}")
         if el.get("route") not in routes:
-            raise ScenarioError(f"{path}: <vehicle id={vid!r}> attribute 'route' names unknown route {el.get('route')!r}")
+            raise ScenarioError(
+                f"{path}: <vehicle id={vid!r}> attribute 'route' names unknown route {el.get('route')!r}"
+            )
         targets.append(Target(
             id=vid, vtype=el.get("type"), edges=routes[el.get("route")],
             depart=_num(el, "depart", path, 0), depart_lane=int(_num(el, "departLane", path, 0, 16)),
@@ -255,7 +257,8 @@ def load_scenario_set(root: str | Path) -> ScenarioSet:
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{mpath}: malformed JSON: {exc}") from None
     if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-        raise ScenarioError(f"{mpath}: field 'schema' must be {SCHEMA!r}, got {data.get('schema') if isinstance(data, dict) else data!r}")
+        got = data.get("schema") if isinstance(data, dict) else data
+        raise ScenarioError(f"{mpath}: field 'schema' must be {SCHEMA!r}, got {got!r}")
     if data.get("version") != SCHEMA_VERSION:
         raise ScenarioError(
             f"{mpath}: field 'version' is {data.get('version')!r}, this code reads version {SCHEMA_VERSION}; "

@@ -115,7 +115,9 @@ def build_net(layout: Layout, tiles: int | None = None, out: Path | None = None)
         tmpdir = Path(tmp)
         nodes, edges = plain_xml(layout, tiles)
         for tree, fname in ((nodes, "plain.nod.xml"), (edges, "plain.edg.xml")):
-            etree.ElementTree(tree).write(str(tmpdir / fname), pretty_print=True, xml_declaration=True, encoding="UTF-8")
+            etree.ElementTree(tree).write(
+                str(tmpdir / fname), pretty_print=True, xml_declaration=True, encoding="UTF-8"
+            )
         result_path = tmpdir / "out.net.xml"
         cmd = [
             str(netconvert_binary()),

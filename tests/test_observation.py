@@ -341,7 +341,8 @@ def _road(xy: np.ndarray, heading: np.ndarray, curvature: np.ndarray, ds: float,
     n = len(xy)
     return RoadGeometry(
         lanes=("a", "b"), ds=ds, xy=xy, heading=heading, curvature=curvature, half_width=np.full(n, half),
-        clear_left=np.full(n, left), clear_right=np.full(n, right), goal_s=(10.0, 20.0), goal_half_width=half,
+        clear_left=np.full(n, left), clear_right=np.full(n, right), boundary=np.full(n, min(left, right)),
+        goal_s=(10.0, 20.0), goal_half_width=half,
     )
 
 
@@ -384,7 +385,7 @@ def test_pathbatch_straight_project_and_sample():
     assert at.shape == (1, 6, len(PathBatch.FIELDS))
     np.testing.assert_allclose(at[0, :, 0], [0.0, 2.0, 7.125, 50.0, 50.0, 0.0])
     np.testing.assert_allclose(at[0, :, 1:4], 0.0)
-    np.testing.assert_allclose(at[0, :, 4:], np.tile([1.75, 5.25, 1.75], (6, 1)))
+    np.testing.assert_allclose(at[0, :, 4:7], np.tile([1.75, 5.25, 1.75], (6, 1)))
 
 
 def test_pathbatch_circle_project_and_sample():
@@ -406,7 +407,7 @@ def test_pathbatch_circle_project_and_sample():
     np.testing.assert_allclose(at[0, :, 1], R * np.sin(th), atol=DS**2 / (8 * R) + 1e-9)
     np.testing.assert_allclose(at[0, :, 2], th + np.pi / 2, atol=1e-12)  # heading is linear in s
     np.testing.assert_allclose(at[0, :, 3], 1 / R)
-    np.testing.assert_allclose(at[0, :, 5:], np.tile([3.0, 2.0], (5, 1)))
+    np.testing.assert_allclose(at[0, :, 5:7], np.tile([3.0, 2.0], (5, 1)))
 
 
 def test_pathbatch_several_envs_of_different_length():

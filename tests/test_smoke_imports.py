@@ -19,6 +19,7 @@ def test_import_is_light():
     """The environment packages do not pull in torch or stable-baselines3 (fast subprocess start)."""
     import subprocess
 
-    code = "import sys, env.junction_env, generate.cli; print(sorted({'torch', 'stable_baselines3'} & set(sys.modules)))"
+    code = ("import sys, env.junction_env, generate.cli; "
+            "print(sorted({'torch', 'stable_baselines3'} & set(sys.modules)))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

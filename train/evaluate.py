@@ -132,7 +132,9 @@ def run_eval(args: argparse.Namespace) -> int:
         report["iteration"] = json.loads((args.run_dir / "checkpoint" / "state.json").read_text())["iteration"]
     else:
         report["curriculum"] = args.policy
-    out = args.out or ((args.run_dir / f"eval-{args.split}.json") if args.run_dir else Path(f"eval-{args.policy}-{args.split}.json"))
+    name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
+    default = args.run_dir / name if args.run_dir else Path(name)
+    out = args.out or default
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".tmp")
     tmp.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")

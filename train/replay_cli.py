@@ -7,6 +7,7 @@ Without a ``DISPLAY`` sumo-gui runs under a private Xvfb (for ``--screenshot``).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -23,7 +24,9 @@ def _size(text: str) -> tuple[int, int]:
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="replay a recorded episode in sumo-gui (screenshot, FCD XML, video)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description="Watch a recorded episode (junction eval --record DIR) in sumo-gui; export it as "
+                                   "SUMO FCD XML or a top-down video. Without a DISPLAY, sumo-gui runs under a "
+                                   "private Xvfb.")
     p.add_argument("episode", type=Path, metavar="EPISODE", help="an episode .npz written by --record")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed, 1 = real time, 0 = as fast as possible")
     p.add_argument("--screenshot", type=Path, metavar="PNG", help="save sumo-gui's view as an image")
@@ -48,6 +51,7 @@ def run_replay(args: argparse.Namespace) -> int:
     from env.recording import EpisodeFormatError, load_episode
     from env.replay import ReplayError, SumoGuiReplay, virtual_display, write_fcd, write_video
     from generate.scenario import ScenarioError, load_scenario_set
+    from traci.exceptions import FatalTraCIError, TraCIException
 
     try:
         episode = load_episode(args.episode)
@@ -66,6 +70,8 @@ def run_replay(args: argparse.Namespace) -> int:
             if args.screenshot:
                 raise ReplayError("--screenshot needs sumo-gui; drop --no-gui")
             return 0
+        if args.keep_open and (args.headless or not os.environ.get("DISPLAY")):
+            raise ReplayError("--keep-open needs a display (DISPLAY is unset or --headless was given)")
         with virtual_display(force=args.headless), SumoGuiReplay(
             episode, scenarios, speed=args.speed, track=args.track, half_extent=args.zoom_extent,
             window=args.window_size, keep_open=args.keep_open,
@@ -76,4 +82,7 @@ def run_replay(args: argparse.Namespace) -> int:
     except (EpisodeFormatError, ScenarioError, ReplayError, FileNotFoundError) as exc:
         print(f"junction replay: error: {exc}", file=sys.stderr)
         return 2
+    except (TraCIException, FatalTraCIError) as exc:  # e.g. the sumo-gui window was closed
+        print(f"junction replay: sumo-gui stopped the replay: {exc}", file=sys.stderr)
+        return 1
     return 0
