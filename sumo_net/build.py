@@ -94,6 +94,7 @@ def netconvert_args(layout: Layout) -> list[str]:
         "--offset.disable-normalization", "true",
         "--junctions.corner-detail", "5",
         "--default.lanewidth", _f(layout.lane_width),
+        "--default.junctions.radius", _f(layout.corner_radius),
         "--no-warnings", "false",
     ]
 

@@ -25,7 +25,7 @@ ARM_DIRECTIONS: dict[str, tuple[float, float]] = {
 ARMS: dict[str, tuple[str, ...]] = {"four-way": ("N", "E", "S", "W"), "t-junction": ("E", "S", "W")}
 _AXES = {"east-west": ("E", "W"), "north-south": ("N", "S")}
 _JUNCTION_TYPES = ("priority", "right_before_left", "allway_stop")
-BUILDER_VERSION = 1  # bump when the XML the builder writes changes
+BUILDER_VERSION = 2  # bump when the XML or the netconvert options of a build change
 
 
 class LayoutError(ValueError):
@@ -48,6 +48,10 @@ class Layout:
     speed_limit: float = 13.89  # [m/s] (50 km/h)
     major_road: Literal["east-west", "north-south"] = "east-west"  # has priority
     junction_type: JunctionType = "priority"
+    # [m] kerb radius at the junction's corners (netconvert's junction radius). 8 m is a common urban
+    # kerb radius; SUMO's default of 4 m gives a 9.3 m right turn (centreline radius ~6 m) that KS1's
+    # 0.4 rad/s steering rate can only follow at walking pace
+    corner_radius: float = 8.0
 
     def __post_init__(self) -> None:
         if self.kind not in ARMS:
@@ -73,6 +77,7 @@ class Layout:
             ("arm_length", 30.0, 2000.0),
             ("lane_width", 2.0, 6.0),
             ("speed_limit", 1.0, 40.0),
+            ("corner_radius", 0.5, 30.0),
         ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):

@@ -370,7 +370,11 @@ def test_drivable_area_contains_lanes_and_stops_at_the_road_edge(name, geometry_
     half = layout.lanes * layout.lane_width
     corners = np.array([(sx * (half + 5.0), sy * (half + 5.0)) for sx in (1, -1) for sy in (1, -1)])
     assert not shapely.contains_xy(area, corners[:, 0], corners[:, 1]).any()
-    assert min(area.distance(shapely.Point(c)) for c in corners) == pytest.approx(5.0, abs=0.02)
+    # the kerbs are rounded (corner_radius, default 8 m), so the corner point is a little under 5 m
+    # from the road, and never closer than the rounding allows
+    kerb = layout.corner_radius
+    closest = min(area.distance(shapely.Point(c)) for c in corners)
+    assert kerb - np.hypot(kerb - 5.0, kerb - 5.0) - 0.05 < closest <= 5.0 + 0.02
     if layout.kind == "t-junction":  # nothing north of the through road
         xs = np.linspace(-layout.arm_length, layout.arm_length, 41)
         assert not shapely.contains_xy(area, xs, np.full_like(xs, half + 5.0)).any()
