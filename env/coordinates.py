@@ -34,6 +34,17 @@ def wrap_angle(a):
     return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 
+#: Lower end of the range target headings relative to the ego are reported in, [-3pi/4, 5pi/4):
+#: the cut of the angle sits away from oncoming (pi) and crossing (+-pi/2) traffic, so that the
+#: most common relative headings never jump by 2 pi between steps.
+RELATIVE_HEADING_MIN = -0.75 * np.pi
+
+
+def wrap_from(a, lo):
+    """Wrap to [lo, lo + 2 pi)."""
+    return lo + np.mod(a - lo, 2 * np.pi)
+
+
 def to_frame(dx, dy, yaw):
     """Rotate world offsets (dx, dy) into a frame with heading ``yaw`` (broadcasting)."""
     c, s = np.cos(yaw), np.sin(yaw)

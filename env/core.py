@@ -35,6 +35,7 @@ class JunctionCore:
         self.prev_s = np.zeros(n_envs)
         self.prev_lat = np.zeros(n_envs)
         self.tolerance = np.zeros(n_envs)
+        self.yaw0 = np.zeros(n_envs)  # [rad] heading of the ego's start lane
         self.size = np.array([params.length, params.width])
         self.offsets = np.concatenate([[0.0], config.waypoint_offsets])
         self.table = terminal_table(config.reward)
@@ -49,6 +50,7 @@ class JunctionCore:
         x, y, h = self.paths.sample(np.array([[ego_s]]), np.array([e]))[0, 0, :3]
         b = self.params.b
         self.x[e] = (x - b * np.cos(h), y - b * np.sin(h), 0.0, ego_speed, wrap_angle(h))
+        self.yaw0[e] = self.x[e, 4]
         self.prev_accel[e] = 0.0
         self.t[e] = 0.0
         self.tolerance[e] = tolerance
@@ -116,7 +118,7 @@ class JunctionCore:
         obs[:, 0] = x[:, 3]
         obs[:, 1] = self.prev_accel[e]
         obs[:, 2] = x[:, 2]
-        obs[:, 3] = wrap_angle(yaw)
+        obs[:, 3] = wrap_angle(yaw - self.yaw0[e])  # relative to the start lane: the cut is a U-turn
         wp = obs[:, 4:19].reshape(n_e, 5, 3)
         wp[..., 0], wp[..., 1] = to_frame(at[:, 1:, _X] - cx[:, None], at[:, 1:, _Y] - cy[:, None], yaw[:, None])
         wp[..., 2] = wrap_angle(at[:, 1:, _HEAD] - yaw[:, None])

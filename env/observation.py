@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from env.coordinates import to_frame, wrap_angle
+from env.coordinates import RELATIVE_HEADING_MIN, to_frame, wrap_from
 
 
 @dataclass(frozen=True)
@@ -29,11 +29,12 @@ N_TARGETS = 5
 TARGET_FIELDS = 4  # x, y, v, heading
 
 BLOCKS: tuple[Block, ...] = (
-    Block("ego", 4, "v [m/s], previous acceleration [m/s^2], previous steering angle [rad], heading [rad]"),
+    Block("ego", 4, "v [m/s], previous acceleration [m/s^2], steering angle [rad], heading from the start lane [rad]"),
     Block("path", 15, "5 reference-path waypoints (x [m], y [m], heading [rad]) in the ego frame"),
     Block("goal", 4, "heading error to the path [rad], longitudinal and lateral advancement [m], time remaining [s]"),
     Block("road", 6, "curvature [1/m], lane-centre offset [m], distance to left/right road and lane boundary [m]"),
-    Block("targets_now", N_TARGETS * TARGET_FIELDS, "5 nearest targets now: (x, y, v, heading) in the ego frame"),
+    Block("targets_now", N_TARGETS * TARGET_FIELDS,
+          "5 nearest targets now: (x, y, v, heading) in the ego frame, heading in [-3pi/4, 5pi/4)"),
     *(
         Block(f"targets_future_{i}", N_TARGETS * TARGET_FIELDS, f"the same targets {i} step(s) ahead (0.1 s each)")
         for i in range(1, N_FUTURE + 1)
@@ -102,7 +103,7 @@ def target_blocks(ego_xy: np.ndarray, ego_yaw: np.ndarray, states: np.ndarray, p
     rel = np.empty((e, h, m, TARGET_FIELDS))
     rel[..., 0], rel[..., 1] = to_frame(dx, dy, yaw)
     rel[..., 2] = states[..., 2]
-    rel[..., 3] = wrap_angle(states[..., 3] - yaw)
+    rel[..., 3] = wrap_from(states[..., 3] - yaw, RELATIVE_HEADING_MIN)
     rel[~present] = 0.0
     dist = np.where(present[:, 0], dx[:, 0] ** 2 + dy[:, 0] ** 2, np.inf)  # (E, M)
     order = np.argsort(dist, axis=1, kind="stable")[:, :N_TARGETS]  # (E, <=5)

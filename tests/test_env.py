@@ -181,7 +181,7 @@ def test_reset_observation_matches_hand_computation(fourway_set, closing):
     cx, cy, yaw = center_pose(env.ego_state)
     assert (cx, cy, yaw) == (pytest.approx(ex), pytest.approx(ey), pytest.approx(eh))
 
-    np.testing.assert_allclose(obs[S["ego"]], [0.0, 0.0, 0.0, eh], atol=1e-6)
+    np.testing.assert_allclose(obs[S["ego"]], [0.0, 0.0, 0.0, 0.0], atol=1e-6)  # heading from the start lane
     expected_path = np.column_stack([CFG.waypoint_offsets, np.zeros(5), np.zeros(5)]).ravel()
     np.testing.assert_allclose(obs[S["path"]], expected_path, atol=1e-5)
     np.testing.assert_allclose(obs[S["goal"]], [0.0, 0.0, 0.0, CFG.time_out], atol=1e-6)

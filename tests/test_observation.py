@@ -424,3 +424,18 @@ def test_pathbatch_several_envs_of_different_length():
     np.testing.assert_allclose(at[0, 0, :2], pb.data[0, pb.n[0] - 1, :2])
     np.testing.assert_allclose(at[1, 0, :2], [50.0, 2.0])
     assert math.isclose(at[0, 0, 2], np.pi, abs_tol=DS / R)
+
+
+def test_relative_target_headings_do_not_jump_for_oncoming_traffic():
+    """Pure unit test: relative headings lie in [-3pi/4, 5pi/4), so oncoming (pi) and crossing
+    (+-pi/2) targets never flip sign between steps as the ego's yaw wobbles."""
+    ego_yaw = np.pi / 2 + np.array([-1e-4, 0.0, 1e-4])  # heading north, wobbling
+    states = np.zeros((3, 5, 2, 4))
+    states[..., 0, 1], states[..., 0, 3] = 10.0, -np.pi / 2  # oncoming, heading south
+    states[..., 1, 0], states[..., 1, 3] = 10.0, np.pi  # from the east, heading west
+    present = np.ones((3, 5, 2), dtype=bool)
+    out = target_blocks(np.zeros((3, 2)), ego_yaw, states, present)
+    np.testing.assert_allclose(out[:, 0, 1, 3], np.pi - (ego_yaw - np.pi / 2), atol=1e-12)  # no 2 pi jump
+    np.testing.assert_allclose(out[:, 0, 0, 3], np.pi / 2 - (ego_yaw - np.pi / 2), atol=1e-12)
+    h = out[..., 3]
+    assert np.all((h >= -0.75 * np.pi) & (h < 1.25 * np.pi))
