@@ -435,7 +435,7 @@ def test_relative_target_headings_do_not_jump_for_oncoming_traffic():
     states[..., 1, 0], states[..., 1, 3] = 10.0, np.pi  # from the east, heading west
     present = np.ones((3, 5, 2), dtype=bool)
     out = target_blocks(np.zeros((3, 2)), ego_yaw, states, present)
-    np.testing.assert_allclose(out[:, 0, 1, 3], np.pi - (ego_yaw - np.pi / 2), atol=1e-12)  # no 2 pi jump
-    np.testing.assert_allclose(out[:, 0, 0, 3], np.pi / 2 - (ego_yaw - np.pi / 2), atol=1e-12)
+    np.testing.assert_allclose(out[:, 0, 0, 3], np.pi - (ego_yaw - np.pi / 2), atol=1e-12)  # no 2 pi jump
+    np.testing.assert_allclose(out[:, 0, 1, 3], np.pi / 2 - (ego_yaw - np.pi / 2), atol=1e-12)
     h = out[..., 3]
     assert np.all((h >= -0.75 * np.pi) & (h < 1.25 * np.pi))
