@@ -83,11 +83,10 @@ def test_resume_after_sigterm_continues_without_gaps(tmp_path, fourway_set):
     assert done >= 3 and state["timesteps"] == done * 64
     assert [int(r["iteration"]) for r in rows(run)] == list(range(1, done + 1))
 
-    # resume with a smaller total so that the test stays short: edit the stored budget
-    cfg = json.loads((run / "config.json").read_text())
-    cfg["iterations"] = done + 2
-    (run / "config.json").write_text(json.dumps(cfg))
-    r = junction("train", "--resume", str(run), "--no-progress")
+    # resume with a smaller total so that the test stays short (--iterations changes the budget)
+    r = junction("train", "--resume", str(run), "--seed", "3")
+    assert r.returncode == 2 and "--seed" in r.stderr  # the run's config.json decides
+    r = junction("train", "--resume", str(run), "--iterations", str(done + 2), "--no-progress")
     assert r.returncode == 0, r.stderr
     table = rows(run)
     assert [int(x["iteration"]) for x in table] == list(range(1, done + 3))

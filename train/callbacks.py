@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import time
 from collections import deque
@@ -24,11 +25,9 @@ CHECKPOINT = "checkpoint"  # directory holding model.zip, vecnormalize.pkl, stat
 
 def save_checkpoint(run_dir: Path, model, iteration: int, phase: int) -> None:
     """Write model, normaliser and state to ``run_dir/checkpoint`` atomically (temp dir + rename)."""
-    tmp = run_dir / f".{CHECKPOINT}.tmp"
-    if tmp.exists():
-        for f in tmp.iterdir():
-            f.unlink()
-    tmp.mkdir(exist_ok=True)
+    tmp, old = run_dir / f".{CHECKPOINT}.tmp", run_dir / f".{CHECKPOINT}.old"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
     model.save(tmp / "model.zip")
     env = model.get_env()
     if hasattr(env, "save"):
@@ -36,14 +35,19 @@ def save_checkpoint(run_dir: Path, model, iteration: int, phase: int) -> None:
     state = {"iteration": iteration, "timesteps": int(model.num_timesteps), "phase": phase}
     (tmp / "state.json").write_text(json.dumps(state) + "\n", encoding="utf-8")
     final = run_dir / CHECKPOINT
-    old = run_dir / f".{CHECKPOINT}.old"
+    shutil.rmtree(old, ignore_errors=True)
     if final.exists():
         os.replace(final, old)
-    os.replace(tmp, final)
-    if old.exists():
-        for f in old.iterdir():
-            f.unlink()
-        old.rmdir()
+    os.replace(tmp, final)  # a crash before this line leaves the previous checkpoint in .checkpoint.old
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def checkpoint_dir(run_dir: Path) -> Path:
+    """The run's checkpoint, or the previous one if a crash interrupted the swap."""
+    final, old = run_dir / CHECKPOINT, run_dir / f".{CHECKPOINT}.old"
+    if not (final / "state.json").exists() and (old / "state.json").exists():
+        return old
+    return final
 
 
 class TrainingMonitor(BaseCallback):
@@ -52,7 +56,8 @@ class TrainingMonitor(BaseCallback):
     def __init__(self, run_dir: Path, cfg: TrainConfig, start_iteration: int, progress: bool = True):
         super().__init__()
         self.run_dir, self.cfg = run_dir, cfg
-        self.iteration = start_iteration  # completed iterations
+        self.iteration = start_iteration  # completed rollouts (their update runs right after)
+        self._written = start_iteration  # last iteration with a CSV row
         self.phase = -1
         self.stop_requested: str | None = None
         self.progress = progress
@@ -63,7 +68,6 @@ class TrainingMonitor(BaseCallback):
         self._ep_success: list[bool] = []
         self._preds: list[float] = []
         self._t_rollout = self._t_update = time.perf_counter()
-        self._first_iteration = start_iteration
         self._rollout_s = 0.0
         self.csv_path = run_dir / "progress.csv"
         self._restore_csv()
@@ -107,7 +111,6 @@ class TrainingMonitor(BaseCallback):
 
     # ------------------------------------------------------------ SB3 hooks
     def _on_training_start(self) -> None:
-        self._first_iteration = self.iteration
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._request_stop)
         if self.progress:
@@ -121,8 +124,9 @@ class TrainingMonitor(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         now = time.perf_counter()
-        if self.iteration > self._first_iteration:  # the previous iteration's update has run
+        if self.iteration > self._written:  # the previous iteration's update has run
             self._write_row(now - self._t_update)
+            self._written = self.iteration
             if self.iteration % self.cfg.checkpoint_every == 0:
                 save_checkpoint(self.run_dir, self.model, self.iteration, self.phase)
         self._set_phase()
@@ -145,8 +149,7 @@ class TrainingMonitor(BaseCallback):
         now = time.perf_counter()
         self._rollout_s = now - self._t_rollout
         self._t_update = now
-        if self.stop_requested is None:
-            self.iteration += 1
+        self.iteration += 1  # the rollout is complete: SB3 runs its update whatever happens next
 
     def _on_training_end(self) -> None:
         if self._bar is not None:
@@ -162,5 +165,6 @@ class TrainingMonitor(BaseCallback):
 
     def finish(self) -> None:
         """After ``learn`` returns: the row of the last iteration, whose update has now run."""
-        if self.iteration > self._first_iteration and self.stop_requested is None:
+        if self.iteration > self._written:
             self._write_row(time.perf_counter() - self._t_update)
+            self._written = self.iteration

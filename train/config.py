@@ -82,6 +82,9 @@ class TrainConfig:
             raise ValueError(f"{path}: unknown config key(s): {['ppo.' + k for k in bad]}")
         env = EnvConfig.from_dict(data.pop("env", {}), prefix="env.")
         c2 = data.pop("c2", {})
+        bad = sorted(set(c2) - {f.name for f in fields(C2Config)})
+        if bad:
+            raise ValueError(f"{path}: unknown config key(s): {['c2.' + k for k in bad]}")
         c2 = C2Config(**{k: tuple(v) for k, v in c2.items()})
         if "c1_phase_shares" in data:
             data["c1_phase_shares"] = tuple(data["c1_phase_shares"])

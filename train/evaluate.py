@@ -44,8 +44,8 @@ def evaluate_chunk(spec: str, scenarios: str, ids: list[str], seed: int = 0, rec
     from train.policies import load_policy
 
     torch.set_num_threads(1)
-    policy, curriculum = load_policy(spec, seed)
-    env = JunctionEnv(scenarios, split=None, curriculum=curriculum, evaluation=True)
+    policy, curriculum, config = load_policy(spec, seed)
+    env = JunctionEnv(scenarios, split=None, curriculum=curriculum, evaluation=True, config=config)
     recorder = None
     if record:
         from env.recording import EpisodeRecorder
@@ -100,12 +100,22 @@ def run_eval(args: argparse.Namespace) -> int:
         print("junction eval: error: give either RUN_DIR or --policy ttc|random", file=sys.stderr)
         return 2
     spec = args.policy or str(args.run_dir)
+    snapshot = None
     try:
         sset = load_scenario_set(args.scenarios)
         if args.run_dir is not None:
-            from train.policies import RunPolicy  # fail early, with a clear message, on a bad run dir
+            import tempfile
 
-            RunPolicy(args.run_dir)
+            from train.policies import RunPolicy, snapshot_run
+
+            snapshot = tempfile.TemporaryDirectory(prefix="eval-run-")
+            spec = str(snapshot_run(args.run_dir, Path(snapshot.name) / "run"))
+            run_policy = RunPolicy(spec)  # fail early, with a clear message, on a bad run dir
+            info_file = args.run_dir / "run.json"
+            trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
+            if trained and trained != sset.layout.kind:
+                raise ValueError(f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is "
+                                 f"{sset.layout.kind}")
     except (ScenarioError, FileNotFoundError, ValueError) as exc:
         print(f"junction eval: error: {exc}", file=sys.stderr)
         return 2
@@ -123,13 +133,14 @@ def run_eval(args: argparse.Namespace) -> int:
             results = [r for f in futures for r in f.result()]
         order = {sid: i for i, sid in enumerate(ids)}
         results.sort(key=lambda r: order[r["scenario"]])
-    report = {"policy": spec, "scenarios": str(args.scenarios), "layout": sset.layout.kind, "split": args.split,
+    if snapshot is not None:
+        snapshot.cleanup()
+    report = {"policy": str(args.run_dir) if args.run_dir else spec, "scenarios": str(args.scenarios),
+              "layout": sset.layout.kind, "split": args.split,
               "command": shlex.join(["junction", *sys.argv[1:]]), **summarize(results), "results": results}
     if args.run_dir is not None:
-        from train.config import TrainConfig
-
-        report["curriculum"] = TrainConfig.load(args.run_dir / "config.json").curriculum
-        report["iteration"] = json.loads((args.run_dir / "checkpoint" / "state.json").read_text())["iteration"]
+        report["curriculum"] = run_policy.curriculum
+        report["iteration"] = run_policy.state["iteration"]
     else:
         report["curriculum"] = args.policy
     name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
@@ -140,8 +151,8 @@ def run_eval(args: argparse.Namespace) -> int:
     tmp.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
     tmp.replace(out)
     o = report["outcomes"]
-    print(f"{spec} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of {len(results)} "
-          f"(" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}")
+    print(f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
+          f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}")
     if "pred" in report:
         print(f"  pred (confidence): mean {report['pred']['mean']:.3f}, std {report['pred']['std']:.3f}")
     return 0

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from train.callbacks import CHECKPOINT
+from env.config import EnvConfig
+from train.callbacks import checkpoint_dir
 from train.config import TrainConfig
 
 
@@ -19,7 +20,7 @@ class RunPolicy:
 
         from stable_baselines3 import PPO
 
-        ck = Path(run_dir) / CHECKPOINT
+        ck = checkpoint_dir(Path(run_dir))
         if not (ck / "model.zip").exists():
             raise FileNotFoundError(f"no trained model in {ck} (model.zip missing)")
         self.config = TrainConfig.load(Path(run_dir) / "config.json")
@@ -27,6 +28,8 @@ class RunPolicy:
         self.model = PPO.load(ck / "model.zip", device="cpu")
         self.obs_rms, self.clip_obs, self.epsilon = None, 10.0, 1e-8
         norm = ck / "vecnormalize.pkl"
+        if self.config.ppo.norm_obs and not norm.exists():
+            raise FileNotFoundError(f"{norm} is missing: the model was trained on normalised observations")
         if norm.exists():
             with norm.open("rb") as f:
                 vn = pickle.load(f)
@@ -47,13 +50,29 @@ class RunPolicy:
         return self.model.predict(self.normalize(np.atleast_2d(obs)), deterministic=deterministic)
 
 
-def load_policy(spec: str | Path, seed: int = 0):
-    """``"ttc"``, ``"random"`` or a run directory."""
+def load_policy(spec: str | Path, seed: int = 0) -> tuple[object, str, EnvConfig]:
+    """``"ttc"``, ``"random"`` or a run directory: the policy, its curriculum and its env config."""
     from train.ttc import RandomPolicy, TTCPolicy
 
     if spec == "ttc":
-        return TTCPolicy(), "none"
+        return TTCPolicy(), "none", EnvConfig()
     if spec == "random":
-        return RandomPolicy(seed=seed), "none"
+        return RandomPolicy(seed=seed), "none", EnvConfig()
     pol = RunPolicy(Path(spec))
-    return pol, pol.curriculum
+    return pol, pol.curriculum, pol.config.env
+
+
+def snapshot_run(run_dir: Path, dest: Path) -> Path:
+    """Copy a run's config and checkpoint to ``dest`` (a run that is still training swaps its
+    checkpoint; evaluation workers must all read the same one)."""
+    import shutil
+
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in ("config.json", "run.json"):
+        if (run_dir / name).exists():
+            shutil.copyfile(run_dir / name, dest / name)
+    ck = checkpoint_dir(run_dir)
+    if not ck.exists():
+        raise FileNotFoundError(f"no checkpoint in {run_dir}")
+    shutil.copytree(ck, dest / "checkpoint")
+    return dest

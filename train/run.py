@@ -18,22 +18,19 @@ from pathlib import Path
 
 from train.config import PAPER_ITERATIONS, PPOConfig, TrainConfig
 
-LAYOUT_OF = {"four-way": "four-way", "t-junction": "t-junction"}
-
-
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train PPO (curriculum c1, c2 or none)")
     p.add_argument("--scenarios", type=Path, help="scenario set (default: scenarios/LAYOUT, generated if missing)")
     p.add_argument("--layout", choices=sorted(PAPER_ITERATIONS), default="four-way",
                    help="layout of the default scenario set (ignored with --scenarios)")
-    p.add_argument("--curriculum", choices=("none", "c1", "c2"), default="c1")
+    p.add_argument("--curriculum", choices=("none", "c1", "c2"), help="default: c1")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--iterations", type=int, help="PPO iterations (default: the paper's 650 / 600)")
     budget.add_argument("--timesteps", type=int, help="env steps (rounded up to whole iterations)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("runs"), help="parent directory of run directories")
+    p.add_argument("--seed", type=int, help="default: 0")
+    p.add_argument("--out", type=Path, help="parent directory of run directories (default: runs)")
     p.add_argument("--name", help="run directory name (default: LAYOUT_CURRICULUM_seedS_TIME)")
-    p.add_argument("--envs", type=int, help="parallel envs, one process each (default 32)")
+    p.add_argument("--envs", type=int, help="parallel envs (default 32)")
     p.add_argument("--n-steps", type=int, help="steps per env and iteration (default 512)")
     p.add_argument("--batch-size", type=int, help="SB3 minibatch (default 2048)")
     p.add_argument("--checkpoint-every", type=int, help="iterations between checkpoints (default 10)")
@@ -45,6 +42,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, help="torch threads (default: all cores)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
+
+
+#: flags that define a run; with --resume its config.json holds them
+_RUN_FLAGS = ("scenarios", "curriculum", "timesteps", "seed", "out", "name", "envs", "n_steps", "batch_size",
+              "checkpoint_every", "vec", "workers")
 
 
 def _config_from_args(args, layout: str) -> TrainConfig:
@@ -60,7 +62,7 @@ def _config_from_args(args, layout: str) -> TrainConfig:
         kw["vec"] = args.vec
     if args.workers:
         kw["workers"] = args.workers
-    return TrainConfig(curriculum=args.curriculum, iterations=iterations, seed=args.seed, ppo=ppo, **kw)
+    return TrainConfig(curriculum=args.curriculum or "c1", iterations=iterations, seed=args.seed or 0, ppo=ppo, **kw)
 
 
 def default_scenarios(layout: str) -> Path:
@@ -81,20 +83,29 @@ def run_train(args: argparse.Namespace) -> int:
     try:
         if args.resume:
             run_dir = args.resume
+            ignored = [f"--{k.replace('_', '-')}" for k in _RUN_FLAGS if getattr(args, k) is not None]
+            if ignored:
+                raise ValueError(f"with --resume the run's config.json decides; drop {' '.join(ignored)} "
+                                 "(only --iterations, --threads and --no-progress apply)")
             cfg = TrainConfig.load(run_dir / "config.json")
+            if args.iterations is not None:  # extend (or shorten) the budget of a resumed run
+                cfg = dataclasses.replace(cfg, iterations=args.iterations)
+                cfg.save(run_dir / "config.json")
             scenarios = Path(json.loads((run_dir / "run.json").read_text())["scenarios"])
         else:
             scenarios = args.scenarios or default_scenarios(args.layout)
             layout = load_scenario_set(scenarios).layout.kind
             cfg = _config_from_args(args, layout)
             name = args.name or f"{layout}_{cfg.curriculum}_seed{cfg.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
-            run_dir = args.out / name
-            if run_dir.exists() and any(run_dir.iterdir()):
-                print(f"junction train: error: {run_dir} exists; pick another --name or use --resume", file=sys.stderr)
+            run_dir = (args.out or Path("runs")) / name
+            if (run_dir / "progress.csv").exists() or (run_dir / "checkpoint").exists():
+                print(f"junction train: error: {run_dir} holds a run; pick another --name or use --resume",
+                      file=sys.stderr)
                 return 2
-            run_dir.mkdir(parents=True, exist_ok=True)
-            cfg.save(run_dir / "config.json")
-            (run_dir / "run.json").write_text(json.dumps({"scenarios": str(Path(scenarios).resolve())}) + "\n")
+            run_dir.mkdir(parents=True, exist_ok=True)  # a directory left by a run stopped before its
+            cfg.save(run_dir / "config.json")  # first iteration is simply reused
+            run_info = {"scenarios": str(Path(scenarios).resolve()), "layout": layout}
+            (run_dir / "run.json").write_text(json.dumps(run_info) + "\n")
         with (run_dir / "command.txt").open("a") as f:
             f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
         return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress,
@@ -126,7 +137,8 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from train.callbacks import CHECKPOINT, TrainingMonitor, save_checkpoint
+    from train.callbacks import CHECKPOINT, TrainingMonitor, checkpoint_dir, save_checkpoint
+    from train.config import c1_phase
     from train.envs import make_vec_env
 
     p = cfg.ppo
@@ -137,7 +149,7 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
     start_iteration = 0
     try:
         if resume:
-            ck = run_dir / CHECKPOINT
+            ck = checkpoint_dir(run_dir)
             if not (ck / "state.json").exists():
                 raise FileNotFoundError(f"no checkpoint to resume in {ck}")
             state = json.loads((ck / "state.json").read_text())
@@ -149,6 +161,9 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
             venv = VecNormalize(venv, norm_obs=p.norm_obs, norm_reward=p.norm_reward, clip_obs=p.clip_obs,
                                 gamma=p.gamma)
             model = build_model(cfg, venv, run_dir / "tb")
+        if cfg.curriculum == "c1":  # SB3 resets the envs before the first callback: set the phase now
+            venv.env_method("set_phase", c1_phase(min(start_iteration, cfg.iterations - 1), cfg.iterations,
+                                                  cfg.c1_phase_shares))
         monitor = TrainingMonitor(run_dir, cfg, start_iteration, progress=progress)
         remaining = (cfg.iterations - start_iteration) * p.samples_per_iteration
         if remaining > 0:
@@ -157,7 +172,7 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
             monitor.finish()
         model.num_timesteps = monitor.iteration * p.samples_per_iteration  # whole iterations only
         save_checkpoint(run_dir, model, monitor.iteration, monitor.phase)
-        if monitor.stop_requested:
+        if monitor.stop_requested and monitor.iteration < cfg.iterations:
             print(f"\n{monitor.stop_requested}: saved the checkpoint after iteration {monitor.iteration} in "
                   f"{run_dir / CHECKPOINT}; continue with: junction train --resume {run_dir}", file=sys.stderr)
             return 130 if monitor.stop_requested == "SIGINT" else 143
