@@ -15,7 +15,7 @@ from env.collision import corners, outside, rectangles_overlap
 from env.config import EnvConfig
 from env.coordinates import to_frame, wrap_angle
 from env.dynamics import VEHICLE1, center_pose, constrain_input, friction_violation, scale_action, step_ks
-from env.observation import LAYOUT, N_FUTURE, target_blocks
+from env.observation import LAYOUT, target_blocks
 from env.reward import reward_terms, terminal_table
 from env.road import PathBatch, RoadGeometry
 from env.termination import goal_reached, outcome
@@ -147,5 +147,3 @@ class JunctionCore:
         info = {"s": s, "lateral_offset": lat, "heading_error": heading_err}
         return obs, code, terms, info
 
-
-assert N_FUTURE == 4

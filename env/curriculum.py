@@ -115,9 +115,22 @@ class PredictedDropout(Curriculum):
 CURRICULA: dict[str, type[Curriculum]] = {"none": NoCurriculum, "c1": PhasedDropout, "c2": PredictedDropout}
 
 
-def make_curriculum(name: str, evaluation: bool = False, **kwargs) -> Curriculum:
+def make_curriculum(name: str, evaluation: bool = False, c2: C2Config | None = None, **kwargs) -> Curriculum:
+    """The registry entry ``name``; ``c2`` configures curriculum 2 (ignored by the others)."""
     try:
         cls = CURRICULA[name]
     except KeyError:
         raise ValueError(f"unknown curriculum {name!r}; choose one of {sorted(CURRICULA)}") from None
+    if name == "c2" and c2 is not None:
+        kwargs["config"] = c2
     return cls(evaluation=evaluation, **kwargs)
+
+
+def resolve_curriculum(curriculum: str | Curriculum, evaluation: bool) -> Curriculum:
+    """A registry name or an instance, whose ``evaluation`` flag must agree with the env's."""
+    if not isinstance(curriculum, Curriculum):
+        return make_curriculum(curriculum, evaluation)
+    if curriculum.evaluation != evaluation:
+        raise ValueError(f"curriculum {curriculum.name!r} was made with evaluation={curriculum.evaluation}, "
+                         f"the env with evaluation={evaluation}")
+    return curriculum

@@ -9,7 +9,7 @@ import numpy as np
 
 from env.config import EnvConfig
 from env.core import JunctionCore
-from env.curriculum import Curriculum, make_curriculum
+from env.curriculum import Curriculum, resolve_curriculum
 from env.observation import LAYOUT
 from env.reward import TERMS
 from env.road import scenario_road
@@ -51,7 +51,7 @@ class JunctionEnv(gym.Env):
         self.pool = self.scenario_set.split(split)
         if not self.pool:
             raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")
-        self.curriculum = curriculum if isinstance(curriculum, Curriculum) else make_curriculum(curriculum, evaluation)
+        self.curriculum = resolve_curriculum(curriculum, evaluation)
         a = self.curriculum.action_dim
         self.action_space = gym.spaces.Box(-1.0, 1.0, (a,), np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (LAYOUT.size,), np.float32)
@@ -89,7 +89,7 @@ class JunctionEnv(gym.Env):
         drop, _ = self.curriculum.drop(None)
         self._dropped = drop[0].copy()
         self._done = False
-        return self._mask(obs, drop)[0], {"scenario": sc.id}
+        return LAYOUT.drop_future(obs, drop)[0], {"scenario": sc.id}
 
     def step(self, action):
         if self._done:
@@ -117,7 +117,7 @@ class JunctionEnv(gym.Env):
             info["outcome"] = OUTCOMES[c]
             info["is_success"] = OUTCOMES[c] == "goal"
             info["scenario"] = self.scenario.id
-        return self._mask(obs, drop)[0], reward, terminated, False, info
+        return LAYOUT.drop_future(obs, drop)[0], reward, terminated, False, info
 
     def render(self):
         """A top-down RGB frame (H, W, 3) uint8 with ``render_mode="rgb_array"``, else None."""
@@ -142,12 +142,6 @@ class JunctionEnv(gym.Env):
         states, present = self.traffic.window()
         return self._core.observe(states[None], present[None], self._sizes, first=first)
 
-    @staticmethod
-    def _mask(obs: np.ndarray, drop: np.ndarray) -> np.ndarray:
-        for i in np.flatnonzero(drop[0]):
-            obs[:, LAYOUT.slices[f"targets_future_{i + 1}"]] = 0.0
-        return obs
-
     # curriculum control, for VecEnv.env_method
     def set_phase(self, phase: int) -> None:
         if not hasattr(self.curriculum, "set_phase"):
@@ -158,3 +152,4 @@ class JunctionEnv(gym.Env):
     def ego_state(self) -> np.ndarray:
         """KS state [x, y, steer, v, yaw] at the rear axle (a copy)."""
         return self._core.x[0].copy()
+

@@ -65,6 +65,17 @@ class ObservationLayout:
             mask[..., self.slices[f"targets_future_{i}"]] = np.where(drop[..., i - 1 : i], 0.0, 1.0)
         return mask
 
+    def drop_future(self, obs: np.ndarray, drop: np.ndarray) -> np.ndarray:
+        """Zero, in place, future state i of every target where ``drop[e, i-1]`` (obs (E, size),
+        drop (E, N) or (1, N) for all envs); returns ``obs``."""
+        for i in range(drop.shape[1]):
+            sel = drop[:, i]
+            if sel.all():
+                obs[:, self.slices[f"targets_future_{i + 1}"]] = 0.0
+            elif sel.any():
+                obs[sel, self.slices[f"targets_future_{i + 1}"]] = 0.0
+        return obs
+
     def names(self) -> list[str]:
         """One name per entry, e.g. ``targets_future_2[3].v`` (for docs and debugging)."""
         fields = {"ego": ("v", "prev_accel", "prev_steer", "heading"),

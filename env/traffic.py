@@ -18,9 +18,6 @@ from generate.scenario import Scenario
 #: The libsumo simulation of this process, if one is running (libsumo holds one per process).
 _ACTIVE_LIBSUMO: SumoTraffic | None = None
 
-#: Columns of a target state.
-STATE_FIELDS = ("x", "y", "v", "heading")
-
 
 class SimulationAlreadyRunning(RuntimeError):
     """A second libsumo simulation was started in one process."""
@@ -140,6 +137,7 @@ class SumoTraffic:
         for vid in (*alive, *sumo.simulation.getPendingVehicles()):
             sumo.vehicle.remove(vid)
         self._episode += 1
+        now = sumo.simulation.getTime()
         types = {vt.id: vt for vt in scenario.vtypes}
         self._ids = []
         self._lengths[:] = 0.0
@@ -153,7 +151,8 @@ class SumoTraffic:
             # a fresh id per episode: a removed pending vehicle lingers until the next step
             vid = f"{t.id}.{self._episode}"
             sumo.vehicle.add(
-                vid, route_id, typeID=t.vtype, depart="now", departLane=str(t.depart_lane),
+                vid, route_id, typeID=t.vtype, depart="now" if t.depart == 0 else repr(now + t.depart),
+                departLane=str(t.depart_lane),
                 departPos=repr(t.depart_pos), departSpeed=repr(t.depart_speed),
             )
             c = sumo.constants

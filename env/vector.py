@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from env.config import EnvConfig
 from env.core import JunctionCore
-from env.curriculum import Curriculum, make_curriculum
+from env.curriculum import Curriculum, resolve_curriculum
 from env.observation import LAYOUT
 from env.reward import TERMS
 from env.road import scenario_road
@@ -42,7 +42,7 @@ class BatchedJunctionVecEnv(VecEnv):
         self.pool = self.scenario_set.split(split)
         if not self.pool:
             raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")
-        self.curriculum = curriculum if isinstance(curriculum, Curriculum) else make_curriculum(curriculum, evaluation)
+        self.curriculum = resolve_curriculum(curriculum, evaluation)
         self.render_mode = None
         action_space = spaces.Box(-1.0, 1.0, (self.curriculum.action_dim,), np.float32)
         observation_space = spaces.Box(-np.inf, np.inf, (LAYOUT.size,), np.float32)
@@ -69,15 +69,7 @@ class BatchedJunctionVecEnv(VecEnv):
         states, present = self.bank.windows(self.scenario[idx], self.step_index[idx])
         obs, _, _, _ = self.core.observe(states, present, self.bank.sizes[self.scenario[idx]], first=True, idx=idx)
         drop, _ = self.curriculum.drop(None)
-        return self._mask(obs, np.broadcast_to(drop, (len(idx), drop.shape[1])))
-
-    @staticmethod
-    def _mask(obs: np.ndarray, drop: np.ndarray) -> np.ndarray:
-        for i in range(drop.shape[1]):
-            sel = drop[:, i]
-            if sel.any():
-                obs[sel, LAYOUT.slices[f"targets_future_{i + 1}"]] = 0.0
-        return obs
+        return LAYOUT.drop_future(obs, drop)
 
     def reset(self) -> np.ndarray:
         for e in range(self.num_envs):
@@ -106,7 +98,7 @@ class BatchedJunctionVecEnv(VecEnv):
         states, present = self.bank.windows(self.scenario, self.step_index)
         obs, code, terms, _ = core.observe(states, present, self.bank.sizes[self.scenario])
         drop, bonus = self.curriculum.drop(act)
-        obs = self._mask(obs, drop)
+        obs = LAYOUT.drop_future(obs, drop)
         rewards = (terms.sum(axis=1) + bonus).astype(np.float32)
         dones = code != 0
         infos = [dict(zip(TERMS, row, strict=True)) for row in terms.tolist()]

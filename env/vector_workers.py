@@ -16,8 +16,21 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 
+class WorkerError(RuntimeError):
+    """An exception in a worker process, with the worker's traceback."""
+
+
 def _worker(conn: Connection, kwargs: dict) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    try:
+        _serve(conn, kwargs)
+    except Exception:  # report it to the parent instead of dying with a bare EOF
+        import traceback
+
+        conn.send(("error", traceback.format_exc()))
+
+
+def _serve(conn: Connection, kwargs: dict) -> None:
     from env.vector import BatchedJunctionVecEnv
 
     venv = BatchedJunctionVecEnv(**kwargs)
@@ -54,7 +67,7 @@ class WorkerVecEnv(VecEnv):
             child.close()
             self.conns.append(parent)
             self.procs.append(proc)
-        spaces = [c.recv() for c in self.conns]
+        spaces = [self._recv(c) for c in self.conns]
         self.render_mode = None
         super().__init__(workers * envs_per_worker, *spaces[0])
         self._closed = False
@@ -64,7 +77,7 @@ class WorkerVecEnv(VecEnv):
         for w, c in enumerate(self.conns):
             s = seeds[w * self.k]
             c.send(("reset", s))
-        out = [c.recv() for c in self.conns]
+        out = [self._recv(c) for c in self.conns]
         self.reset_infos = [i for _, infos in out for i in infos]
         self._reset_seeds()
         self._reset_options()
@@ -75,7 +88,7 @@ class WorkerVecEnv(VecEnv):
             c.send(("step", actions[w * self.k:(w + 1) * self.k]))
 
     def step_wait(self):
-        out = [c.recv() for c in self.conns]
+        out = [self._recv(c) for c in self.conns]
         obs = np.concatenate([o[0] for o in out])
         rewards = np.concatenate([o[1] for o in out])
         dones = np.concatenate([o[2] for o in out])
@@ -85,7 +98,14 @@ class WorkerVecEnv(VecEnv):
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
         for c in self.conns:
             c.send(("env_method", (method_name, args, kwargs)))
-        return [r for c in self.conns for r in c.recv()]
+        return [r for c in self.conns for r in self._recv(c)]
+
+    @staticmethod
+    def _recv(conn: Connection):
+        msg = conn.recv()
+        if isinstance(msg, tuple) and len(msg) == 2 and isinstance(msg[0], str) and msg[0] == "error":
+            raise WorkerError(f"a worker of WorkerVecEnv failed:\n{msg[1]}")
+        return msg
 
     def get_attr(self, attr_name: str, indices=None) -> list:
         if attr_name == "render_mode":

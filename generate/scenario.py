@@ -222,12 +222,6 @@ def manifest_dict(layout: Layout, settings: dict, scenarios: list[Scenario]) -> 
     }
 
 
-def _net_lanes(net_file: Path) -> tuple[set[str], dict[str, float]]:
-    """Edge ids and lane lengths of a net, read with lxml (fast, no sumolib)."""
-    edges, lanes, _ = _net_index(net_file)
-    return edges, lanes
-
-
 def _net_index(net_file: Path) -> tuple[set[str], dict[str, float], set[tuple[str, str]]]:
     """Edge ids, lane lengths and the (from, to) edge pairs joined by a connection (internal
     edges left out), read with lxml."""

@@ -99,3 +99,10 @@ def test_worker_processes_give_the_same_as_one_batched_env(fourway_set):
     finally:
         workers.close()
         workers.close()
+
+
+def test_worker_errors_reach_the_parent_with_their_traceback(tmp_path):
+    from env.vector_workers import WorkerError, WorkerVecEnv
+
+    with pytest.raises(WorkerError, match=r"manifest\.json"):
+        WorkerVecEnv(1, 2, scenarios=tmp_path / "missing", split="train")

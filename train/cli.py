@@ -6,33 +6,21 @@ import argparse
 import sys
 
 
+#: Modules whose ``add_parsers`` registers their subcommands, in help order. Each is light to
+#: import: torch, SUMO and friends are imported only when a command runs.
+SUBCOMMANDS = ("generate.cli", "train.run", "train.evaluate", "train.plot", "train.replay_cli")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    from generate.cli import add_parsers as generate_parsers
+    import importlib
 
     parser = argparse.ArgumentParser(
         prog="junction", description="SUMO co-simulation for RL at unsignalized junctions"
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    generate_parsers(sub)
-    for name in ("train_parsers", "eval_parsers", "plot_parsers", "replay_parsers"):
-        adder = _optional(name)
-        if adder is not None:
-            adder(sub)
+    for module in SUBCOMMANDS:
+        importlib.import_module(module).add_parsers(sub)
     return parser
-
-
-def _optional(name: str):
-    """Subcommands of the train package (registered once they exist)."""
-    import importlib
-
-    module = {"train_parsers": "train.run", "eval_parsers": "train.evaluate", "plot_parsers": "train.plot",
-              "replay_parsers": "train.replay_cli"}[name]
-    try:
-        return importlib.import_module(module).add_parsers
-    except ModuleNotFoundError as exc:
-        if exc.name != module:
-            raise
-        return None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,8 +17,7 @@ def _make(scenarios: str, split: str, curriculum: str, evaluation: bool, config:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the trainer's to handle, not each worker's
 
-    kwargs = {"config": c2} if curriculum == "c2" and c2 is not None else {}
-    cur = make_curriculum(curriculum, evaluation, **kwargs)
+    cur = make_curriculum(curriculum, evaluation, c2=c2)
     return JunctionEnv(scenarios, split=split, curriculum=cur, evaluation=evaluation, config=config)
 
 
@@ -39,8 +38,7 @@ def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfi
         from env.curriculum import make_curriculum
         from env.vector import BatchedJunctionVecEnv
 
-        kwargs = {"config": c2} if curriculum == "c2" and c2 is not None else {}
-        venv = BatchedJunctionVecEnv(scenarios, n_envs, split=split, curriculum=make_curriculum(curriculum, **kwargs),
+        venv = BatchedJunctionVecEnv(scenarios, n_envs, split=split, curriculum=make_curriculum(curriculum, c2=c2),
                                      config=config)
         return VecMonitor(venv, info_keywords=("outcome",))
     if vec == "workers":
@@ -49,9 +47,8 @@ def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfi
 
         if n_envs % workers:
             raise ValueError(f"{n_envs} envs do not split evenly over {workers} workers")
-        kwargs = {"config": c2} if curriculum == "c2" and c2 is not None else {}
         venv = WorkerVecEnv(workers, n_envs // workers, scenarios=scenarios, split=split,
-                            curriculum=make_curriculum(curriculum, **kwargs), config=config)
+                            curriculum=make_curriculum(curriculum, c2=c2), config=config)
         return VecMonitor(venv, info_keywords=("outcome",))
 
     fns = [
@@ -62,7 +59,7 @@ def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfi
             raise ValueError("vec='dummy' runs envs in this process; libsumo allows one, so n_envs must be 1")
         return DummyVecEnv(fns)
     if vec != "subproc":
-        raise ValueError(f"unknown vec {vec!r}; choose 'batched', 'subproc' or 'dummy'")
+        raise ValueError(f"unknown vec {vec!r}; choose 'batched', 'workers', 'subproc' or 'dummy'")
     # fork starts workers in well under a second each (the parent has not started torch work or SUMO yet)
     method = "fork" if "fork" in mp.get_all_start_methods() else None
     return SubprocVecEnv(fns, start_method=method)
