@@ -20,7 +20,11 @@ from env.reward import reward_terms, terminal_table
 from env.road import PathBatch, RoadGeometry
 from env.termination import goal_reached, outcome
 
-_X, _Y, _HEAD, _CURV, _HALF, _CL, _CR, _BOUND = range(8)
+_X, _Y, _HEAD, _CURV, _HALF, _CL, _CR, _BOUND = range(8)  # PathBatch.FIELDS
+# where each observation block starts (the layout is declared once, in env/observation.py)
+_EGO, _PATH, _GOAL, _ROAD = (LAYOUT.slices[name].start for name in ("ego", "path", "goal", "road"))
+_TARGETS = LAYOUT.slices["targets_now"].start
+assert [LAYOUT.slices[f"targets_future_{i}"].start for i in range(1, 5)] == [_TARGETS + 20 * i for i in range(1, 5)]
 
 
 class JunctionCore:
@@ -115,24 +119,24 @@ class JunctionCore:
         t = self.t[e]
 
         obs = np.empty((n_e, LAYOUT.size), dtype=np.float32)
-        obs[:, 0] = x[:, 3]
-        obs[:, 1] = self.prev_accel[e]
-        obs[:, 2] = x[:, 2]
-        obs[:, 3] = wrap_angle(yaw - self.yaw0[e])  # relative to the start lane: the cut is a U-turn
-        wp = obs[:, 4:19].reshape(n_e, 5, 3)
+        obs[:, _EGO] = x[:, 3]
+        obs[:, _EGO + 1] = self.prev_accel[e]
+        obs[:, _EGO + 2] = x[:, 2]
+        obs[:, _EGO + 3] = wrap_angle(yaw - self.yaw0[e])  # relative to the start lane: the cut is a U-turn
+        wp = obs[:, _PATH:_PATH + 15].reshape(n_e, 5, 3)
         wp[..., 0], wp[..., 1] = to_frame(at[:, 1:, _X] - cx[:, None], at[:, 1:, _Y] - cy[:, None], yaw[:, None])
         wp[..., 2] = wrap_angle(at[:, 1:, _HEAD] - yaw[:, None])
-        obs[:, 19] = heading_err
-        obs[:, 20] = d_long
-        obs[:, 21] = d_lat
-        obs[:, 22] = self.cfg.time_out - t
-        obs[:, 23] = curv
-        obs[:, 24] = lat
-        obs[:, 25] = cl - lat
-        obs[:, 26] = cr + lat
-        obs[:, 27] = half - lat
-        obs[:, 28] = half + lat
-        obs[:, 29:] = target_blocks(xy, yaw, states, present).reshape(n_e, -1)
+        obs[:, _GOAL] = heading_err
+        obs[:, _GOAL + 1] = d_long
+        obs[:, _GOAL + 2] = d_lat
+        obs[:, _GOAL + 3] = self.cfg.time_out - t
+        obs[:, _ROAD] = curv
+        obs[:, _ROAD + 1] = lat
+        obs[:, _ROAD + 2] = cl - lat
+        obs[:, _ROAD + 3] = cr + lat
+        obs[:, _ROAD + 4] = half - lat
+        obs[:, _ROAD + 5] = half + lat
+        obs[:, _TARGETS:] = target_blocks(xy, yaw, states, present).reshape(n_e, -1)
 
         # termination
         ego_pose = np.stack([cx, cy, yaw], axis=-1)
