@@ -118,6 +118,8 @@ class PathBatch:
         moves less than 5 m per step); after a reset the whole path is searched.
         """
         e = self.env_index if idx is None else idx
+        if len(e) == 1:  # one env: a slice instead of fancy indexing, the same arithmetic
+            return self._project_one(xy, int(e[0]))
         rows = np.arange(len(e))
         last, n = self.last[e], self.n[e]
         if np.any(last < 0):
@@ -133,6 +135,22 @@ class PathBatch:
         dx, dy = xy[:, 0] - p[:, 0], xy[:, 1] - p[:, 1]
         c, s_ = np.cos(p[:, 2]), np.sin(p[:, 2])
         s = np.clip(i * self.ds + c * dx + s_ * dy, 0.0, (n - 1) * self.ds)
+        return s, -s_ * dx + c * dy
+
+    def _project_one(self, xy: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        last, n = int(self.last[k]), int(self.n[k])
+        if last < 0:
+            lo, hi = 0, self.data.shape[1]
+        else:  # the window of project(), clipped to the path
+            lo, hi = max(last + int(self._offsets[0]), 0), min(last + int(self._offsets[-1]) + 1, n)
+        pts = self.data[k, lo:hi]
+        d2 = (pts[:, 0] - xy[:, :1]) ** 2 + (pts[:, 1] - xy[:, 1:2]) ** 2
+        i = lo + int(np.argmin(d2[0]))
+        self.last[k] = i
+        p = self.data[k, i:i + 1]
+        dx, dy = xy[:, 0] - p[:, 0], xy[:, 1] - p[:, 1]
+        c, s_ = np.cos(p[:, 2]), np.sin(p[:, 2])
+        s = np.clip(np.array([i]) * self.ds + c * dx + s_ * dy, 0.0, (self.n[k:k + 1] - 1) * self.ds)
         return s, -s_ * dx + c * dy
 
     def sample(self, s: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
