@@ -161,6 +161,10 @@ class PathBatch:
         u = np.clip(s / self.ds, 0.0, (n - 1)[:, None].astype(float))
         k = np.minimum(u.astype(np.int64), np.maximum(n - 2, 0)[:, None])
         f = (u - k)[..., None]
+        if len(e) == 1:  # one env: index its rows directly (the same values as the general gather)
+            rows = self.data[int(e[0])]
+            lo = rows[k[0]][None]
+            return lo + (rows[k[0] + 1][None] - lo) * f
         e = e[:, None]
         lo = self.data[e, k]
         return lo + (self.data[e, k + 1] - lo) * f
