@@ -77,7 +77,8 @@ def bare_sumo(root: Path, tiles: int):
     state = {"episode": 0}
 
     def load() -> None:
-        for vid in libsumo.vehicle.getIDList():
+        for vid in (*libsumo.vehicle.getIDList(), *libsumo.simulation.getPendingVehicles()):
+            libsumo.vehicle.unsubscribe(vid)
             libsumo.vehicle.remove(vid)
         state["episode"] += 1
         for k, sc in enumerate(scs):
