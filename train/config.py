@@ -35,6 +35,7 @@ class PPOConfig:
     # the actions at a_max, and the friction circle then ends 100% of random episodes within ~3 steps;
     # -1 (std 0.37) lets random episodes last ~60 steps (measured, see README)
     log_std_init: float = -1.0
+    ortho_init: bool = True  # SB3's orthogonal initialisation (gain sqrt 2 in the hidden layers)
     norm_obs: bool = True  # VecNormalize, as CommonRoad-RL trains
     norm_reward: bool = True
     clip_obs: float = 10.0
@@ -58,7 +59,7 @@ class TrainConfig:
     c2: C2Config = field(default_factory=C2Config)
 
     def __post_init__(self) -> None:
-        if len(self.c1_phase_shares) != 5 or abs(sum(self.c1_phase_shares) - 1.0) > 1e-6:
+        if len(self.c1_phase_shares) != 5 or abs(sum(self.c1_phase_shares) - 1.0) > 1e-6 or min(self.c1_phase_shares) < 0:
             raise ValueError(f"c1_phase_shares needs 5 shares summing to 1, got {self.c1_phase_shares}")
         if self.iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {self.iterations}")

@@ -128,7 +128,7 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path):
         vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, seed=cfg.seed, verbose=0, device="cpu",
         tensorboard_log=str(tb_dir),
         policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": activation,
-                       "log_std_init": p.log_std_init},
+                       "log_std_init": p.log_std_init, "ortho_init": p.ortho_init},
     )
 
 
