@@ -59,7 +59,8 @@ class TrainConfig:
     c2: C2Config = field(default_factory=C2Config)
 
     def __post_init__(self) -> None:
-        if len(self.c1_phase_shares) != 5 or abs(sum(self.c1_phase_shares) - 1.0) > 1e-6 or min(self.c1_phase_shares) < 0:
+        shares = self.c1_phase_shares
+        if len(shares) != 5 or abs(sum(shares) - 1.0) > 1e-6 or min(shares) < 0:
             raise ValueError(f"c1_phase_shares needs 5 shares summing to 1, got {self.c1_phase_shares}")
         if self.iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {self.iterations}")
