@@ -35,7 +35,10 @@ class PPOConfig:
     # the actions at a_max, and the friction circle then ends 100% of random episodes within ~3 steps;
     # -1 (std 0.37) lets random episodes last ~60 steps (measured, see README)
     log_std_init: float = -1.0
-    ortho_init: bool = True  # SB3's orthogonal initialisation (gain sqrt 2 in the hidden layers)
+    # SB3's orthogonal initialisation (gain sqrt 2 in the hidden layers) saturates the 8 tanh layers once
+    # all 129 inputs are live: curriculum 1's phase 0 learned nothing in 59 iterations with it (0.0 %
+    # train success) and reached 52.8 % with PyTorch's default initialisation (results/init-experiment)
+    ortho_init: bool = False
     norm_obs: bool = True  # VecNormalize, as CommonRoad-RL trains
     norm_reward: bool = True
     clip_obs: float = 10.0
