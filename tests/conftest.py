@@ -88,3 +88,28 @@ def sumo():
     finally:
         if libsumo.simulation.isLoaded():
             libsumo.close()
+
+
+@pytest.fixture
+def closing():
+    """``closing(obj)`` registers an env or traffic to be closed at teardown, whatever happens
+    (libsumo holds one simulation per process)."""
+    opened = []
+
+    def register(obj):
+        opened.append(obj)
+        return obj
+
+    try:
+        yield register
+    finally:
+        for obj in reversed(opened):
+            obj.close()
+
+
+@pytest.fixture
+def fw_env(fourway_set, closing):
+    """A four-way JunctionEnv over all 60 scenarios of ``fourway_set`` (train and test)."""
+    from env.junction_env import JunctionEnv
+
+    return closing(JunctionEnv(fourway_set, split=None))

@@ -8,9 +8,7 @@ libsumo runs one simulation per process: every env made here is closed at teardo
 from __future__ import annotations
 
 import hashlib
-import json
 import math
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -27,14 +25,13 @@ from shapely.geometry import Polygon
 from env.collision import corners
 from env.config import EnvConfig
 from env.coordinates import to_frame, wrap_angle
-from env.curriculum import C2Config
 from env.dynamics import VEHICLE1, center_pose
 from env.junction_env import JunctionEnv
 from env.observation import LAYOUT
 from env.reward import TERMS
 from env.registration import IDS, register_envs
 from env.road import scenario_road
-from generate.scenario import ScenarioError, load_scenario_set
+from generate.scenario import load_scenario_set
 from sumo_net.geometry import drivable_area, read_net
 
 # ``import env`` registers the ids, but under plain ``pytest`` the editable install may resolve
@@ -45,28 +42,6 @@ ROOT = Path(__file__).resolve().parents[1]
 S = LAYOUT.slices
 CFG = EnvConfig()
 ZERO = np.zeros(2, dtype=np.float32)
-
-
-@pytest.fixture
-def closing():
-    """``closing(env)`` registers an env to be closed at teardown, whatever happens."""
-    opened = []
-
-    def register(obj):
-        opened.append(obj)
-        return obj
-
-    try:
-        yield register
-    finally:
-        for obj in reversed(opened):
-            obj.close()
-
-
-@pytest.fixture
-def fw_env(fourway_set, closing) -> JunctionEnv:
-    """A four-way env over all 60 scenarios (train and test)."""
-    return closing(JunctionEnv(fourway_set, split=None))
 
 
 def act(steer: float, accel: float, *extra: float) -> np.ndarray:
@@ -415,232 +390,3 @@ def test_reset_seed_picks_scenarios_reproducibly(fourway_set, closing):
     again = [env.scenario.id] + [env.reset()[1]["scenario"] for _ in range(5)]
     assert picks == again and len(set(picks)) > 1
     assert all(env.scenario_set.by_id(p).split == "train" for p in picks)
-
-
-# ---------------------------------------------------------------- env checkers
-
-
-@pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is:UserWarning")
-@pytest.mark.parametrize(("env_id", "set_name", "curriculum"), [("junction/FourWay-v0", "fourway_set", "none"),
-                                                                ("junction/TJunction-v0", "tjunction_set", "c2")])
-def test_gymnasium_and_sb3_env_checkers(request, closing, env_id, set_name, curriculum):
-    from gymnasium.utils.env_checker import check_env as gym_check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
-    env = closing(gym.make(env_id, scenarios=request.getfixturevalue(set_name), curriculum=curriculum))
-    gym_check_env(env.unwrapped, skip_render_check=True)  # a second libsumo env cannot start
-    sb3_check_env(env)
-    assert env.action_space.shape == ((3,) if curriculum == "c2" else (2,))
-
-
-# ---------------------------------------------------------------- curricula through the env
-
-
-def _has_target_rows(obs, block: str) -> bool:
-    return bool(np.any(LAYOUT.view(obs, block)))
-
-
-def test_c1_phase_two_zeroes_future_states_three_and_four(fourway_set, closing):
-    env = closing(gym.make("junction/FourWay-v0", scenarios=fourway_set, curriculum="c1"))
-    env.unwrapped.set_phase(2)
-    obs, _ = env.reset(seed=0)
-    for k in range(10):
-        assert _has_target_rows(obs, "targets_now")
-        assert _has_target_rows(obs, "targets_future_1") and _has_target_rows(obs, "targets_future_2")
-        assert not _has_target_rows(obs, "targets_future_3") and not _has_target_rows(obs, "targets_future_4")
-        obs, _, terminated, _, info = env.step(ZERO)
-        assert info["dropped"].tolist() == [False, False, True, True]
-        assert info["dropout_bonus"] == 0.0
-        assert not terminated, k
-    env.unwrapped.set_phase(4)
-    obs, *_ = env.step(ZERO)
-    assert not any(_has_target_rows(obs, f"targets_future_{i}") for i in range(1, 5))
-    env.unwrapped.set_phase(0)
-    obs, *_ = env.step(ZERO)
-    assert all(_has_target_rows(obs, f"targets_future_{i}") for i in range(1, 5))
-    with pytest.raises(ValueError, match="phase"):
-        env.unwrapped.set_phase(5)
-
-
-def test_c2_pred_chooses_the_dropout_and_earns_psi(fourway_set, closing):
-    cfg = C2Config()
-    env = closing(JunctionEnv(fourway_set, curriculum="c2"))
-    assert env.action_space.shape == (3,)
-    obs, _ = env.reset(seed=0)
-    assert all(_has_target_rows(obs, f"targets_future_{i}") for i in range(1, 5))  # no pred yet at reset
-    # kappa = (0.75, 0.25, -0.25, -0.75): a growing pred drops the farthest future states first
-    for pred, dropped in ((1.0, [True] * 4), (0.0, [False, False, True, True]), (-1.0, [False] * 4),
-                          (0.5, [False, True, True, True]), (-0.5, [False, False, False, True]),
-                          (-0.25, [False, False, True, True]), (3.0, [True] * 4)):
-        obs, reward, terminated, _, info = env.step(act(0.0, 0.0, pred))
-        assert not terminated
-        assert info["dropped"].tolist() == dropped
-        assert info["pred"] == max(-1.0, min(1.0, pred))
-        assert info["dropout_bonus"] == pytest.approx(sum(p for p, d in zip(cfg.psi, dropped, strict=True) if d))
-        check_reward(reward, info)
-        for i in range(1, 5):
-            assert _has_target_rows(obs, f"targets_future_{i}") != dropped[i - 1]
-    with pytest.raises(ValueError, match="action must have 3 values"):
-        env.step(ZERO)
-
-
-def test_evaluation_mode_never_shows_the_future(fourway_set, closing):
-    env = closing(JunctionEnv(fourway_set, curriculum="c2", evaluation=True))
-    obs, _ = env.reset(seed=0)
-    for pred in (None, -1.0, 1.0):
-        if pred is not None:
-            obs, _, _, _, info = env.step(act(0.0, 0.0, pred))
-            assert info["dropout_bonus"] == 0.0 and info["pred"] == pred
-        assert _has_target_rows(obs, "targets_now")
-        assert not any(_has_target_rows(obs, f"targets_future_{i}") for i in range(1, 5))
-
-
-def test_no_curriculum_has_no_phases(fw_env):
-    obs, _ = fw_env.reset(seed=0)
-    assert not any(_has_target_rows(obs, f"targets_future_{i}") for i in range(1, 5))
-    with pytest.raises(TypeError, match="no phases"):
-        fw_env.set_phase(1)
-
-
-# ---------------------------------------------------------------- errors
-
-
-@pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [-np.inf, 0.5]])
-def test_non_finite_action_is_refused_showing_it(fw_env, bad):
-    fw_env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"NaN or infinite") as err:
-        fw_env.step(np.array(bad, dtype=np.float32))
-    assert ("nan" if np.isnan(bad).any() else "inf") in str(err.value)
-    assert "array(" in str(err.value)
-    obs, *_ = fw_env.step(ZERO)  # the episode goes on
-    assert np.isfinite(obs).all()
-
-
-@pytest.mark.parametrize("bad", [[0.0], [0.0, 0.0, 0.0], []])
-def test_wrong_action_length_is_refused(fw_env, bad):
-    fw_env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"action must have 2 values, got array\("):
-        fw_env.step(np.array(bad, dtype=np.float32))
-
-
-def test_step_before_reset_is_refused(fw_env):
-    with pytest.raises(RuntimeError, match="reset"):
-        fw_env.step(ZERO)
-
-
-def test_out_of_range_action_is_clipped(fw_env):
-    fw_env.reset(options={"scenario": fw_env.scenario_set.scenarios[0].id})
-    a, *_ = fw_env.step(act(0.0, 0.5))
-    fw_env.reset(options={"scenario": fw_env.scenario_set.scenarios[0].id})
-    b, *_ = fw_env.step(act(0.0, 0.5))
-    fw_env.reset(options={"scenario": fw_env.scenario_set.scenarios[0].id})
-    c, *_ = fw_env.step(act(-5.0, 0.5))
-    fw_env.reset(options={"scenario": fw_env.scenario_set.scenarios[0].id})
-    d, *_ = fw_env.step(act(-1.0, 0.5))
-    np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(c, d)
-
-
-def test_missing_scenario_dir_names_the_manifest(tmp_path):
-    missing = tmp_path / "no-such-set"
-    with pytest.raises(ScenarioError, match="not a scenario set") as err:
-        JunctionEnv(missing)
-    assert str(missing / "manifest.json") in str(err.value)
-    with pytest.raises(ScenarioError, match="not a scenario set"):
-        gym.make("junction/FourWay-v0", scenarios=missing)
-
-
-@pytest.fixture
-def set_copy(fourway_set, tmp_path) -> Path:
-    dest = tmp_path / "copy"
-    shutil.copytree(fourway_set, dest)
-    return dest
-
-
-@pytest.mark.parametrize(("text", "match"), [
-    ('{"schema": ', "malformed JSON"),
-    ('{"schema": "something-else", "version": 1}', "field 'schema' must be"),
-    ("[1, 2]", "field 'schema' must be"),
-])
-def test_corrupt_manifest_names_the_file(set_copy, text, match):
-    (set_copy / "manifest.json").write_text(text)
-    with pytest.raises(ScenarioError, match=match) as err:
-        JunctionEnv(set_copy)
-    assert str(set_copy / "manifest.json") in str(err.value)
-
-
-def test_manifest_entry_errors_name_the_file_and_field(set_copy):
-    mpath = set_copy / "manifest.json"
-    data = json.loads(mpath.read_text())
-    del data["scenarios"][4]["ego"]
-    mpath.write_text(json.dumps(data))
-    with pytest.raises(ScenarioError, match=r"scenarios\[4\]: missing or unknown field") as err:
-        JunctionEnv(set_copy)
-    assert str(mpath) in str(err.value)
-
-
-def test_missing_routes_file_names_it(set_copy):
-    sset = load_scenario_set(set_copy)
-    routes = set_copy / sset.scenarios[3].routes_file
-    routes.unlink()
-    with pytest.raises(ScenarioError, match="routes file missing") as err:
-        JunctionEnv(set_copy)
-    assert str(routes) in str(err.value)
-
-
-def _unreachable_goal(set_copy: Path, index: int = 3) -> str:
-    """Point scenario ``index``'s goal at S_out_0: the ego's own arm, reachable only by a U-turn
-    (which the nets disable). The lane exists, so the set still loads."""
-    mpath = set_copy / "manifest.json"
-    data = json.loads(mpath.read_text())
-    assert data["scenarios"][index]["ego"]["lane"] == "S_in_0"
-    data["scenarios"][index]["goal"]["lane"] = "S_out_0"
-    mpath.write_text(json.dumps(data))
-    return data["scenarios"][index]["id"]
-
-
-def test_unreachable_goal_lane_is_an_error_naming_the_scenario(set_copy, closing):
-    sid = _unreachable_goal(set_copy)
-    env = closing(JunctionEnv(set_copy, split=None))
-    with pytest.raises(ScenarioError, match="goal lane unreachable") as err:
-        env.reset(options={"scenario": sid})
-    msg = str(err.value)
-    assert "'S_in_0'" in msg and "'S_out_0'" in msg and sid in msg and str(set_copy) in msg
-    assert not env.traffic.running  # failed before SUMO started
-    obs, _ = env.reset(options={"scenario": env.scenario_set.scenarios[0].id})  # the others still work
-    assert obs.shape == (129,)
-
-
-def test_unreachable_goal_error_names_the_manifest(set_copy, closing):
-    sid = _unreachable_goal(set_copy)
-    env = closing(JunctionEnv(set_copy, split=None))
-    with pytest.raises(ScenarioError) as err:
-        env.reset(options={"scenario": sid})
-    assert "manifest.json" in str(err.value)
-
-
-def test_unknown_scenario_id(fw_env):
-    with pytest.raises(ScenarioError, match="no scenario 'fw-99999'"):
-        fw_env.reset(options={"scenario": "fw-99999"})
-
-
-@pytest.mark.parametrize(("env_id", "set_name", "holds", "is_"), [
-    ("junction/FourWay-v0", "tjunction_set", "t-junction", "four-way"),
-    ("junction/TJunction-v0", "fourway_set", "four-way", "t-junction"),
-])
-def test_layout_mismatch_is_refused(request, env_id, set_name, holds, is_):
-    set_dir = request.getfixturevalue(set_name)
-    with pytest.raises(ScenarioError, match=f"holds {holds} scenarios, this env is {is_}") as err:
-        gym.make(env_id, scenarios=set_dir)
-    assert str(set_dir) in str(err.value)
-
-
-def test_bad_split_and_config(fourway_set):
-    with pytest.raises(ScenarioError, match="unknown split 'validation'"):
-        JunctionEnv(fourway_set, split="validation")
-    with pytest.raises(ValueError, match="unknown curriculum"):
-        JunctionEnv(fourway_set, curriculum="c9")
-    with pytest.raises(ValueError, match="lookahead=4"):
-        EnvConfig(lookahead=3)
-    with pytest.raises(ValueError, match="waypoint_offsets"):
-        EnvConfig(waypoint_offsets=(1.0, 2.0))

@@ -23,22 +23,6 @@ from generate.scenario import load_scenario_set
 N = 4  # look-ahead [steps]
 
 
-@pytest.fixture
-def closing():
-    """``closing(obj)`` registers an env or traffic to be closed at teardown, whatever happens."""
-    opened = []
-
-    def register(obj):
-        opened.append(obj)
-        return obj
-
-    try:
-        yield register
-    finally:
-        for obj in reversed(opened):
-            obj.close()
-
-
 @pytest.fixture(scope="module")
 def fw(fourway_set: Path):
     return load_scenario_set(fourway_set)
