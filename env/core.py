@@ -100,7 +100,7 @@ class JunctionCore:
 
         Returns:
             obs (E', 129) float32 with every future state present, code (E',) outcome codes,
-            terms (E', 3) reward terms, info dict of arrays.
+            terms (E', 3) reward terms.
         """
         e = np.arange(self.n) if idx is None else idx
         x = self.x[e]
@@ -147,7 +147,5 @@ class JunctionCore:
         goal = goal_reached(s, lat, heading_err, self.paths.goal[e], self.paths.goal_half_width[e], self.tolerance[e])
         time_out = np.full(n_e, False) if first else t >= self.cfg.time_out - 1e-9
         code = outcome(collision, off_road, dynamics, goal, time_out)
-        terms = reward_terms(self.cfg.reward, self.table, d_long, d_lat, code)
-        info = {"s": s, "lateral_offset": lat, "heading_error": heading_err}
-        return obs, code, terms, info
+        return obs, code, reward_terms(self.cfg.reward, self.table, d_long, d_lat, code)
 

@@ -53,6 +53,10 @@ class Curriculum:
         None at reset."""
         raise NotImplementedError
 
+    def set_phase(self, phase: int) -> None:
+        """Only curriculum 1 has phases."""
+        raise TypeError(f"curriculum {self.name!r} has no phases")
+
     def _all(self, e: int) -> tuple[np.ndarray, np.ndarray]:
         return np.ones((e, N), dtype=bool), np.zeros(e)
 

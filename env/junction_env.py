@@ -85,7 +85,7 @@ class JunctionEnv(gym.Env):
         self._core.reset(0, road, sc.ego.s, sc.ego.speed, sc.goal.heading_tolerance)
         lengths, widths = self.traffic.sizes
         self._sizes[0, :, 0], self._sizes[0, :, 1] = lengths, widths
-        obs, _, _, _ = self._observe(first=True)
+        obs, _, _ = self._observe(first=True)
         drop, _ = self.curriculum.drop(None)
         self._dropped = drop[0].copy()
         self._done = False
@@ -101,7 +101,7 @@ class JunctionEnv(gym.Env):
             raise ValueError(f"action contains NaN or infinite values: {np.asarray(action)!r}")
         self._core.apply(act)
         self.traffic.advance()
-        obs, code, terms, _extra = self._observe(first=False)
+        obs, code, terms = self._observe(first=False)
         drop, bonus = self.curriculum.drop(act)
         self._dropped = drop[0].copy()
         reward = float(terms[0].sum() + bonus[0])
@@ -142,10 +142,8 @@ class JunctionEnv(gym.Env):
         states, present = self.traffic.window()
         return self._core.observe(states[None], present[None], self._sizes, first=first)
 
-    # curriculum control, for VecEnv.env_method
     def set_phase(self, phase: int) -> None:
-        if not hasattr(self.curriculum, "set_phase"):
-            raise TypeError(f"curriculum {self.curriculum.name!r} has no phases")
+        """Curriculum 1's phase (for ``VecEnv.env_method``)."""
         self.curriculum.set_phase(phase)
 
     @property

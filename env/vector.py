@@ -67,7 +67,7 @@ class BatchedJunctionVecEnv(VecEnv):
 
     def _first_obs(self, idx: np.ndarray) -> np.ndarray:
         states, present = self.bank.windows(self.scenario[idx], self.step_index[idx])
-        obs, _, _, _ = self.core.observe(states, present, self.bank.sizes[self.scenario[idx]], first=True, idx=idx)
+        obs, _, _ = self.core.observe(states, present, self.bank.sizes[self.scenario[idx]], first=True, idx=idx)
         drop, _ = self.curriculum.drop(None)
         return LAYOUT.drop_future(obs, drop)
 
@@ -96,7 +96,7 @@ class BatchedJunctionVecEnv(VecEnv):
         core.apply(act)
         self.step_index += 1
         states, present = self.bank.windows(self.scenario, self.step_index)
-        obs, code, terms, _ = core.observe(states, present, self.bank.sizes[self.scenario])
+        obs, code, terms = core.observe(states, present, self.bank.sizes[self.scenario])
         drop, bonus = self.curriculum.drop(act)
         obs = LAYOUT.drop_future(obs, drop)
         rewards = (terms.sum(axis=1) + bonus).astype(np.float32)
@@ -122,15 +122,10 @@ class BatchedJunctionVecEnv(VecEnv):
         return obs, rewards, dones, infos
 
     # ------------------------------------------------------------ VecEnv plumbing
-    def set_phase(self, phase: int) -> None:
-        if not hasattr(self.curriculum, "set_phase"):
-            raise TypeError(f"curriculum {self.curriculum.name!r} has no phases")
-        self.curriculum.set_phase(phase)
-
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
         if method_name != "set_phase":
             raise AttributeError(f"{type(self).__name__} supports env_method('set_phase') only, not {method_name!r}")
-        self.set_phase(*args, **kwargs)  # the curriculum is shared by all envs
+        self.curriculum.set_phase(*args, **kwargs)  # the curriculum is shared by all envs
         return [None] * len(self._get_indices(indices))
 
     def get_attr(self, attr_name: str, indices=None) -> list:
