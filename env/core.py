@@ -8,6 +8,8 @@ E = 1; a vector env can use it with many.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import shapely
 
@@ -15,7 +17,7 @@ from env.collision import corners, outside, rectangles_overlap
 from env.config import EnvConfig
 from env.coordinates import to_frame, wrap_angle
 from env.dynamics import VEHICLE1, center_pose, constrain_input, friction_violation, scale_action, step_ks
-from env.observation import LAYOUT, target_blocks
+from env.observation import LAYOUT, target_blocks, target_blocks_one
 from env.reward import reward_terms, terminal_table
 from env.road import PathBatch, RoadGeometry
 from env.termination import goal_reached, outcome
@@ -42,6 +44,8 @@ class JunctionCore:
         self.yaw0 = np.zeros(n_envs)  # [rad] heading of the ego's start lane
         self.size = np.array([params.length, params.width])
         self.offsets = np.concatenate([[0.0], config.waypoint_offsets])
+        self._offsets = tuple(self.offsets.tolist())
+        self._ego_diag = np.hypot(self.size[0], self.size[1])
         self.table = terminal_table(config.reward)
         # a footprint corner is at most this far from the centre; with the path-sample spacing and a
         # margin for the projection, envs farther from the road boundary skip the polygon test
@@ -102,6 +106,10 @@ class JunctionCore:
             obs (E', 129) float32 with every future state present, code (E',) outcome codes,
             terms (E', 3) reward terms.
         """
+        if idx is None and self.n == 1:
+            return self._observe_one(0, states[0], present[0], sizes[0], first)
+        if idx is not None and len(idx) == 1:
+            return self._observe_one(int(idx[0]), states[0], present[0], sizes[0], first)
         e = np.arange(self.n) if idx is None else idx
         x = self.x[e]
         n_e = len(e)
@@ -149,3 +157,68 @@ class JunctionCore:
         code = outcome(collision, off_road, dynamics, goal, time_out)
         return obs, code, reward_terms(self.cfg.reward, self.table, d_long, d_lat, code)
 
+
+    def _observe_one(self, k: int, states: np.ndarray, present: np.ndarray, sizes: np.ndarray, first: bool):
+        """:meth:`observe` of env ``k`` alone: the same IEEE operations on Python floats, since at
+        E = 1 numpy's per-call overhead would dominate the step. ``tests/test_core.py`` checks
+        that it equals the batched path bit for bit."""
+        p, cfg = self.params, self.cfg
+        px, py, steer, v, yaw = self.x[k].tolist()
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        cx, cy = px + p.b * c, py + p.b * s_
+        s, lat = self.paths.project_point(cx, cy, k)
+        at = self.paths.sample_point(s, self._offsets, k)  # the projection, then the waypoints
+        here = at[0]
+        heading_err = _wrap(yaw - here[_HEAD])
+        if first:
+            d_long = d_lat = 0.0
+        else:
+            d_long, d_lat = s - float(self.prev_s[k]), abs(float(self.prev_lat[k])) - abs(lat)
+        self.prev_s[k], self.prev_lat[k] = s, lat
+        t = float(self.t[k])
+        accel = float(self.prev_accel[k])
+        head = [v, accel, steer, _wrap(yaw - float(self.yaw0[k]))]
+        for w in at[1:]:
+            dx, dy = w[_X] - cx, w[_Y] - cy
+            head += (c * dx + s_ * dy, -s_ * dx + c * dy, _wrap(w[_HEAD] - yaw))
+        half = here[_HALF]
+        head += (heading_err, d_long, d_lat, cfg.time_out - t,
+                 here[_CURV], lat, here[_CL] - lat, here[_CR] + lat, half - lat, half + lat)
+        blocks, d2 = target_blocks_one(cx, cy, yaw, c, s_, states, present)
+        obs = np.empty((1, LAYOUT.size), dtype=np.float32)
+        obs[0, :_TARGETS] = head
+        obs[0, _TARGETS:] = blocks.reshape(-1)
+
+        # termination (the same tests as observe(), in the same order)
+        reach = 0.5 * (self._ego_diag + np.hypot(sizes[:, 0], sizes[:, 1]))
+        collision = False
+        if np.any((d2 <= reach * reach) & present[0]):  # bounding circles meet: the axis test
+            ego_pose = np.array([[cx, cy, yaw]])
+            hit = rectangles_overlap(ego_pose, self.size, states[None, 0][..., [0, 1, 3]], sizes[None])
+            collision = bool(np.any(hit[0] & present[0]))
+        off_road = False
+        if here[_BOUND] - abs(lat) <= self.offroad_safe:
+            hl, hw = p.length / 2.0, p.width / 2.0
+            xs, ys = [], []
+            for lx, ly in ((hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)):  # the order of corners()
+                xs.append(cx + c * lx - s_ * ly)
+                ys.append(cy + s_ * lx + c * ly)
+            off_road = not shapely.contains_xy(self.area, xs, ys).all()
+        lateral = v * (v / p.wheelbase * float(np.tan(steer)))
+        dynamics = accel * accel + lateral * lateral > p.a_max**2
+        goal_s = self.paths.goal[k]
+        goal = (float(goal_s[0]) <= s <= float(goal_s[1]) and abs(lat) <= float(self.paths.goal_half_width[k])
+                and abs(heading_err) <= float(self.tolerance[k]))
+        time_out = not first and t >= cfg.time_out - 1e-9
+        code = next((i for i, flag in enumerate((collision, off_road, dynamics, goal, time_out), 1) if flag), 0)
+        r = cfg.reward
+        terms = np.array([[r.rho_long * d_long, r.rho_lat * d_lat, self.table[code]]])
+        return obs, np.array([code]), terms
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    """:func:`env.coordinates.wrap_angle` of one float (Python's % is numpy's mod)."""
+    return math.pi - (math.pi - a) % _TWO_PI

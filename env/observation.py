@@ -123,3 +123,31 @@ def target_blocks(ego_xy: np.ndarray, ego_yaw: np.ndarray, states: np.ndarray, p
         pad = np.zeros((e, h, N_TARGETS - picked.shape[2], TARGET_FIELDS))
         picked = np.concatenate([picked, pad], axis=2)
     return picked
+
+
+def target_blocks_one(cx: float, cy: float, yaw: float, c: float, s: float, states: np.ndarray,
+                      present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`target_blocks` of one env with ``c, s = cos(yaw), sin(yaw)`` given (the same IEEE
+    operations without the environment axis).
+
+    Args:
+        states: (N+1, M, 4); present: (N+1, M).
+
+    Returns:
+        (N+1, 5, 4) blocks, and (M,) squared distances of the targets' centres now (for collision).
+    """
+    h, m, _ = states.shape
+    dx = states[..., 0] - cx
+    dy = states[..., 1] - cy
+    rel = np.empty((h, m, TARGET_FIELDS))
+    rel[..., 0] = c * dx + s * dy
+    rel[..., 1] = -s * dx + c * dy
+    rel[..., 2] = states[..., 2]
+    rel[..., 3] = wrap_from(states[..., 3] - yaw, RELATIVE_HEADING_MIN)
+    rel[~present] = 0.0
+    d2 = dx[0] ** 2 + dy[0] ** 2
+    order = np.argsort(np.where(present[0], d2, np.inf), kind="stable")[:N_TARGETS]
+    picked = rel[:, order]
+    if m < N_TARGETS:
+        picked = np.concatenate([picked, np.zeros((h, N_TARGETS - m, TARGET_FIELDS))], axis=1)
+    return picked, d2

@@ -10,6 +10,7 @@ over a leading environment axis.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,6 +94,7 @@ class PathBatch:
         self.goal_half_width = np.zeros(n_envs)
         self.env_index = np.arange(n_envs)
         self._offsets = np.arange(self.WINDOW) - self.WINDOW // 4
+        self._window_lo, self._window_hi = int(self._offsets[0]), int(self._offsets[-1]) + 1
 
     def set(self, e: int, road: RoadGeometry) -> None:
         n = len(road.xy)
@@ -138,20 +140,38 @@ class PathBatch:
         return s, -s_ * dx + c * dy
 
     def _project_one(self, xy: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        s, lat = self.project_point(float(xy[0, 0]), float(xy[0, 1]), k)
+        return np.array([s]), np.array([lat])
+
+    def project_point(self, x: float, y: float, k: int) -> tuple[float, float]:
+        """:meth:`project` of one point of env ``k``, on Python floats (the same IEEE operations;
+        at E = 1 numpy's per-call overhead would dominate)."""
         last, n = int(self.last[k]), int(self.n[k])
         if last < 0:
             lo, hi = 0, self.data.shape[1]
         else:  # the window of project(), clipped to the path
-            lo, hi = max(last + int(self._offsets[0]), 0), min(last + int(self._offsets[-1]) + 1, n)
+            lo, hi = max(last + self._window_lo, 0), min(last + self._window_hi, n)
         pts = self.data[k, lo:hi]
-        d2 = (pts[:, 0] - xy[:, :1]) ** 2 + (pts[:, 1] - xy[:, 1:2]) ** 2
-        i = lo + int(np.argmin(d2[0]))
+        d2 = (pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2
+        i = lo + int(d2.argmin())
         self.last[k] = i
-        p = self.data[k, i:i + 1]
-        dx, dy = xy[:, 0] - p[:, 0], xy[:, 1] - p[:, 1]
-        c, s_ = np.cos(p[:, 2]), np.sin(p[:, 2])
-        s = np.clip(np.array([i]) * self.ds + c * dx + s_ * dy, 0.0, (self.n[k:k + 1] - 1) * self.ds)
+        px, py, heading = self.data[k, i, :3].tolist()
+        dx, dy = x - px, y - py
+        c, s_ = math.cos(heading), math.sin(heading)
+        s = min(max(i * self.ds + c * dx + s_ * dy, 0.0), (n - 1) * self.ds)
         return s, -s_ * dx + c * dy
+
+    def sample_point(self, s: float, offsets: tuple[float, ...], k: int) -> list[list[float]]:
+        """:meth:`sample` of env ``k`` at arc lengths ``s + offsets``, as nested lists of floats
+        (the same IEEE operations as the batched path)."""
+        n = int(self.n[k])
+        top, kmax, ds = float(n - 1), max(n - 2, 0), self.ds
+        u = [min(max((s + o) / ds, 0.0), top) for o in offsets]
+        j = [min(int(v), kmax) for v in u]
+        rows = self.data[k]
+        lo = rows[j]
+        f = np.array([v - i for v, i in zip(u, j, strict=True)])
+        return (lo + (rows[[i + 1 for i in j]] - lo) * f[:, None]).tolist()
 
     def sample(self, s: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
         """Linear interpolation of every field at arc lengths ``s`` (E', K) of the envs ``idx``
