@@ -15,7 +15,7 @@ import shapely
 
 from env.collision import corners, outside, rectangles_overlap
 from env.config import EnvConfig
-from env.coordinates import to_frame, wrap_angle
+from env.coordinates import to_frame, wrap_angle, wrap_angle_float
 from env.dynamics import VEHICLE1, center_pose, constrain_input, friction_violation, scale_action, step_ks
 from env.observation import LAYOUT, target_blocks, target_blocks_one
 from env.reward import reward_terms, terminal_table
@@ -169,7 +169,7 @@ class JunctionCore:
         s, lat = self.paths.project_point(cx, cy, k)
         at = self.paths.sample_point(s, self._offsets, k)  # the projection, then the waypoints
         here = at[0]
-        heading_err = _wrap(yaw - here[_HEAD])
+        heading_err = wrap_angle_float(yaw - here[_HEAD])
         if first:
             d_long = d_lat = 0.0
         else:
@@ -177,10 +177,10 @@ class JunctionCore:
         self.prev_s[k], self.prev_lat[k] = s, lat
         t = float(self.t[k])
         accel = float(self.prev_accel[k])
-        head = [v, accel, steer, _wrap(yaw - float(self.yaw0[k]))]
+        head = [v, accel, steer, wrap_angle_float(yaw - float(self.yaw0[k]))]
         for w in at[1:]:
             dx, dy = w[_X] - cx, w[_Y] - cy
-            head += (c * dx + s_ * dy, -s_ * dx + c * dy, _wrap(w[_HEAD] - yaw))
+            head += (c * dx + s_ * dy, -s_ * dx + c * dy, wrap_angle_float(w[_HEAD] - yaw))
         half = here[_HALF]
         head += (heading_err, d_long, d_lat, cfg.time_out - t,
                  here[_CURV], lat, here[_CL] - lat, here[_CR] + lat, half - lat, half + lat)
@@ -215,10 +215,3 @@ class JunctionCore:
         terms = np.array([[r.rho_long * d_long, r.rho_lat * d_lat, self.table[code]]])
         return obs, np.array([code]), terms
 
-
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: float) -> float:
-    """:func:`env.coordinates.wrap_angle` of one float (Python's % is numpy's mod)."""
-    return math.pi - (math.pi - a) % _TWO_PI

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from env.coordinates import front_to_centre, sumo_angle_to_heading
+from env.coordinates import sumo_to_centre
 from generate.scenario import Scenario
 
 #: The libsumo simulation of this process, if one is running (libsumo holds one per process).
@@ -70,8 +70,10 @@ class SumoTraffic:
         self._states = np.zeros((h, max_targets, 4))  # ring buffer of [x, y, v, heading]
         self._present = np.zeros((h, max_targets), dtype=bool)
         self._head = 0  # ring index of the oldest frame (the ego's "now")
+        self._orders = [np.roll(np.arange(h), -k) for k in range(h)]  # frames now first, per head
         self._ids: list[str] = []
         self._lengths = np.zeros(max_targets)
+        self._length_list: list[float] = []  # the targets' lengths as floats, for the per-step loop
         self._widths = np.zeros(max_targets)
         self._known_types: set[str] = set()
         self._known_routes: set[str] = set()
@@ -160,6 +162,8 @@ class SumoTraffic:
             self._ids.append(vid)
             self._lengths[slot] = types[t.vtype].length
             self._widths[slot] = types[t.vtype].width
+        self._length_list = self._lengths[: len(self._ids)].tolist()
+        self._states[:] = 0.0
         self._present[:] = False
         self._head = 0
         for k in range(self.lookahead + 1):
@@ -184,21 +188,18 @@ class SumoTraffic:
         sumo = self._sumo
         sumo.simulationStep()
         results = sumo.vehicle.getAllSubscriptionResults()
-        states, present = self._states[row], self._present[row]
-        present[:] = False
+        states, present = self._states[row], self._present[row]  # slots past the targets stay 0
         c = sumo.constants
-        for slot, vid in enumerate(self._ids):
+        for slot, (vid, length) in enumerate(zip(self._ids, self._length_list, strict=True)):
             r = results.get(vid)
             if not r or r[c.VAR_SPEED] == c.INVALID_DOUBLE_VALUE:  # pending (not inserted yet): absent
+                states[slot] = 0.0
+                present[slot] = False
                 continue
-            (x, y), angle, speed = r[c.VAR_POSITION], r[c.VAR_ANGLE], r[c.VAR_SPEED]
-            states[slot] = (x, y, speed, angle)
+            (x, y), speed = r[c.VAR_POSITION], r[c.VAR_SPEED]
+            cx, cy, heading = sumo_to_centre(x, y, r[c.VAR_ANGLE], length)
+            states[slot] = (cx, cy, speed, heading)
             present[slot] = True
-        n = len(self._ids)
-        heading = sumo_angle_to_heading(states[:n, 3])
-        cx, cy = front_to_centre(states[:n, 0], states[:n, 1], heading, self._lengths[:n])
-        states[:n, 0], states[:n, 1], states[:n, 3] = cx, cy, heading
-        states[~present] = 0.0
 
     def advance(self) -> None:
         """One SUMO step: the ego's clock moves by one step, the look-ahead window with it."""
@@ -207,7 +208,7 @@ class SumoTraffic:
 
     def window(self) -> tuple[np.ndarray, np.ndarray]:
         """States (N+1, max_targets, 4) and presence (N+1, max_targets), now first, in our frame."""
-        order = (self._head + np.arange(self.lookahead + 1)) % (self.lookahead + 1)
+        order = self._orders[self._head]
         return self._states[order], self._present[order]
 
     @property

@@ -23,8 +23,10 @@ from env.coordinates import (
     front_to_centre,
     heading_to_sumo_angle,
     sumo_angle_to_heading,
+    sumo_to_centre,
     to_frame,
     wrap_angle,
+    wrap_angle_float,
 )
 from env.curriculum import (
     CURRICULA,
@@ -92,6 +94,21 @@ def test_coordinates_round_trip():
     assert wrap_angle(np.pi) == pytest.approx(np.pi) and wrap_angle(-np.pi) == pytest.approx(np.pi)
     fx, fy = to_frame(1.0, 0.0, np.pi / 2)  # +x in a frame heading north is to the right
     assert (fx, fy) == (pytest.approx(0.0), pytest.approx(-1.0))
+
+
+def test_float_conversions_equal_the_array_ones_bit_for_bit():
+    """The per-vehicle float paths (live SUMO steps, the one-env observation) perform the array
+    functions' IEEE operations: equal results, not merely close."""
+    rng = np.random.default_rng(1)
+    angle, length = rng.uniform(0, 360, 2000), rng.uniform(1, 15, 2000)
+    x, y = rng.uniform(-300, 300, 2000), rng.uniform(-300, 300, 2000)
+    h = sumo_angle_to_heading(angle)
+    cx, cy = front_to_centre(x, y, h, length)
+    rows = zip(x.tolist(), y.tolist(), angle.tolist(), length.tolist(), strict=True)
+    scalar = np.array([sumo_to_centre(*v) for v in rows])
+    np.testing.assert_array_equal(scalar, np.column_stack([cx, cy, h]))
+    a = np.concatenate([rng.uniform(-20, 20, 2000), [np.pi, -np.pi, 0.0, 3 * np.pi, -3 * np.pi]])
+    np.testing.assert_array_equal([wrap_angle_float(v) for v in a.tolist()], wrap_angle(a))
 
 
 # ---------------------------------------------------------------- collision
