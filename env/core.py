@@ -16,7 +16,17 @@ import shapely
 from env.collision import corners, outside, rectangles_overlap
 from env.config import EnvConfig
 from env.coordinates import to_frame, wrap_angle, wrap_angle_float
-from env.dynamics import VEHICLE1, center_pose, constrain_input, friction_violation, scale_action, step_ks
+from env.dynamics import (
+    VEHICLE1,
+    center_pose,
+    constrain_input,
+    constrain_input_float,
+    friction_violation,
+    scale_action,
+    scale_action_float,
+    step_ks,
+    step_ks_float,
+)
 from env.observation import LAYOUT, target_blocks, target_blocks_one
 from env.reward import reward_terms, terminal_table
 from env.road import PathBatch, RoadGeometry
@@ -67,14 +77,16 @@ class JunctionCore:
     # ------------------------------------------------------------ dynamics
     def apply(self, action: np.ndarray) -> None:
         """Advance every ego by one step; ``action`` (E, 2) in [-1, 1] (clipped; NaN raises)."""
-        u = scale_action(action[:, :2], self.params)
-        # the acceleration actually applied: the CommonRoad constraints at the step's start state
-        if self.n == 1:  # step_ks and constrain_input have scalar fast paths for one state
-            self.prev_accel = constrain_input(self.x[0], u[0], self.params)[None, 1]
-            self.x = step_ks(self.x[0], u[0], self.cfg.step_length, self.params)[None]
+        p = self.params
+        if self.n == 1:  # one state: the float paths (numpy call overhead would dominate)
+            sv, acc = scale_action_float(*action[0, :2].tolist(), p)
+            px, py, delta, v, yaw = self.x[0].tolist()
+            self.prev_accel[0] = constrain_input_float(delta, v, sv, acc, p)[1]
+            self.x[0] = step_ks_float(px, py, delta, v, yaw, sv, acc, self.cfg.step_length, p)
         else:
-            self.prev_accel = constrain_input(self.x, u, self.params)[:, 1]
-            self.x = step_ks(self.x, u, self.cfg.step_length, self.params)
+            u = scale_action(action[:, :2], p)
+            self.prev_accel = constrain_input(self.x, u, p)[:, 1]
+            self.x = step_ks(self.x, u, self.cfg.step_length, p)
         self.t = self.t + self.cfg.step_length
 
     def off_road(self, cx, cy, yaw, boundary, lat) -> np.ndarray:
@@ -192,7 +204,7 @@ class JunctionCore:
         # termination (the same tests as observe(), in the same order)
         reach = 0.5 * (self._ego_diag + np.hypot(sizes[:, 0], sizes[:, 1]))
         collision = False
-        if np.any((d2 <= reach * reach) & present[0]):  # bounding circles meet: the axis test
+        if ((d2 <= reach * reach) & present[0]).any():  # bounding circles meet: the axis test
             ego_pose = np.array([[cx, cy, yaw]])
             hit = rectangles_overlap(ego_pose, self.size, states[None, 0][..., [0, 1, 3]], sizes[None])
             collision = bool(np.any(hit[0] & present[0]))

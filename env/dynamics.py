@@ -25,7 +25,7 @@ import numpy as np
 from numpy.polynomial import legendre as _leg
 
 __all__ = ["VEHICLE1", "VehicleParams", "center_pose", "constrain_input", "friction_violation"]
-__all__ += ["scale_action", "step_ks", "yaw_rate"]
+__all__ += ["constrain_input_float", "scale_action", "scale_action_float", "step_ks", "step_ks_float", "yaw_rate"]
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ def constrain_input(x: np.ndarray, u: np.ndarray, params: VehicleParams = VEHICL
     x = np.asarray(x, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
     if x.shape == (5,) and u.shape == (2,):  # scalar fast path, the same IEEE operations
-        return np.array(_constrain_single(float(x[2]), float(x[3]), float(u[0]), float(u[1]), p))
+        return np.array(constrain_input_float(float(x[2]), float(x[3]), float(u[0]), float(u[1]), p))
     delta, v, sv, acc = x[..., 2], x[..., 3], u[..., 0], u[..., 1]
     stop = ((delta <= p.steer_min) & (sv <= 0)) | ((delta >= p.steer_max) & (sv >= 0))
     sv = np.where(stop, 0.0, np.clip(sv, p.steer_rate_min, p.steer_rate_max))
@@ -99,7 +99,7 @@ def constrain_input(x: np.ndarray, u: np.ndarray, params: VehicleParams = VEHICL
     return np.stack(np.broadcast_arrays(sv, acc), axis=-1)
 
 
-def _constrain_single(delta: float, v: float, sv: float, acc: float, p: VehicleParams) -> tuple[float, float]:
+def constrain_input_float(delta: float, v: float, sv: float, acc: float, p: VehicleParams) -> tuple[float, float]:
     if (delta <= p.steer_min and sv <= 0) or (delta >= p.steer_max and sv >= 0):
         sv = 0.0
     else:
@@ -140,14 +140,14 @@ def step_ks(
     if not dt > 0.0 or substeps < 1:
         raise ValueError(f"need dt > 0 and substeps >= 1, got dt={dt}, substeps={substeps}")
     if x.ndim == 1 and u.ndim == 1:
-        return _step_single(x, u, float(dt), params, int(substeps))
+        return np.array(step_ks_float(*x.tolist(), *u.tolist(), float(dt), params, int(substeps)))
     return _step_batch(x, u, float(dt), params, int(substeps))
 
 
-def _step_single(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, n: int) -> np.ndarray:
-    """Scalar fast path of :func:`step_ks` (plain floats; same maths as the batch path)."""
-    px, py, d0, v0, yaw = x.tolist()
-    sv, acc = u.tolist()
+def step_ks_float(px: float, py: float, d0: float, v0: float, yaw: float, sv: float, acc: float, dt: float,
+                  p: VehicleParams = VEHICLE1, n: int = 1) -> tuple[float, float, float, float, float]:
+    """:func:`step_ks` of one state on Python floats (the same maths as the batch path, whose
+    sums run through BLAS: the two agree to about 1e-15, far below float32 observations)."""
     sv = min(max(sv, p.steer_rate_min), p.steer_rate_max)  # [rad/s]
     d_lo, d_hi = min(d0, p.steer_min), max(d0, p.steer_max)  # [rad]
     t_d = dt if sv == 0.0 else ((d_hi if sv > 0.0 else d_lo) - d0) / sv  # [s]
@@ -178,7 +178,7 @@ def _step_single(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, n: i
             px += h * sum(map(mul, vw, map(math.cos, yaw_n)))
             py += h * sum(map(mul, vw, map(math.sin, yaw_n)))
             yaw += h * sum(map(mul, _WEIGHTS_L, w))
-    return np.array([px, py, *delta_v(dt), yaw])
+    return (px, py, *delta_v(dt), yaw)
 
 
 def _step_batch(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, n: int) -> np.ndarray:
@@ -302,3 +302,10 @@ def scale_action(action: np.ndarray, params: VehicleParams = VEHICLE1) -> np.nda
     if not np.isfinite(a).all():
         raise ValueError(f"action contains NaN or inf: {a!r}")
     return np.clip(a, -1.0, 1.0) * np.array([params.steer_rate_max, params.a_max])
+
+
+def scale_action_float(steer: float, accel: float, params: VehicleParams = VEHICLE1) -> tuple[float, float]:
+    """:func:`scale_action` of one action on Python floats (the same IEEE operations)."""
+    if not (math.isfinite(steer) and math.isfinite(accel)):
+        raise ValueError(f"action contains NaN or inf: {[steer, accel]!r}")
+    return min(max(steer, -1.0), 1.0) * params.steer_rate_max, min(max(accel, -1.0), 1.0) * params.a_max

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import gymnasium as gym
@@ -97,19 +98,20 @@ class JunctionEnv(gym.Env):
         act = np.asarray(action, dtype=np.float64).reshape(1, -1)
         if act.shape[1] != self.action_space.shape[0]:
             raise ValueError(f"action must have {self.action_space.shape[0]} values, got {np.asarray(action)!r}")
-        if not np.all(np.isfinite(act)):
+        if not all(map(math.isfinite, act[0].tolist())):
             raise ValueError(f"action contains NaN or infinite values: {np.asarray(action)!r}")
         self._core.apply(act)
         self.traffic.advance()
         obs, code, terms = self._observe(first=False)
         drop, bonus = self.curriculum.drop(act)
         self._dropped = drop[0].copy()
-        reward = float(terms[0].sum() + bonus[0])
+        values, b = terms[0].tolist(), float(bonus[0])
+        reward = values[0] + values[1] + values[2] + b  # numpy's order for terms.sum() + bonus (vector env)
         c = int(code[0])
         terminated = c != 0
         self._done = terminated
-        info = {name: float(v) for name, v in zip(TERMS, terms[0], strict=True)}
-        info["dropout_bonus"] = float(bonus[0])
+        info = dict(zip(TERMS, values, strict=True))
+        info["dropout_bonus"] = b
         info["dropped"] = drop[0].copy()
         if self.curriculum.action_dim == 3:
             info["pred"] = float(np.clip(act[0, 2], -1, 1))

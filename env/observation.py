@@ -10,6 +10,7 @@ All functions work on arrays with a leading environment axis ``E``.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +54,9 @@ class ObservationLayout:
             self.slices[b.name] = slice(start, start + b.size)
             start += b.size
         self.size = start
+        futures = [self.slices[f"targets_future_{i}"] for i in range(1, N_FUTURE + 1)]
+        self._future_start = futures[0].start
+        assert all(a.stop == b.start for a, b in itertools.pairwise(futures)) and futures[-1].stop == start
 
     def view(self, obs: np.ndarray, name: str) -> np.ndarray:
         return obs[..., self.slices[name]]
@@ -68,8 +72,10 @@ class ObservationLayout:
     def drop_future(self, obs: np.ndarray, drop: np.ndarray) -> np.ndarray:
         """Zero, in place, future state i of every target where ``drop[e, i-1]`` (obs (E, size),
         drop (E, N) or (1, N) for all envs); returns ``obs``."""
-        for i in range(drop.shape[1]):
-            sel = drop[:, i]
+        if drop.all():  # no curriculum, or evaluation: the future blocks end the vector
+            obs[:, self._future_start:] = 0.0
+            return obs
+        for i, sel in enumerate(drop.T):
             if sel.all():
                 obs[:, self.slices[f"targets_future_{i + 1}"]] = 0.0
             elif sel.any():

@@ -39,6 +39,17 @@ class RoadGeometry:
     def length(self) -> float:
         return (len(self.xy) - 1) * self.ds
 
+    @functools.cached_property
+    def columns(self) -> np.ndarray:
+        """(n, F) samples with the fields :attr:`PathBatch.FIELDS`."""
+        return np.column_stack([self.xy, self.heading, self.curvature, self.half_width, self.clear_left,
+                                self.clear_right, self.boundary])
+
+    @functools.cached_property
+    def rows(self) -> list[list[float]]:
+        """:attr:`columns` as Python floats, for the one-env path (made once per route)."""
+        return self.columns.tolist()
+
 
 def _smooth(a: np.ndarray, window: int) -> np.ndarray:
     if window <= 1:
@@ -93,6 +104,7 @@ class PathBatch:
         self.goal = np.zeros((n_envs, 2))
         self.goal_half_width = np.zeros(n_envs)
         self.env_index = np.arange(n_envs)
+        self.roads: list[RoadGeometry | None] = [None] * n_envs
         self._offsets = np.arange(self.WINDOW) - self.WINDOW // 4
         self._window_lo, self._window_hi = int(self._offsets[0]), int(self._offsets[-1]) + 1
 
@@ -103,14 +115,14 @@ class PathBatch:
             grown[:, : self.data.shape[1]] = self.data
             grown[:, self.data.shape[1]:] = self.data[:, -1:]
             self.data = grown
-        cols = np.column_stack([road.xy, road.heading, road.curvature, road.half_width, road.clear_left,
-                                road.clear_right, road.boundary])
+        cols = road.columns
         self.data[e, :n] = cols
         self.data[e, n:] = cols[-1]
         self.n[e] = n
         self.goal[e] = road.goal_s
         self.goal_half_width[e] = road.goal_half_width
         self.last[e] = -1  # next projection searches the whole path
+        self.roads[e] = road
 
     def project(self, xy: np.ndarray, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Arc length s [m] and signed lateral offset (left positive) [m] of points (E', 2) of the
@@ -162,16 +174,19 @@ class PathBatch:
         return s, -s_ * dx + c * dy
 
     def sample_point(self, s: float, offsets: tuple[float, ...], k: int) -> list[list[float]]:
-        """:meth:`sample` of env ``k`` at arc lengths ``s + offsets``, as nested lists of floats
-        (the same IEEE operations as the batched path)."""
+        """:meth:`sample` of env ``k`` at arc lengths ``s + offsets``, as lists of floats (the same
+        IEEE operations as the batched path, on the route's :attr:`RoadGeometry.rows`)."""
         n = int(self.n[k])
         top, kmax, ds = float(n - 1), max(n - 2, 0), self.ds
-        u = [min(max((s + o) / ds, 0.0), top) for o in offsets]
-        j = [min(int(v), kmax) for v in u]
-        rows = self.data[k]
-        lo = rows[j]
-        f = np.array([v - i for v, i in zip(u, j, strict=True)])
-        return (lo + (rows[[i + 1 for i in j]] - lo) * f[:, None]).tolist()
+        rows = self.roads[k].rows
+        out = []
+        for o in offsets:
+            u = min(max((s + o) / ds, 0.0), top)
+            j = min(int(u), kmax)
+            f = u - j
+            lo, hi = rows[j], rows[min(j + 1, n - 1)]
+            out.append([a + (b - a) * f for a, b in zip(lo, hi, strict=True)])
+        return out
 
     def sample(self, s: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
         """Linear interpolation of every field at arc lengths ``s`` (E', K) of the envs ``idx``
