@@ -1,6 +1,6 @@
 """Env steps per second and reset cost: one env, one process, random actions, resets included.
 
-    python benchmarks/bench_env.py [--scenarios DIR] [--steps N] [--repeats R]
+    python benchmarks/bench_env.py [--scenarios DIR] [--steps N] [--repeats R] [--actions uniform|policy]
 
 Prints the median over repeats, with the machine's core count.
 """
@@ -23,6 +23,8 @@ def main() -> int:
     ap.add_argument("--scenarios", type=Path, help="scenario set (default: a fresh 200-scenario four-way set)")
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--actions", choices=("uniform", "policy"), default="uniform",
+                    help="uniform in [-1, 1] (default), or N(0, 0.37) clipped, as an untrained policy samples")
     ap.add_argument("--profile", action="store_true", help="print a cProfile of one repeat")
     args = ap.parse_args()
 
@@ -36,7 +38,11 @@ def main() -> int:
         generate_set(default_settings("four-way", count=200), root)
     env = JunctionEnv(root, split="train")
     env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, (args.steps, 2)).astype(np.float32)
+    rng = np.random.default_rng(0)
+    if args.actions == "policy":  # what an untrained policy samples (log_std_init -1: std 0.37)
+        actions = np.clip(rng.normal(scale=0.37, size=(args.steps, 2)), -1, 1).astype(np.float32)
+    else:
+        actions = rng.uniform(-1, 1, (args.steps, 2)).astype(np.float32)
 
     def run() -> tuple[float, float, int]:
         reset_time, resets = 0.0, 0
@@ -62,7 +68,7 @@ def main() -> int:
     step_us = statistics.median((r[0] - r[1]) / (args.steps - r[2]) * 1e6 for r in results)
     reset_ms = statistics.median(r[1] / max(r[2], 1) * 1e3 for r in results)
     resets = statistics.median(r[2] for r in results)
-    print(f"cores={os.cpu_count()} steps={args.steps} repeats={args.repeats}")
+    print(f"cores={os.cpu_count()} steps={args.steps} repeats={args.repeats} actions={args.actions}")
     print(f"env steps/s (resets included): {rate:,.0f}")
     print(f"step: {step_us:.1f} us   reset: {reset_ms:.2f} ms   resets per {args.steps} steps: {resets:.0f}")
     env.close()

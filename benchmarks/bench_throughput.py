@@ -160,6 +160,7 @@ def main() -> int:
 
     print(f"cores={cores} steps={args.steps} repeats={args.repeats} (medians)")
     env, run = single_env(root)
+    run(args.steps * 10)  # warm-up: the routes' geometry is computed once per process
     report("1 live env (JunctionEnv, libsumo)", rate(run, args.steps * 10, args.repeats), 1)
     env.close()
     lib, run = bare_sumo(root, 32)
