@@ -18,6 +18,36 @@ from pathlib import Path
 import numpy as np
 
 
+def breakdown(env, actions) -> tuple[float, list[tuple[str, float]]]:
+    """Mean microseconds per step of the parts of ``JunctionEnv.step``, timed by calling them one
+    by one as ``step`` does (the timer calls add about 0.1 us each)."""
+    from env.observation import LAYOUT
+
+    core, traffic, pc = env._core, env.traffic, time.perf_counter
+    names = ("KS1 step", "SUMO step + read", "window", "observation + termination", "dropout")
+    spent = [0.0] * len(names)
+    for a in actions:
+        act = np.asarray(a, dtype=np.float64).reshape(1, -1)
+        t0 = pc()
+        core.apply(act)
+        t1 = pc()
+        traffic.advance()
+        t2 = pc()
+        states, present = traffic.window()
+        t3 = pc()
+        obs, code, _ = core.observe(states[None], present[None], env._sizes)
+        t4 = pc()
+        drop, _ = env.curriculum.drop(act)
+        LAYOUT.drop_future(obs, drop)
+        t5 = pc()
+        for i, dt in enumerate((t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+            spent[i] += dt
+        if code[0]:
+            env.reset()
+    total = sum(spent)
+    return total, [(n, s / len(actions) * 1e6) for n, s in zip(names, spent, strict=True)]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", type=Path, help="scenario set (default: a fresh 200-scenario four-way set)")
@@ -26,6 +56,8 @@ def main() -> int:
     ap.add_argument("--actions", choices=("uniform", "policy"), default="uniform",
                     help="uniform in [-1, 1] (default), or N(0, 0.37) clipped, as an untrained policy samples")
     ap.add_argument("--profile", action="store_true", help="print a cProfile of one repeat")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also time the parts of a step (KS1, SUMO, observation, ...), median over repeats")
     args = ap.parse_args()
 
     from env.junction_env import JunctionEnv
@@ -64,13 +96,17 @@ def main() -> int:
         cProfile.runctx("run()", globals(), locals(), "/tmp/bench_env.prof")
         pstats.Stats("/tmp/bench_env.prof").sort_stats("tottime").print_stats(20)
     results = [run() for _ in range(args.repeats)]
-    rate = statistics.median(args.steps / r[0] for r in results)
+    rates = sorted(args.steps / r[0] for r in results)
+    rate = statistics.median(rates)
     step_us = statistics.median((r[0] - r[1]) / (args.steps - r[2]) * 1e6 for r in results)
     reset_ms = statistics.median(r[1] / max(r[2], 1) * 1e3 for r in results)
     resets = statistics.median(r[2] for r in results)
     print(f"cores={os.cpu_count()} steps={args.steps} repeats={args.repeats} actions={args.actions}")
-    print(f"env steps/s (resets included): {rate:,.0f}")
+    print(f"env steps/s (resets included): {rate:,.0f}   (repeats from {rates[0]:,.0f} to {rates[-1]:,.0f})")
     print(f"step: {step_us:.1f} us   reset: {reset_ms:.2f} ms   resets per {args.steps} steps: {resets:.0f}")
+    if args.breakdown:
+        parts = statistics.median_low([breakdown(env, actions) for _ in range(args.repeats)])
+        print("per step [us]: " + "   ".join(f"{k} {v:.1f}" for k, v in parts[1]))
     env.close()
     return 0
 
