@@ -67,6 +67,19 @@ def test_info_summarises_the_set(cli_set):
         assert re.search(r"ego start \(arc length on its lane\): [\d.]+ \.\. [\d.]+ m", block)
 
 
+def test_info_into_a_closed_pipe_stops_quietly(cli_set):
+    """``junction info DIR | head -1``: no BrokenPipeError traceback when the reader has gone."""
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first line: every write fails with EPIPE
+    try:
+        proc = subprocess.run([str(JUNCTION), "info", str(cli_set)], stdout=write, stderr=subprocess.PIPE,
+                              timeout=60, check=False)
+    finally:
+        os.close(write)
+    assert b"Traceback" not in proc.stderr and b"BrokenPipe" not in proc.stderr, proc.stderr.decode()
+    assert proc.returncode == 141
+
+
 def test_info_on_t_junction_with_target_range(tmp_path):
     out = tmp_path / "tj"
     proc = junction("generate", "--layout", "t-junction", "--count", 40, "--targets", "1-5", "--out", out)
