@@ -4,6 +4,10 @@
 targets' look-ahead windows it computes observation, reward and termination for all
 environments at once, with no per-vehicle Python loops. The Gymnasium adapter uses it with
 E = 1; a vector env can use it with many.
+
+For one env (E = 1, or a single ``idx``) ``observe`` and ``apply`` take a path on Python floats
+that performs the batched path's IEEE operations: at E = 1 numpy's per-call overhead, not the
+arithmetic, would set the step's cost. ``tests/test_core.py`` compares the two bit for bit.
 """
 
 from __future__ import annotations
