@@ -53,7 +53,8 @@ def generate_set(settings: GeneratorSettings, out: Path, force: bool = False, pr
     layout = LAYOUTS[settings.layout]
     net_cached = build_net(layout)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    _remove_stale_partials(out)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.parent))
     try:
         shutil.copyfile(net_cached, tmp / NET_FILE)
         (tmp / "routes").mkdir()
@@ -75,6 +76,25 @@ def generate_set(settings: GeneratorSettings, out: Path, force: bool = False, pr
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def _remove_stale_partials(out: Path) -> None:
+    """Remove the temporaries that killed runs (SIGKILL, power loss) left beside ``out``: those
+    whose process no longer exists."""
+    for p in out.parent.glob(f".{out.name}.partial-*"):
+        pid = p.name[len(f".{out.name}.partial-"):].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def _jsonable(obj):

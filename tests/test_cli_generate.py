@@ -180,7 +180,14 @@ def test_interrupted_run_leaves_no_complete_looking_set(sig, tmp_path):
     else:
         assert proc.returncode == -signal.SIGKILL
         # what a killed run leaves is hidden and has no manifest
-        assert all(p.name.startswith(".big.partial-") and not (p / MANIFEST).exists() for p in tmp_path.iterdir())
+        left = list(tmp_path.iterdir())
+        assert left and all(p.name.startswith(".big.partial-") and not (p / MANIFEST).exists() for p in left)
+        # the next run removes it, and keeps the temporary of a run that is still alive
+        alive = tmp_path / f".big.partial-{os.getpid()}-x"
+        alive.mkdir()
+        proc = junction("generate", "--count", 5, "--out", out)
+        assert proc.returncode == 0, proc.stderr
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["big", alive.name])
 
 
 def test_killed_forced_run_keeps_the_previous_set(cli_set, tmp_path):
