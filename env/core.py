@@ -83,7 +83,10 @@ class JunctionCore:
         """Advance every ego by one step; ``action`` (E, 2) in [-1, 1] (clipped; NaN raises)."""
         p = self.params
         if self.n == 1:  # one state: the float paths (numpy call overhead would dominate)
-            sv, acc = scale_action_float(*action[0, :2].tolist(), p)
+            a = action[0, :2].tolist()
+            if len(a) != 2:
+                raise ValueError(f"action must have shape (..., 2), got {np.shape(action)}: {action!r}")
+            sv, acc = scale_action_float(a[0], a[1], params=p)
             px, py, delta, v, yaw = self.x[0].tolist()
             self.prev_accel[0] = constrain_input_float(delta, v, sv, acc, p)[1]
             self.x[0] = step_ks_float(px, py, delta, v, yaw, sv, acc, self.cfg.step_length, p)
@@ -220,6 +223,8 @@ class JunctionCore:
                 xs.append(cx + c * lx - s_ * ly)
                 ys.append(cy + s_ * lx + c * ly)
             off_road = not shapely.contains_xy(self.area, xs, ys).all()
+        # numpy's tan, not math.tan: with numpy's SIMD loops they differ in the last bit (sin, cos
+        # and sqrt agree; tests/test_observation.py checks the conversions that rely on it)
         lateral = v * (v / p.wheelbase * float(np.tan(steer)))
         dynamics = accel * accel + lateral * lateral > p.a_max**2
         goal_s = self.paths.goal[k]

@@ -146,8 +146,10 @@ def step_ks(
 
 def step_ks_float(px: float, py: float, d0: float, v0: float, yaw: float, sv: float, acc: float, dt: float,
                   p: VehicleParams = VEHICLE1, n: int = 1) -> tuple[float, float, float, float, float]:
-    """:func:`step_ks` of one state on Python floats (the same maths as the batch path, whose
-    sums run through BLAS: the two agree to about 1e-15, far below float32 observations)."""
+    """:func:`step_ks` of one state on Python floats: the same maths as the batch path, but yaw is
+    added up segment by segment and the Gauss sums run left to right, where the batch path uses
+    ``cumsum`` and matrix products. The two differ in the last digits (about 1e-14 after an
+    episode), far below the float32 observation."""
     sv = min(max(sv, p.steer_rate_min), p.steer_rate_max)  # [rad/s]
     d_lo, d_hi = min(d0, p.steer_min), max(d0, p.steer_max)  # [rad]
     t_d = dt if sv == 0.0 else ((d_hi if sv > 0.0 else d_lo) - d0) / sv  # [s]

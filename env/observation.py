@@ -142,6 +142,7 @@ def target_blocks_one(cx: float, cy: float, yaw: float, c: float, s: float, stat
     Returns:
         (N+1, 5, 4) blocks, and (M,) squared distances of the targets' centres now (for collision).
     """
+    states = np.asarray(states, dtype=np.float64)  # a float32 array would compute in float32
     h, m, _ = states.shape
     dx = states[..., 0] - cx
     dy = states[..., 1] - cy

@@ -178,7 +178,10 @@ class PathBatch:
         IEEE operations as the batched path, on the route's :attr:`RoadGeometry.rows`)."""
         n = int(self.n[k])
         top, kmax, ds = float(n - 1), max(n - 2, 0), self.ds
-        rows = self.roads[k].rows
+        road = self.roads[k]
+        if road is None:
+            raise RuntimeError(f"env {k} has no reference path yet; reset it first")
+        rows = road.rows
         out = []
         for o in offsets:
             u = min(max((s + o) / ds, 0.0), top)

@@ -6,8 +6,9 @@ and termination run once per step for all of them, with no per-env Python work e
 fills once per scenario, which is exact because targets never react to the ego. Each env
 resets on its own when its episode ends (SB3 auto-reset, ``terminal_observation`` in its info).
 
-Given the same seeds and actions it returns exactly what E separate :class:`JunctionEnv` give
-(tests compare observations, rewards and outcomes bit for bit).
+Given the same seeds and actions it returns exactly what E separate :class:`JunctionEnv` give:
+tests compare the observations, float32 rewards and outcomes bit for bit. (The one-env KS1 step
+sums in another order, so float64 ego states may differ in the last digits, about 1e-14.)
 """
 
 from __future__ import annotations

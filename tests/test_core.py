@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from env.collision import corners, outside
 from env.config import EnvConfig
@@ -95,3 +96,17 @@ def test_one_env_observe_equals_the_batched_path_bit_for_bit(fourway_set):
                 np.testing.assert_array_equal(t[0], terms[e])
             seen |= set(code.tolist())
     assert seen == {0, 1, 2, 3, 4, 5}, seen  # running and every outcome were compared
+
+
+def test_apply_rejects_bad_actions_with_their_values(fourway_set):
+    """Both the one-env and the batched path of JunctionCore.apply (pure unit, no SUMO)."""
+    sset = load_scenario_set(fourway_set)
+    area = drivable_area(sset.net_file)
+    for n in (1, 3):
+        core = JunctionCore(n, EnvConfig(), area)
+        with pytest.raises(ValueError, match=r"shape \(\.\.\., 2\)"):
+            core.apply(np.zeros((n, 1)))
+        bad = np.zeros((n, 2))
+        bad[0, 0] = np.nan
+        with pytest.raises(ValueError, match="nan"):
+            core.apply(bad)
