@@ -120,6 +120,12 @@ def test_eval_run_ttc_random_and_plot(tmp_path, c2_run, fourway_set):
         assert rep["episodes"] == 6 and sum(rep["outcomes"].values()) == 6
         assert rep["success_rate"] == rep["outcomes"]["goal"] / 6
         assert [x["scenario"] for x in rep["results"]] == sorted(x["scenario"] for x in rep["results"])
+        by_goal = rep["by_goal"]  # per goal direction: the episodes and outcomes add up to the whole
+        assert sum(g["episodes"] for g in by_goal.values()) == 6
+        for o, count in rep["outcomes"].items():
+            assert sum(g["outcomes"][o] for g in by_goal.values()) == count
+        for g, sub in by_goal.items():
+            assert sub["episodes"] == sum(x["goal"] == g for x in rep["results"])
     assert "pred" in reports["run"]  # curriculum 2: pred as a confidence score
     png = tmp_path / "fig.png"
     r = junction("plot", str(c2_run), "--eval", *(str(tmp_path / f"{n}.json") for n in reports), "--out", str(png))

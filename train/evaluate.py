@@ -83,6 +83,14 @@ def summarize(results: list[dict]) -> dict:
         "mean_reward": float(np.mean([r["reward"] for r in results])) if n else float("nan"),
         "mean_length": float(np.mean([r["length"] for r in results])) if n else float("nan"),
     }
+    goals = sorted({r["goal"] for r in results if "goal" in r})
+    if goals:  # a policy may master some goal directions and never try the others
+        report["by_goal"] = {}
+        for g in goals:
+            sub = collections.Counter(r["outcome"] for r in results if r.get("goal") == g)
+            m = sum(sub.values())
+            report["by_goal"][g] = {"episodes": m, "success_rate": sub["goal"] / m,
+                                    "outcomes": {o: sub.get(o, 0) for o in REPORT_OUTCOMES}}
     preds = [r["mean_pred"] for r in results if r["mean_pred"] is not None]
     if preds:
         report["pred"] = {
@@ -135,6 +143,9 @@ def run_eval(args: argparse.Namespace) -> int:
         results.sort(key=lambda r: order[r["scenario"]])
     if snapshot is not None:
         snapshot.cleanup()
+    direction = {s.id: s.goal.direction for s in sset.scenarios}
+    for r in results:
+        r["goal"] = direction[r["scenario"]]
     report = {"policy": str(args.run_dir) if args.run_dir else spec, "scenarios": str(args.scenarios),
               "layout": sset.layout.kind, "split": args.split,
               "command": shlex.join(["junction", *sys.argv[1:]]), **summarize(results), "results": results}
@@ -153,6 +164,10 @@ def run_eval(args: argparse.Namespace) -> int:
     o = report["outcomes"]
     print(f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
           f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}")
+    for g, sub in report.get("by_goal", {}).items():
+        failures = ", ".join(f"{k} {v}" for k, v in sub["outcomes"].items() if k != "goal" and v)
+        detail = f" ({failures})" if failures else ""
+        print(f"  goal {g}: success {sub['success_rate']:.2%} of {sub['episodes']}{detail}")
     if "pred" in report:
         print(f"  pred (confidence): mean {report['pred']['mean']:.3f}, std {report['pred']['std']:.3f}")
     return 0
