@@ -176,7 +176,6 @@ class JunctionCore:
         code = outcome(collision, off_road, dynamics, goal, time_out)
         return obs, code, reward_terms(self.cfg.reward, self.table, d_long, d_lat, code)
 
-
     def _observe_one(self, k: int, states: np.ndarray, present: np.ndarray, sizes: np.ndarray, first: bool):
         """:meth:`observe` of env ``k`` alone: the same IEEE operations on Python floats, since at
         E = 1 numpy's per-call overhead would dominate the step. ``tests/test_core.py`` checks
@@ -235,4 +234,3 @@ class JunctionCore:
         r = cfg.reward
         terms = np.array([[r.rho_long * d_long, r.rho_lat * d_lat, self.table[code]]])
         return obs, np.array([code]), terms
-
