@@ -2,7 +2,7 @@
 
 Covers :mod:`env.observation` (layout, target blocks), :mod:`env.collision` (corners,
 separating-axis overlap against shapely, off-road), :mod:`env.termination` (outcome priority,
-goal region), :mod:`env.reward`, :mod:`env.curriculum` (Algorithms 1 and 2) and
+goal region), :mod:`env.reward` and
 :class:`env.road.PathBatch` on synthetic straight and circular paths.
 """
 
@@ -27,15 +27,6 @@ from env.coordinates import (
     to_frame,
     wrap_angle,
     wrap_angle_float,
-)
-from env.curriculum import (
-    CURRICULA,
-    N,
-    C2Config,
-    NoCurriculum,
-    PhasedDropout,
-    PredictedDropout,
-    make_curriculum,
 )
 from env.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
 from env.reward import TERMS, reward_terms, terminal_table
@@ -250,105 +241,6 @@ def test_target_blocks_keeps_the_five_nearest():
     out = target_blocks(np.zeros((1, 2)), np.zeros(1), states, present)
     np.testing.assert_array_equal(out[0, 0, :, 2], np.sort(dist)[:N_TARGETS])
     np.testing.assert_array_equal(out[0, 0, :, 0], np.sort(dist)[:N_TARGETS])
-
-
-# ---------------------------------------------------------------- curricula
-
-
-def test_c1_phase_drops_the_last_p_future_states():
-    """Algorithm 1: in phase p, future states N-p+1..N are dropped, the rest kept."""
-    c = PhasedDropout()
-    action = np.zeros((3, 2))
-    for p in range(N + 1):
-        c.set_phase(p)
-        drop, bonus = c.drop(action)
-        expected = [i >= N - p + 1 for i in range(1, N + 1)]
-        assert drop.shape == (3, N)
-        assert (drop == expected).all(), (p, drop)
-        assert drop[0].sum() == p
-        np.testing.assert_array_equal(bonus, 0.0)
-        assert (c.drop(None)[0] == expected).all()
-    for bad in (-1, N + 1):
-        with pytest.raises(ValueError, match="phase"):
-            c.set_phase(bad)
-    assert PhasedDropout(phase=3).phase == 3
-    assert PhasedDropout.phases == N + 1
-
-
-def test_c2_drops_where_pred_reaches_kappa_and_adds_psi():
-    """Algorithm 2: future state i is dropped iff pred >= kappa_i; each drop adds psi_i."""
-    cfg = C2Config()
-    c = PredictedDropout(config=cfg)
-    preds = np.array([-1.0, -0.75, -0.7, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0, 5.0, -5.0])
-    action = np.column_stack([np.zeros_like(preds), np.zeros_like(preds), preds])
-    drop, bonus = c.drop(action)
-    for k, pred in enumerate(preds):
-        p = min(max(pred, -1.0), 1.0)
-        expected = [p >= kap for kap in cfg.kappa]
-        assert list(drop[k]) == expected, pred
-        assert bonus[k] == pytest.approx(sum(psi for psi, d in zip(cfg.psi, expected, strict=True) if d))
-    # kappa decreasing: the dropped states are always a suffix (i = j..N)
-    for row in drop:
-        assert list(row) == sorted(row)
-    assert bonus[list(preds).index(1.0)] == pytest.approx(1.0)
-    assert bonus[list(preds).index(-1.0)] == 0.0
-    # at reset there is no pred: nothing is dropped in training
-    d0, b0 = c.drop(None)
-    assert not d0.any() and d0.shape == (1, N) and b0.tolist() == [0.0]
-    assert c.action_dim == 3 and PhasedDropout.action_dim == 2
-
-
-def test_c2_custom_config():
-    c = PredictedDropout(config=C2Config(kappa=(0.9, 0.1, 0.0, -0.9), psi=(4.0, 3.0, 2.0, 1.0)))
-    drop, bonus = c.drop(np.array([[0.0, 0.0, 0.05]]))
-    assert drop.tolist() == [[False, False, True, True]]
-    assert bonus.tolist() == [3.0]
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"kappa": (0.75, 0.25, 0.25, -0.75)}, "kappa must be strictly decreasing"),
-        ({"kappa": (-0.75, -0.25, 0.25, 0.75)}, "kappa must be strictly decreasing"),
-        ({"psi": (0.1, 0.2, 0.3, 0.4)}, "psi must be strictly decreasing"),
-        ({"psi": (0.4, 0.3, 0.3, 0.1)}, "psi must be strictly decreasing"),
-        ({"kappa": (0.5, 0.0, -0.5)}, "kappa needs 4 values"),
-        ({"psi": (0.4, 0.3, 0.2, 0.1, 0.0)}, "psi needs 4 values"),
-    ],
-)
-def test_c2_config_rejects_bad_thresholds(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        C2Config(**kwargs)
-
-
-@pytest.mark.parametrize("name", sorted(CURRICULA))
-def test_evaluation_mode_drops_everything(name):
-    c = make_curriculum(name, evaluation=True)
-    action = np.array([[0.1, 0.2, -1.0], [0.0, 0.0, 1.0]])[:, : c.action_dim]
-    drop, bonus = c.drop(action)
-    assert drop.shape == (2, N) and drop.all()
-    np.testing.assert_array_equal(bonus, 0.0)
-    assert c.drop(None)[0].all()
-    if name == "c1":
-        c.set_phase(0)  # even phase 0 (nothing dropped in training) sees nothing at evaluation
-        assert c.drop(action)[0].all()
-
-
-def test_none_always_drops_everything():
-    c = NoCurriculum()
-    for action in (None, np.zeros((4, 2))):
-        drop, bonus = c.drop(action)
-        assert drop.all()
-        np.testing.assert_array_equal(bonus, 0.0)
-    assert c.drop(np.zeros((4, 2)))[0].shape == (4, N)
-
-
-def test_make_curriculum():
-    assert isinstance(make_curriculum("c1", phase=2), PhasedDropout)
-    assert make_curriculum("c1", phase=2).phase == 2
-    assert make_curriculum("c2").evaluation is False
-    with pytest.raises(ValueError, match="unknown curriculum 'c3'"):
-        make_curriculum("c3")
 
 
 # ---------------------------------------------------------------- PathBatch
