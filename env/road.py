@@ -132,8 +132,9 @@ class PathBatch:
         moves less than 5 m per step); after a reset the whole path is searched.
         """
         e = self.env_index if idx is None else idx
-        if len(e) == 1:  # one env: a slice instead of fancy indexing, the same arithmetic
-            return self._project_one(xy, int(e[0]))
+        if len(e) == 1:  # one env: the float path, the same arithmetic
+            s, lat = self.project_point(float(xy[0, 0]), float(xy[0, 1]), int(e[0]))
+            return np.array([s]), np.array([lat])
         rows = np.arange(len(e))
         last, n = self.last[e], self.n[e]
         if np.any(last < 0):
@@ -150,10 +151,6 @@ class PathBatch:
         c, s_ = np.cos(p[:, 2]), np.sin(p[:, 2])
         s = np.clip(i * self.ds + c * dx + s_ * dy, 0.0, (n - 1) * self.ds)
         return s, -s_ * dx + c * dy
-
-    def _project_one(self, xy: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        s, lat = self.project_point(float(xy[0, 0]), float(xy[0, 1]), k)
-        return np.array([s]), np.array([lat])
 
     def project_point(self, x: float, y: float, k: int) -> tuple[float, float]:
         """:meth:`project` of one point of env ``k``, on Python floats (the same IEEE operations;
