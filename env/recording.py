@@ -23,6 +23,7 @@ import os
 import tempfile
 import time
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -280,7 +281,8 @@ def load_episode(path: str | Path) -> Episode:
             arrays = {k: data[k] for k in FIELDS}
     except EpisodeFormatError:
         raise
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError, TypeError, UnicodeDecodeError,
+            NotImplementedError, RuntimeError, MemoryError, OverflowError, IndexError) as exc:
         raise EpisodeFormatError(f"{path}: truncated or corrupt episode file ({type(exc).__name__}: {exc})") from None
     _check_arrays(path, header, arrays)
     return Episode(path=path, header=header, **arrays)

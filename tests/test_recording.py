@@ -172,10 +172,17 @@ def test_load_refuses_truncated_corrupt_and_foreign_files(recorded, tmp_path):
     with zipfile.ZipFile(path) as z:  # flip bytes inside the compressed data of one array
         info = z.getinfo("ego_state.npy")
     name_len, extra_len = struct.unpack("<HH", raw[info.header_offset + 26: info.header_offset + 30])
-    start = info.header_offset + 30 + name_len + extra_len + info.compress_size // 2
-    bad = bytearray(raw)
-    bad[start:start + 8] = bytes(b ^ 0xFF for b in bad[start:start + 8])
-    cases["corrupt"].write_bytes(bytes(bad))
+    data0 = info.header_offset + 30 + name_len + extra_len
+    # Whether flipped bytes make zlib fail ("invalid distance too far back") or decompress to
+    # wrong bytes caught by the CRC depends on the bytes zlib wrote, which differ between zlib
+    # builds: flip at 16 spread positions of the member so that every run meets both kinds.
+    for k in range(16):
+        start = data0 + (info.compress_size - 8) * k // 15
+        bad = bytearray(raw)
+        bad[start:start + 8] = bytes(b ^ 0xFF for b in bad[start:start + 8])
+        cases[f"corrupt{k}"] = tmp_path / f"corrupt{k}.npz"
+        cases[f"corrupt{k}"].write_bytes(bytes(bad))
+    del cases["corrupt"]
     cases["not_a_zip"] = tmp_path / "text.npz"
     cases["not_a_zip"].write_text("hello")
     cases["empty"] = tmp_path / "empty.npz"
@@ -192,6 +199,6 @@ def test_load_refuses_truncated_corrupt_and_foreign_files(recorded, tmp_path):
         with pytest.raises(EpisodeFormatError) as err:
             load_episode(p)
         assert str(p) in str(err.value), name
-        assert expect[name] in str(err.value), (name, str(err.value))
+        assert expect[name.rstrip("0123456789")] in str(err.value), (name, str(err.value))
     with pytest.raises(EpisodeFormatError, match="no such episode file"):
         load_episode(tmp_path / "absent.npz")
