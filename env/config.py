@@ -24,8 +24,11 @@ class EnvConfig:
 
     step_length: float = 0.1  # [s] ego and SUMO step
     lookahead: int = 4  # N future states of each target [steps]
-    time_out: float = 15.0  # [s]; the paper's "150 sec" is 150 CommonRoad steps of 0.1 s
-    waypoint_offsets: tuple[float, ...] = (2.0, 5.0, 10.0, 15.0, 25.0)  # [m] ahead of the projection
+    time_out: float = 150.0  # [s], the paper's text: "a time-out of 150 sec" (release 0.1 read it as 15 s)
+    # [m] along the path from the ego's projection, clamped to the path's ends: CommonRoad-RL's default
+    # ``distances_route_reference_path``. -1000 is the path's start and 100 (beyond the goal lane's
+    # end) its last point, so the goal direction is visible from the first step.
+    waypoint_offsets: tuple[float, ...] = (-1000.0, 0.0, 5.0, 15.0, 100.0)
     path_resolution: float = 0.25  # [m] spacing of the resampled reference path
     max_targets: int = 5  # observed targets (nearest first)
     reward: RewardConfig = field(default_factory=RewardConfig)

@@ -82,6 +82,18 @@ class ObservationLayout:
                 obs[sel, self.slices[f"targets_future_{i + 1}"]] = 0.0
         return obs
 
+    def observed(self, obs: np.ndarray) -> np.ndarray:
+        """Which entries of ``obs`` (..., size) carry information: every ego, path, goal and road
+        entry, and the 4 values of a target slot unless all four are zero (an empty slot or a
+        dropped future state; see the module docstring). The normaliser of the training code
+        leaves the others at exactly 0 (:mod:`train.normalize`)."""
+        obs = np.asarray(obs)
+        start = self.slices["targets_now"].start
+        lead = obs.shape[:-1]
+        slots = obs[..., start:].reshape(*lead, -1, TARGET_FIELDS)
+        live = np.repeat(np.any(slots != 0.0, axis=-1), TARGET_FIELDS, axis=-1)
+        return np.concatenate([np.ones((*lead, start), dtype=bool), live], axis=-1)
+
     def names(self) -> list[str]:
         """One name per entry, e.g. ``targets_future_2[3].v`` (for docs and debugging)."""
         fields = {"ego": ("v", "prev_accel", "prev_steer", "heading"),

@@ -50,6 +50,8 @@ class TrajectoryBank:
                     traffic.advance()
                     states, present = traffic.window()
                     self.states[i, k], self.present[i, k] = states[-1], present[-1]
+                    if not present[-1].any() and traffic.sumo.simulation.getMinExpectedNumber() == 0:
+                        break  # every target has left and none is pending: the later frames stay absent (zeros)
                 lengths, widths = traffic.sizes
                 self.sizes[i, :, 0], self.sizes[i, :, 1] = lengths, widths
         finally:

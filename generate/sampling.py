@@ -41,7 +41,9 @@ class GeneratorSettings:
     target_stop_distance: tuple[float, float] = (15.0, 70.0)  # [m] target front to the stop line
     target_speed: tuple[float, float] = (5.0, 10.0)  # [m/s]
     target_spacing: float = 15.0  # [m] least gap between fronts of targets in one lane
-    goal_s: tuple[float, float] = (10.0, 30.0)  # [m] goal stretch along the exit lane
+    # [m] goal stretch along the exit lane, from its start, as CommonRoad's goals are whole exit lanelets
+    # (public ZAM_Tjunction-1_42_T-1); release 0.1 started it 10 m into the lane
+    goal_s: tuple[float, float] = (0.0, 30.0)
     heading_tolerance: float = 0.2  # [rad]
     ego_size: tuple[float, float] = (4.298, 1.674)  # [m] length, width (KS vehicle 1)
     vtype: VType = field(default_factory=VType)

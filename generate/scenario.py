@@ -26,6 +26,9 @@ SCHEMA_VERSION = 1
 MANIFEST = "manifest.json"
 NET_FILE = "net.net.xml"
 SPLITS = ("train", "test")
+#: parts of the train split for tuning without the test split: ``fit`` to train on, ``val`` to select on
+DERIVED_SPLITS = ("fit", "val")
+VAL_EVERY = 5  # every 5th train scenario is in ``val``
 DIRECTIONS = ("left", "straight", "right")
 
 
@@ -195,10 +198,16 @@ class ScenarioSet:
         return self.root / NET_FILE
 
     def split(self, name: str | None) -> tuple[Scenario, ...]:
+        """The scenarios of split ``name``: ``train``, ``test``, or one of the two parts of the
+        train split that tuning uses (:data:`DERIVED_SPLITS`): ``val`` (every 5th train scenario
+        in manifest order, 20 %) and ``fit`` (the other 80 %). None: every scenario."""
         if name is None:
             return self.scenarios
+        if name in DERIVED_SPLITS:
+            train = [s for s in self.scenarios if s.split == "train"]
+            return tuple(s for i, s in enumerate(train) if (i % VAL_EVERY == VAL_EVERY - 1) == (name == "val"))
         if name not in SPLITS:
-            raise ScenarioError(f"unknown split {name!r}; choose one of {SPLITS}")
+            raise ScenarioError(f"unknown split {name!r}; choose one of {(*SPLITS, *DERIVED_SPLITS)}")
         return tuple(s for s in self.scenarios if s.split == name)
 
     def by_id(self, scenario_id: str) -> Scenario:

@@ -7,6 +7,7 @@ tiles and the SUMO version, and written atomically. netconvert's errors and warn
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import shutil
@@ -88,11 +89,18 @@ def _f(value: float) -> str:
     return f"{value:.3f}"
 
 
+#: segments per internal lane (netconvert's ``--junctions.internal-link-detail``; its default is 5)
+INTERNAL_LINK_DETAIL = 20
+
+
 def netconvert_args(layout: Layout) -> list[str]:
     return [
         "--no-turnarounds", "true",
         "--offset.disable-normalization", "true",
         "--junctions.corner-detail", "5",
+        # internal (junction) lanes as 20 segments instead of netconvert's 5 (4 straight pieces, whose
+        # heading jumped by up to 0.49 rad inside a turn and made the curvature input spike to 0.25 1/m)
+        "--junctions.internal-link-detail", str(INTERNAL_LINK_DETAIL),
         "--default.lanewidth", _f(layout.lane_width),
         "--default.junctions.radius", _f(layout.corner_radius),
         "--no-warnings", "false",
@@ -107,7 +115,9 @@ def build_net(layout: Layout, tiles: int | None = None, out: Path | None = None)
     """
     if tiles is not None and tiles < 1:
         raise ValueError(f"tiles must be >= 1, got {tiles}")
-    name = f"{layout.kind}-{layout.key()}" + ("" if tiles is None else f"-x{tiles}")
+    # the cache name carries a digest of the netconvert options, so that a change of them never reuses a stale net
+    opts = hashlib.sha256(" ".join(netconvert_args(layout)).encode()).hexdigest()[:8]
+    name = f"{layout.kind}-{layout.key()}-{opts}" + ("" if tiles is None else f"-x{tiles}")
     target = Path(out) if out is not None else cache_dir() / f"{name}-sumo{SUMO_VERSION}.net.xml"
     if out is None and target.exists():  # an explicit ``out`` may hold another layout's net: rebuild
         return target

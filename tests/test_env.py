@@ -157,7 +157,12 @@ def test_reset_observation_matches_hand_computation(fourway_set, closing):
     assert (cx, cy, yaw) == (pytest.approx(ex), pytest.approx(ey), pytest.approx(eh))
 
     np.testing.assert_allclose(obs[S["ego"]], [0.0, 0.0, 0.0, 0.0], atol=1e-6)  # heading from the start lane
-    expected_path = np.column_stack([CFG.waypoint_offsets, np.zeros(5), np.zeros(5)]).ravel()
+    # the waypoints sit CFG.waypoint_offsets along the (straight) path from the ego's projection,
+    # clamped to the path's ends: -1000 m is the path's start, sc.ego.s behind the ego
+    path_len = scenario_road(sset.net_file, sc, CFG.path_resolution).length
+    along = np.clip(CFG.waypoint_offsets, -sc.ego.s, path_len - sc.ego.s)
+    assert along[0] == -sc.ego.s and CFG.waypoint_offsets[0] == -1000.0
+    expected_path = np.column_stack([along, np.zeros(5), np.zeros(5)]).ravel()
     np.testing.assert_allclose(obs[S["path"]], expected_path, atol=1e-5)
     np.testing.assert_allclose(obs[S["goal"]], [0.0, 0.0, 0.0, CFG.time_out], atol=1e-6)
     half = layout.lane_width / 2  # 1.75
@@ -256,10 +261,11 @@ def test_full_throttle_straight_is_not_a_dynamics_violation(fw_env):
         assert info.get("outcome") != "dynamics"
 
 
-def test_time_out_after_150_steps_at_rest(fw_env):
+def test_time_out_after_150_s_at_rest(fw_env):
+    """The paper's "time-out of 150 sec": 1500 steps of 0.1 s."""
     sc = fw_env.scenario_set.scenarios[2]
-    trace = run(fw_env, sc.id, lambda o, k: ZERO)
-    assert len(trace) - 1 == round(CFG.time_out / CFG.step_length) == 150
+    trace = run(fw_env, sc.id, lambda o, k: ZERO, max_steps=2000)
+    assert len(trace) - 1 == round(CFG.time_out / CFG.step_length) == 1500
     info = check_final(trace, "time_out", -100.0)
     assert trace[-1][1] == pytest.approx(-100.0)
     assert info["advance_long"] == 0.0 and info["advance_lat"] == 0.0
@@ -284,8 +290,8 @@ def pursuit(v_target: float, look: int) -> Callable[[np.ndarray, int], np.ndarra
     return policy
 
 
-@pytest.mark.parametrize(("direction", "v_target", "look"), [("straight", 6.0, 1), ("left", 6.0, 1),
-                                                              ("right", 3.0, 0)])
+@pytest.mark.parametrize(("direction", "v_target", "look"), [("straight", 6.0, 2), ("left", 6.0, 2),
+                                                              ("right", 3.0, 2)])  # look 2: the 5 m waypoint
 def test_scripted_drive_reaches_the_goal(fw_env, direction, v_target, look):
     sc, trace = search(fw_env, pursuit(v_target, look), "goal", direction=direction)
     info = check_final(trace, "goal", 2000.0)

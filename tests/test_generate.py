@@ -105,7 +105,7 @@ def test_sampled_scenarios_follow_the_paper(layout, paper_sets, fourway_net, tju
         assert sc.ego.lane == "S_in_0" and sc.ego.speed == 0.0
         assert 5.0 <= net.getLane("S_in_0").getLength() - sc.ego.s <= 45.0
         assert sc.goal.lane == f"{EGO_EXITS[layout][sc.goal.direction]}_0"
-        assert (sc.goal.s_min, sc.goal.s_max, sc.goal.heading_tolerance) == (10.0, 30.0, 0.2)
+        assert (sc.goal.s_min, sc.goal.s_max, sc.goal.heading_tolerance) == (0.0, 30.0, 0.2)  # from the lane start
         goals[sc.goal.direction] += 1
         assert sc.routes_file == f"routes/{sc.id}.rou.xml"
         assert {t.edges[0] for t in sc.targets} == other_arms and len(sc.targets) == len(other_arms)
@@ -419,3 +419,16 @@ def test_missing_directory_is_a_scenario_error(tmp_path):
     with pytest.raises(ScenarioError, match="junction generate") as info:
         load_scenario_set(tmp_path / "nowhere")
     assert str(tmp_path / "nowhere" / MANIFEST) in str(info.value)
+
+
+def test_val_and_fit_partition_the_train_split_and_never_touch_test(fourway_set):
+    sset = load_scenario_set(fourway_set)
+    train, test = sset.split("train"), sset.split("test")
+    val, fit = sset.split("val"), sset.split("fit")
+    assert len(val) == len(train) // 5 and len(val) + len(fit) == len(train)
+    assert {s.id for s in val} | {s.id for s in fit} == {s.id for s in train}
+    assert not {s.id for s in val} & {s.id for s in fit}
+    assert not ({s.id for s in val} | {s.id for s in fit}) & {s.id for s in test}
+    assert [s.id for s in val] == [s.id for i, s in enumerate(train) if i % 5 == 4]
+    with pytest.raises(ScenarioError, match="unknown split 'valid'"):
+        sset.split("valid")

@@ -26,6 +26,7 @@ from sumo_net.geometry import (
     route_lanes,
     route_path,
 )
+from env.road import road_geometry
 from sumo_net.layout import FOUR_WAY, LAYOUTS, T_JUNCTION, Layout, LayoutError
 
 LAYOUT_CASES = {
@@ -272,11 +273,14 @@ def test_route_paths_chain_lane_shapes(name, geometry_nets):
         assert path.heading[-1] - path.heading[0] == pytest.approx(turn, abs=1e-3)
         ds = 0.5 * (np.diff(path.s)[:-1] + np.diff(path.s)[1:])
         assert float(np.sum(path.curvature[1:-1] * ds)) == pytest.approx(turn, abs=1e-3)
-        # (shape coordinates have 2 decimals: a turn's curvature may wiggle by ~1e-3 1/m)
+        # (shape coordinates have 2 decimals: a turn's curvature may wiggle by ~1e-3 1/m; where SUMO splits a
+        # left turn's internal lane at its waiting point the raw vertices kink by ~1.4 deg over 0.25 m, so the
+        # sign is checked on the 2 m moving average the observation uses, test_curvature_input_* below)
+        curv = road_geometry(str(net_file), lanes[0], lanes[-1], (0.0, 1.0), 0.25).curvature
         if direction == "l":
-            assert path.curvature.max() > 0.05 and path.curvature.min() > -0.01
+            assert curv.max() > 0.05 and curv.min() > -0.01
         elif direction == "r":
-            assert path.curvature.min() < -0.05 and path.curvature.max() < 0.01
+            assert curv.min() < -0.05 and curv.max() < 0.01
         else:
             assert np.abs(path.curvature).max() < 0.01
         # lane_index_at maps arc lengths back to the lanes
@@ -439,3 +443,39 @@ def test_tiled_net_has_disjoint_prefixed_copies(layout, sumo):
         traci.simulationStep()
         arrived.update(traci.simulation.getArrivedIDList())
     assert arrived == {f"v{i}" for i in range(tiles)}
+
+
+@pytest.mark.parametrize("kind", ["four-way", "t-junction"])
+def test_curvature_input_follows_the_true_turn_radius(kind):
+    """The junction's internal lanes are smooth (netconvert's --junctions.internal-link-detail 20):
+    along every turn the path heading changes by less than 0.11 rad per 0.25 m (it jumped by up to
+    0.49 rad with netconvert's default of 5), and the curvature input, averaged over the internal
+    lane(s), equals the turn angle over their length (the mean radius: 9.7 m right, 13.7 m left) within 5 %,
+    with its peak within 1.5x of that mean (the default's 4 straight pieces spiked to 0.25 1/m)."""
+    net_file = str(build_net(Layout(kind=kind)))
+    net = read_net(net_file)
+    turns = 0
+    for a in (e for e in net.getEdges() if e.getID().endswith("_in")):
+        for b in (e for e in net.getEdges() if e.getID().endswith("_out") and e.getID()[0] != a.getID()[0]):
+            try:
+                road = road_geometry(net_file, f"{a.getID()}_0", f"{b.getID()}_0", (0.0, 1.0), 0.25)
+            except GeometryError:
+                continue
+            heading = np.unwrap(road.heading)
+            turn = heading[-1] - heading[0]
+            assert np.abs(np.diff(heading)).max() < 0.11
+            if abs(turn) < 0.1:
+                assert np.abs(road.curvature).max() < 1e-9
+                continue
+            turns += 1
+            internal = [lane for lane in road.lanes if lane.startswith(":")]
+            length = sum(net.getLane(lane).getLength() for lane in internal)
+            s0 = net.getLane(road.lanes[0]).getLength()
+            s = np.arange(len(road.curvature)) * road.ds
+            inside = (s >= s0) & (s <= s0 + length)
+            mean_curv = turn / length
+            assert 8.0 < 1.0 / abs(mean_curv) < 14.0
+            assert road.curvature[inside].mean() == pytest.approx(mean_curv, rel=0.05)
+            assert np.abs(road.curvature).max() < 1.5 * abs(mean_curv)
+            assert np.all(np.sign(road.curvature[np.abs(road.curvature) > 1e-3]) == np.sign(turn))
+    assert turns == (8 if kind == "four-way" else 4)

@@ -19,8 +19,10 @@ class PPOConfig:
 
     n_envs: int = 32  # parallel environments
     n_steps: int = 512  # time horizon per env and iteration
-    batch_size: int = 2048  # SB3 minibatch (not in the paper; 1024-4096 is ~6x faster than SB3's 64)
-    n_epochs: int = 10  # SB3 default (not in the paper)
+    # SB3 minibatch: the whole batch, one minibatch, as CommonRoad-RL's ppo2.yml (``nminibatches: 1``); the
+    # paper's "batch size 16384" is n_envs x n_steps. So an iteration makes n_epochs full-batch gradient steps
+    batch_size: int = 16384
+    n_epochs: int = 10  # CommonRoad-RL's ppo2.yml ``noptepochs: 10`` (the paper is silent)
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_range: float = 0.2
@@ -40,6 +42,9 @@ class PPOConfig:
     # train success) and reached 52.8 % with PyTorch's default initialisation (results/init-experiment)
     ortho_init: bool = False
     norm_obs: bool = True  # VecNormalize, as CommonRoad-RL trains
+    # unobserved inputs (empty target slots, dropped future states) reach the network as exactly 0 and do not
+    # enter the statistics (train/normalize.py); False: SB3's VecNormalize, where they read (0 - mean) / std
+    mask_unobserved: bool = True
     norm_reward: bool = True
     clip_obs: float = 10.0
 
@@ -55,6 +60,7 @@ class TrainConfig:
     vec: str = "batched"  # batched (all envs in this process), workers, subproc (one live SUMO per process), dummy
     workers: int = 1  # processes for vec="workers"
     seed: int = 0
+    split: str = "train"  # scenarios trained on: train, or fit (train without the val split) when tuning
     checkpoint_every: int = 10  # [iterations]
     c1_phase_shares: tuple[float, ...] = (0.2, 0.2, 0.2, 0.2, 0.2)  # share of the budget per phase 0..N
     ppo: PPOConfig = field(default_factory=PPOConfig)

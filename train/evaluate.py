@@ -27,7 +27,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("run_dir", nargs="?", type=Path, help="run directory of `junction train`")
     p.add_argument("--policy", choices=("ttc", "random"), help="a baseline instead of a run")
     p.add_argument("--scenarios", type=Path, required=True)
-    p.add_argument("--split", default="test", choices=("train", "test"))
+    p.add_argument("--split", default="test", choices=("train", "test", "fit", "val"),
+                   help="test (default); val and fit are the two parts of the train split used for tuning")
     p.add_argument("--limit", type=int, help="only the first N scenarios of the split")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
     p.add_argument("--seed", type=int, default=0, help="seed of the random policy")

@@ -43,6 +43,10 @@ class RunPolicy:
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self.obs_rms is None:
             return obs
+        if self.config.ppo.mask_unobserved:
+            from train.normalize import normalize_observation
+
+            return normalize_observation(obs, self.obs_rms.mean, self.obs_rms.var, self.clip_obs, self.epsilon)
         z = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
         return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
 

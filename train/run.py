@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from train.config import PAPER_ITERATIONS, PPOConfig, TrainConfig
+from train.overrides import apply_overrides, parse_overrides
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train PPO (curriculum c1, c2 or none)")
@@ -40,13 +41,17 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, help="processes for --vec workers (envs split evenly)")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its checkpoint")
     p.add_argument("--threads", type=int, help="torch threads (default: all cores)")
+    p.add_argument("--split", choices=("train", "fit"),
+                   help="scenarios to train on: train (default), or fit = train without its val part (for tuning)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="overrides",
+                   help="override a config field, e.g. --set env.time_out=30 --set ppo.batch_size=2048 (repeatable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
 
 
 #: flags that define a run; with --resume its config.json holds them
 _RUN_FLAGS = ("scenarios", "curriculum", "timesteps", "seed", "out", "name", "envs", "n_steps", "batch_size",
-              "checkpoint_every", "vec", "workers")
+              "checkpoint_every", "vec", "workers", "split", "overrides")
 
 
 def _config_from_args(args, layout: str) -> TrainConfig:
@@ -62,7 +67,10 @@ def _config_from_args(args, layout: str) -> TrainConfig:
         kw["vec"] = args.vec
     if args.workers:
         kw["workers"] = args.workers
-    return TrainConfig(curriculum=args.curriculum or "c1", iterations=iterations, seed=args.seed or 0, ppo=ppo, **kw)
+    if args.split:
+        kw["split"] = args.split
+    cfg = TrainConfig(curriculum=args.curriculum or "c1", iterations=iterations, seed=args.seed or 0, ppo=ppo, **kw)
+    return apply_overrides(cfg, parse_overrides(args.overrides))
 
 
 def default_scenarios(layout: str) -> Path:
@@ -123,7 +131,8 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path):
     activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
     arch = [p.hidden_units] * p.hidden_layers
     return PPO(
-        "MlpPolicy", venv, n_steps=p.n_steps, batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma,
+        "MlpPolicy", venv, n_steps=p.n_steps, batch_size=min(p.batch_size, p.samples_per_iteration),
+        n_epochs=p.n_epochs, gamma=p.gamma,
         gae_lambda=p.gae_lambda, clip_range=p.clip_range, learning_rate=p.learning_rate, ent_coef=p.ent_coef,
         vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, seed=cfg.seed, verbose=0, device="cpu",
         tensorboard_log=str(tb_dir),
@@ -140,9 +149,11 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
     from train.callbacks import CHECKPOINT, TrainingMonitor, checkpoint_dir, save_checkpoint
     from train.config import c1_phase
     from train.envs import make_vec_env
+    from train.normalize import MaskedVecNormalize
 
     p = cfg.ppo
-    venv = make_vec_env(scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, vec=cfg.vec, workers=cfg.workers)
+    venv = make_vec_env(scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, split=cfg.split, vec=cfg.vec,
+                        workers=cfg.workers)
     import torch
 
     torch.set_num_threads(threads or os.cpu_count() or 1)
@@ -158,8 +169,8 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
             model.num_timesteps = state["timesteps"]
             start_iteration = state["iteration"]
         else:
-            venv = VecNormalize(venv, norm_obs=p.norm_obs, norm_reward=p.norm_reward, clip_obs=p.clip_obs,
-                                gamma=p.gamma)
+            norm_cls = MaskedVecNormalize if p.mask_unobserved else VecNormalize
+            venv = norm_cls(venv, norm_obs=p.norm_obs, norm_reward=p.norm_reward, clip_obs=p.clip_obs, gamma=p.gamma)
             model = build_model(cfg, venv, run_dir / "tb")
         if cfg.curriculum == "c1":  # SB3 resets the envs before the first callback: set the phase now
             venv.env_method("set_phase", c1_phase(min(start_iteration, cfg.iterations - 1), cfg.iterations,
