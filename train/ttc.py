@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from env.config import EnvConfig
 from env.dynamics import VEHICLE1
 from env.observation import LAYOUT, N_TARGETS
 
@@ -43,15 +44,25 @@ class TTCConfig:
     lookahead_min: float = 3.5  # [m]
     lookahead_max: float = 12.0  # [m]
     step_length: float = 0.1  # [s]
+    near_waypoints: float = 30.0  # [m] waypoints at most this far ahead steer the ego and show turns
 
 
 class TTCPolicy:
     """Deterministic rule-based driver over batches of raw (unnormalised) observations."""
 
-    def __init__(self, config: TTCConfig | None = None, params=VEHICLE1):
+    def __init__(self, config: TTCConfig | None = None, params=VEHICLE1,
+                 waypoint_offsets: tuple[float, ...] = EnvConfig().waypoint_offsets):
         self.cfg = config or TTCConfig()
         self.params = params
         self._times = np.arange(0.0, self.cfg.horizon + 1e-9, self.cfg.time_step)
+        # which observed waypoints the driver uses (by their offset along the path, env.config): those
+        # ahead (offset >= 0) to extrapolate the ego, those at most ``near_waypoints`` m ahead to steer
+        # and to see a turn coming (the 100 m waypoint shows the goal direction, not the next turn)
+        off = np.asarray(waypoint_offsets, dtype=float)
+        self._ahead = np.flatnonzero(off >= 0.0)
+        self._near = np.flatnonzero((off >= 0.0) & (off <= self.cfg.near_waypoints))
+        if not len(self._near):
+            raise ValueError(f"TTC needs a waypoint 0-{self.cfg.near_waypoints} m ahead; offsets {waypoint_offsets}")
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
@@ -62,7 +73,7 @@ class TTCPolicy:
         """Smallest time [s] at which some target comes within ``collision_radius`` (inf if none)."""
         c = self.cfg
         v = o[LAYOUT.slices["ego"]][0]
-        wp = o[LAYOUT.slices["path"]].reshape(5, 3)
+        wp = o[LAYOUT.slices["path"]].reshape(5, 3)[self._ahead]
         path = np.vstack([[0.0, 0.0], wp[:, :2]])
         arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
         d = max(v, c.min_plan_speed) * self._times
@@ -82,7 +93,7 @@ class TTCPolicy:
     def _act(self, o: np.ndarray) -> np.ndarray:
         c, p = self.cfg, self.params
         v, _, steer, _ = o[LAYOUT.slices["ego"]]
-        wp = o[LAYOUT.slices["path"]].reshape(5, 3)
+        wp = o[LAYOUT.slices["path"]].reshape(5, 3)[self._near]
         # lateral: pure pursuit towards the waypoint nearest the look-ahead distance
         ld = np.clip(c.lookahead_time * v, c.lookahead_min, c.lookahead_max)
         rx, ry = wp[:, 0] + p.b, wp[:, 1]  # waypoints seen from the rear axle (the KS reference point)

@@ -1,0 +1,80 @@
+"""Summarise ablation runs: validation success overall and per goal direction, the weakest
+direction, final train success, and curriculum 1's train-success dip after each phase change.
+
+Usage: python experiments/summarise.py OUT_DIR [--md FILE]
+Reads OUT_DIR/NAME/progress.csv and OUT_DIR/NAME-val.json (written by experiments/ablate_task.sh).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+
+def phase_dips(rows: list[dict]) -> list[float]:
+    """Train success (percentage points) lost in the 10 iterations after each phase change:
+    the mean over the 3 iterations before the change minus the least value in the 10 after."""
+    dips = []
+    for i in range(1, len(rows)):
+        if rows[i]["phase"] != rows[i - 1]["phase"]:
+            before = [float(r["success_rate"]) for r in rows[max(0, i - 3):i]]
+            after = [float(r["success_rate"]) for r in rows[i:i + 10]]
+            dips.append(100 * (sum(before) / len(before) - min(after)))
+    return dips
+
+
+def summarise(out: Path) -> list[dict]:
+    table = []
+    for run in sorted(p for p in out.iterdir() if (p / "progress.csv").exists()):
+        rows = list(csv.DictReader((run / "progress.csv").open()))
+        ev = out / f"{run.name}-val.json"
+        rep = json.loads(ev.read_text()) if ev.exists() else None
+        last = rows[-10:]
+        entry = {
+            "run": run.name, "iterations": len(rows), "steps_M": int(rows[-1]["timesteps"]) / 1e6,
+            "train_success_last10": 100 * sum(float(r["success_rate"]) for r in last) / len(last),
+            "dips": phase_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
+        }
+        if rep:
+            entry["val"] = 100 * rep["success_rate"]
+            entry["by_goal"] = {g: 100 * v["success_rate"] for g, v in sorted(rep["by_goal"].items())}
+            entry["time_outs"] = rep["outcomes"].get("time_out", 0)
+            entry["episodes"] = rep["episodes"]
+        table.append(entry)
+    return table
+
+
+def markdown(table: list[dict]) -> str:
+    lines = ["| run | iterations | val success % | left | straight | right | weakest | time-outs | "
+             "train success (last 10 it.) % | c1 dips after phase changes (points) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for e in table:
+        g = e.get("by_goal", {})
+        weakest = min(g.values()) if g else float("nan")
+        dips = ", ".join(f"{d:.1f}" for d in e["dips"]) or "-"
+        lines.append(f"| {e['run']} | {e['iterations']} | {e.get('val', float('nan')):.1f} | "
+                     f"{g.get('left', float('nan')):.1f} | {g.get('straight', float('nan')):.1f} | "
+                     f"{g.get('right', float('nan')):.1f} | {weakest:.1f} | {e.get('time_outs', '-')} | "
+                     f"{e['train_success_last10']:.1f} | {dips} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--md", type=Path)
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args()
+    table = summarise(a.out)
+    text = markdown(table)
+    print(text)
+    if a.md:
+        a.md.write_text(text)
+    if a.json:
+        a.json.write_text(json.dumps(table, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
