@@ -8,9 +8,16 @@ from pathlib import Path
 
 from env.config import EnvConfig
 from env.curriculum import C2Config
+from sumo_net.atomic import atomic_write
+
+
+class ConfigError(ValueError):
+    """A ``config.json`` that cannot be read, or holds unknown keys or bad values (names the file)."""
 
 #: Paper Table II: iterations per layout.
 PAPER_ITERATIONS = {"four-way": 650, "t-junction": 600}
+CURRICULA = ("none", "c1", "c2")
+VEC_KINDS = ("batched", "workers", "subproc", "dummy")
 
 
 @dataclass(frozen=True)
@@ -43,6 +50,20 @@ class PPOConfig:
     norm_reward: bool = True
     clip_obs: float = 10.0
 
+    def __post_init__(self) -> None:
+        for name in ("n_envs", "n_steps", "n_epochs", "hidden_layers", "hidden_units"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"ppo.{name} must be a whole number >= 1, got {value!r}")
+        n = self.samples_per_iteration
+        if isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 2:
+            raise ValueError(f"ppo.batch_size must be a whole number >= 2, got {self.batch_size!r}")
+        if n % self.batch_size:
+            raise ValueError(f"ppo.batch_size {self.batch_size} must divide the {n} samples of an iteration "
+                             f"(n_envs {self.n_envs} x n_steps {self.n_steps})")
+        if self.activation not in ("tanh", "relu"):
+            raise ValueError(f"ppo.activation must be 'tanh' or 'relu', got {self.activation!r}")
+
     @property
     def samples_per_iteration(self) -> int:
         return self.n_envs * self.n_steps
@@ -65,41 +86,76 @@ class TrainConfig:
         shares = self.c1_phase_shares
         if len(shares) != 5 or abs(sum(shares) - 1.0) > 1e-6 or min(shares) < 0:
             raise ValueError(f"c1_phase_shares needs 5 shares summing to 1, got {self.c1_phase_shares}")
-        if self.iterations < 1:
-            raise ValueError(f"iterations must be >= 1, got {self.iterations}")
+        for name, low in (("iterations", 1), ("checkpoint_every", 1), ("workers", 1), ("seed", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
+        if self.curriculum not in CURRICULA:
+            raise ValueError(f"curriculum must be one of {', '.join(CURRICULA)}, got {self.curriculum!r}")
+        if self.vec not in VEC_KINDS:
+            raise ValueError(f"vec must be one of {', '.join(VEC_KINDS)}, got {self.vec!r}")
+        if self.vec == "workers" and self.ppo.n_envs % self.workers:
+            raise ValueError(f"{self.ppo.n_envs} envs do not split evenly over {self.workers} workers")
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     def save(self, path: Path) -> None:
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        """Write ``config.json`` atomically."""
+        atomic_write(path, json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
     def load(cls, path: Path) -> TrainConfig:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        """Read a ``config.json``; any problem raises :class:`ConfigError` naming the file."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ConfigError(f"{path} is missing (is {path.parent} a run directory?)") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"{path}: not a readable JSON file ({exc})") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: expected a JSON object, got {type(data).__name__}")
+        try:
+            return cls._from_dict(data, path)
+        except ConfigError:
+            raise
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+
+    @classmethod
+    def _from_dict(cls, data: dict, path: Path) -> TrainConfig:
+        data = dict(data)
+        for name in ("ppo", "env", "c2"):
+            if not isinstance(data.get(name, {}), dict):
+                raise ConfigError(f"{path}: {name} must be a JSON object")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ValueError(f"{path}: unknown config key(s): {unknown}")
+            raise ConfigError(f"{path}: unknown config key(s): {unknown}")
         ppo = data.pop("ppo", {})
         bad = sorted(set(ppo) - {f.name for f in fields(PPOConfig)})
         if bad:
-            raise ValueError(f"{path}: unknown config key(s): {['ppo.' + k for k in bad]}")
+            raise ConfigError(f"{path}: unknown config key(s): {['ppo.' + k for k in bad]}")
         env = EnvConfig.from_dict(data.pop("env", {}), prefix="env.")
         c2 = data.pop("c2", {})
         bad = sorted(set(c2) - {f.name for f in fields(C2Config)})
         if bad:
-            raise ValueError(f"{path}: unknown config key(s): {['c2.' + k for k in bad]}")
+            raise ConfigError(f"{path}: unknown config key(s): {['c2.' + k for k in bad]}")
         c2 = C2Config(**{k: tuple(v) for k, v in c2.items()})
         if "c1_phase_shares" in data:
             data["c1_phase_shares"] = tuple(data["c1_phase_shares"])
         return cls(**data, ppo=PPOConfig(**ppo), env=env, c2=c2)
 
 
-def c1_phase(iteration: int, iterations: int, shares: tuple[float, ...]) -> int:
-    """Curriculum-1 phase at a (0-based) iteration: phases 0..N take consecutive shares of the budget."""
+def c1_phase(iteration: int, iterations: int, shares: tuple[float, ...], floor: int = 0) -> int:
+    """Curriculum-1 phase at a (0-based) iteration: phases 0..N take consecutive shares of the budget.
+
+    ``floor`` is the phase already reached (a resumed run's checkpoint): the phase never goes below
+    it, so extending a run's budget stretches the phases still to come and never re-runs one.
+    """
     bounds, acc = [], 0.0
     for share in shares[:-1]:
         acc += share
         bounds.append(acc * iterations)
-    return sum(iteration >= b - 1e-9 for b in bounds)
+    return max(floor, sum(iteration >= b - 1e-9 for b in bounds))

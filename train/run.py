@@ -1,8 +1,9 @@
 """``junction train``: PPO with curriculum 1, curriculum 2 or none; resumable run directories.
 
 A run directory holds ``config.json`` (resolved), ``command.txt`` (the exact command),
-``progress.csv`` (one row per iteration), ``tb/`` (TensorBoard), ``checkpoint/`` (model,
-VecNormalize statistics, state) and, once the budget is spent, ``COMPLETE``.
+``progress.csv`` (one row per iteration), ``tb/`` (TensorBoard: the rows of progress.csv),
+``checkpoint/`` (model, VecNormalize statistics, state: one atomic unit) and, once the budget is
+spent, ``COMPLETE``.
 """
 
 from __future__ import annotations
@@ -16,30 +17,57 @@ import sys
 import time
 from pathlib import Path
 
-from train.config import PAPER_ITERATIONS, PPOConfig, TrainConfig
+from train.config import CURRICULA, PAPER_ITERATIONS, VEC_KINDS, ConfigError, PPOConfig, TrainConfig
+
+RESUME_HELP = (
+    "continue a run from its checkpoint, with the same step count, curriculum phase and normaliser; "
+    "--iterations N sets a new total budget (N below the iterations already run is refused; the "
+    "config is rewritten only once the checkpoint has loaded, and a COMPLETE marker is removed when "
+    "N is larger). Curriculum 1's phase boundaries follow the new total, but the phase never goes "
+    "back: a run extended after its last phase stays in it"
+)
+
+
+def _whole(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    parse.__name__ = f"whole number >= {low}"
+    return parse
+
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train PPO (curriculum c1, c2 or none)")
+    pos, nonneg = _whole(1), _whole(0)
     p.add_argument("--scenarios", type=Path, help="scenario set (default: scenarios/LAYOUT, generated if missing)")
     p.add_argument("--layout", choices=sorted(PAPER_ITERATIONS), default="four-way",
                    help="layout of the default scenario set (ignored with --scenarios)")
-    p.add_argument("--curriculum", choices=("none", "c1", "c2"), help="default: c1")
+    p.add_argument("--curriculum", choices=CURRICULA, help="default: c1")
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--iterations", type=int, help="PPO iterations (default: the paper's 650 / 600)")
-    budget.add_argument("--timesteps", type=int, help="env steps (rounded up to whole iterations)")
-    p.add_argument("--seed", type=int, help="default: 0")
+    budget.add_argument("--iterations", type=pos, help="PPO iterations (default: the paper's 650 / 600); "
+                                                       "with --resume the new total budget")
+    budget.add_argument("--timesteps", type=pos, help="env steps (rounded up to whole iterations)")
+    p.add_argument("--seed", type=nonneg, help="default: 0")
     p.add_argument("--out", type=Path, help="parent directory of run directories (default: runs)")
     p.add_argument("--name", help="run directory name (default: LAYOUT_CURRICULUM_seedS_TIME)")
-    p.add_argument("--envs", type=int, help="parallel envs (default 32)")
-    p.add_argument("--n-steps", type=int, help="steps per env and iteration (default 512)")
-    p.add_argument("--batch-size", type=int, help="SB3 minibatch (default 2048)")
-    p.add_argument("--checkpoint-every", type=int, help="iterations between checkpoints (default 10)")
-    p.add_argument("--vec", choices=("batched", "workers", "subproc", "dummy"),
+    p.add_argument("--envs", type=pos, help="parallel envs (default 32)")
+    p.add_argument("--n-steps", type=pos, help="steps per env and iteration (default 512)")
+    p.add_argument("--batch-size", type=_whole(2), help="SB3 minibatch; must divide envs x n-steps (default 2048)")
+    p.add_argument("--checkpoint-every", type=pos, help="iterations between checkpoints (default 10)")
+    p.add_argument("--vec", choices=VEC_KINDS,
                    help="batched: all envs in this process (default, fastest); workers: batched envs split over "
                         "--workers processes; subproc: SB3's SubprocVecEnv, one live SUMO per env")
-    p.add_argument("--workers", type=int, help="processes for --vec workers (envs split evenly)")
-    p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its checkpoint")
-    p.add_argument("--threads", type=int, help="torch threads (default: all cores)")
+    p.add_argument("--workers", type=pos, help="processes for --vec workers (envs split evenly)")
+    p.add_argument("--resume", type=Path, metavar="RUN_DIR", help=RESUME_HELP)
+    p.add_argument("--threads", type=pos,
+                   help="torch threads for the PPO update (default 1: with another process busy, 2 threads on 2 "
+                        "cores made updates ~20x slower; rollout inference always runs on 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
 
@@ -49,20 +77,37 @@ _RUN_FLAGS = ("scenarios", "curriculum", "timesteps", "seed", "out", "name", "en
               "checkpoint_every", "vec", "workers")
 
 
-def _config_from_args(args, layout: str) -> TrainConfig:
-    ppo = PPOConfig()
-    ppo = dataclasses.replace(ppo, **{k: v for k, v in {
+def _ppo_from_args(args) -> PPOConfig:
+    return dataclasses.replace(PPOConfig(), **{k: v for k, v in {
         "n_envs": args.envs, "n_steps": args.n_steps, "batch_size": args.batch_size}.items() if v is not None})
+
+
+def _config_from_args(args, layout: str) -> TrainConfig:
+    ppo = _ppo_from_args(args)
     if args.timesteps is not None:
         iterations = max(1, -(-args.timesteps // ppo.samples_per_iteration))
     else:
         iterations = args.iterations or PAPER_ITERATIONS[layout]
-    kw = {"checkpoint_every": args.checkpoint_every} if args.checkpoint_every else {}
-    if args.vec:
-        kw["vec"] = args.vec
-    if args.workers:
-        kw["workers"] = args.workers
-    return TrainConfig(curriculum=args.curriculum or "c1", iterations=iterations, seed=args.seed or 0, ppo=ppo, **kw)
+    kw = {k: v for k, v in (("checkpoint_every", args.checkpoint_every), ("vec", args.vec),
+                            ("workers", args.workers)) if v is not None}
+    return TrainConfig(curriculum=args.curriculum or "c1", iterations=iterations,
+                       seed=0 if args.seed is None else args.seed, ppo=ppo, **kw)
+
+
+def _check_out(out: Path) -> None:
+    """Refuse an output directory that cannot be one (a file in the way, no write access)."""
+    p = out
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        raise ValueError(f"--out {out}: {p} is a file, not a directory")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out}: {p} is not writable")
+
+
+def _check_name(name: str) -> None:
+    if not name or name in (".", "..") or "/" in name or (os.sep != "/" and os.sep in name):
+        raise ValueError(f"--name {name!r}: a run name is one directory name (no '/', not '.' or '..')")
 
 
 def default_scenarios(layout: str) -> Path:
@@ -77,8 +122,44 @@ def default_scenarios(layout: str) -> Path:
     return root
 
 
+def _run_scenarios(run_dir: Path) -> Path:
+    path = run_dir / "run.json"
+    try:
+        return Path(json.loads(path.read_text(encoding="utf-8"))["scenarios"])
+    except FileNotFoundError:
+        raise ConfigError(f"{path} is missing (is {run_dir} a run directory?)") from None
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{path}: unreadable or without 'scenarios' ({type(exc).__name__}: {exc})") from None
+
+
+def _new_run(args) -> tuple[Path, TrainConfig, Path]:
+    from generate.scenario import load_scenario_set
+
+    from sumo_net.atomic import atomic_write
+
+    out = args.out or Path("runs")
+    _check_out(out)  # before any work: generating the default set takes minutes
+    if args.name is not None:
+        _check_name(args.name)
+    _ppo_from_args(args)  # bad sizes are refused before the scenario set is generated
+    scenarios = args.scenarios or default_scenarios(args.layout)
+    layout = load_scenario_set(scenarios).layout.kind
+    cfg = _config_from_args(args, layout)
+    name = args.name or f"{layout}_{cfg.curriculum}_seed{cfg.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
+    run_dir = out / name
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ValueError(f"{run_dir} is a file, not a run directory")
+    if (run_dir / "progress.csv").exists() or (run_dir / "checkpoint").exists():
+        raise ValueError(f"{run_dir} holds a run; pick another --name or use --resume")
+    run_dir.mkdir(parents=True, exist_ok=True)  # a directory left by a run stopped before its
+    cfg.save(run_dir / "config.json")  # first iteration is simply reused
+    run_info = {"scenarios": str(Path(scenarios).resolve()), "layout": layout}
+    atomic_write(run_dir / "run.json", json.dumps(run_info) + "\n")
+    return run_dir, cfg, scenarios
+
+
 def run_train(args: argparse.Namespace) -> int:
-    from generate.scenario import ScenarioError, load_scenario_set
+    from generate.scenario import ScenarioError
 
     try:
         if args.resume:
@@ -88,34 +169,23 @@ def run_train(args: argparse.Namespace) -> int:
                 raise ValueError(f"with --resume the run's config.json decides; drop {' '.join(ignored)} "
                                  "(only --iterations, --threads and --no-progress apply)")
             cfg = TrainConfig.load(run_dir / "config.json")
-            if args.iterations is not None:  # extend (or shorten) the budget of a resumed run
+            if args.iterations is not None:  # a new budget: train() saves it once the checkpoint has loaded
                 cfg = dataclasses.replace(cfg, iterations=args.iterations)
-                cfg.save(run_dir / "config.json")
-            scenarios = Path(json.loads((run_dir / "run.json").read_text())["scenarios"])
+            scenarios = _run_scenarios(run_dir)
         else:
-            scenarios = args.scenarios or default_scenarios(args.layout)
-            layout = load_scenario_set(scenarios).layout.kind
-            cfg = _config_from_args(args, layout)
-            name = args.name or f"{layout}_{cfg.curriculum}_seed{cfg.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
-            run_dir = (args.out or Path("runs")) / name
-            if (run_dir / "progress.csv").exists() or (run_dir / "checkpoint").exists():
-                print(f"junction train: error: {run_dir} holds a run; pick another --name or use --resume",
-                      file=sys.stderr)
-                return 2
-            run_dir.mkdir(parents=True, exist_ok=True)  # a directory left by a run stopped before its
-            cfg.save(run_dir / "config.json")  # first iteration is simply reused
-            run_info = {"scenarios": str(Path(scenarios).resolve()), "layout": layout}
-            (run_dir / "run.json").write_text(json.dumps(run_info) + "\n")
+            run_dir, cfg, scenarios = _new_run(args)
         with (run_dir / "command.txt").open("a") as f:
             f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
         return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress,
                      threads=args.threads)
-    except (ScenarioError, ValueError, FileNotFoundError) as exc:
+    except (ScenarioError, ValueError, OSError) as exc:
         print(f"junction train: error: {exc}", file=sys.stderr)
         return 2
 
 
-def build_model(cfg: TrainConfig, venv, tb_dir: Path):
+def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
+    """A new PPO model; TensorBoard is written by :class:`train.progress.ProgressLog`, not by SB3
+    (``tb_dir`` is accepted for older callers and unused)."""
     import torch
     from stable_baselines3 import PPO
 
@@ -126,49 +196,82 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path):
         "MlpPolicy", venv, n_steps=p.n_steps, batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma,
         gae_lambda=p.gae_lambda, clip_range=p.clip_range, learning_rate=p.learning_rate, ent_coef=p.ent_coef,
         vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, seed=cfg.seed, verbose=0, device="cpu",
-        tensorboard_log=str(tb_dir),
         policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": activation,
                        "log_std_init": p.log_std_init, "ortho_init": p.ortho_init},
     )
 
 
+def _resume_state(run_dir: Path, cfg: TrainConfig) -> dict:
+    """The checkpoint's checked state; refuses a budget below the iterations already run."""
+    from train.checkpoint import STATE, CheckpointError, checkpoint_dir, read_state
+
+    state = read_state(run_dir)
+    done = state["iteration"]
+    if state["timesteps"] != done * cfg.ppo.samples_per_iteration:
+        raise CheckpointError(f"{checkpoint_dir(run_dir) / STATE}: {state['timesteps']} timesteps do not make "
+                              f"{done} iterations of {cfg.ppo.samples_per_iteration} samples")
+    if cfg.iterations < done:
+        raise ValueError(f"{run_dir} has completed {done} iterations; --iterations {cfg.iterations} is below "
+                         f"that (pass {done} or more)")
+    return state
+
+
 def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False, progress: bool = True,
           threads: int | None = None) -> int:
-    from stable_baselines3 import PPO
+    """Train (or resume) the run in ``run_dir``; returns the exit code (0 done, 130/143 stopped).
+
+    Args:
+        threads: torch threads for the PPO update (default 1); rollout inference runs on 1.
+
+    Raises:
+        CheckpointError: with ``resume``, a missing, truncated or corrupt checkpoint file.
+        ValueError: with ``resume``, ``cfg.iterations`` below the iterations already run.
+    """
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from train.callbacks import CHECKPOINT, TrainingMonitor, checkpoint_dir, save_checkpoint
+    from sumo_net.atomic import atomic_write
+    from train.callbacks import CHECKPOINT, TrainingMonitor, save_checkpoint
+    from train.checkpoint import load_model, load_normalizer
     from train.config import c1_phase
     from train.envs import make_vec_env
 
-    p = cfg.ppo
+    run_dir, p = Path(run_dir), cfg.ppo
+    threads = 1 if threads is None else int(threads)
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
+    state = _resume_state(run_dir, cfg) if resume else {"iteration": 0, "timesteps": 0, "phase": -1}
+    start_iteration = state["iteration"]
+    if "torch" not in sys.modules:  # OpenMP reads it once, at load: idle threads sleep instead of spinning
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     venv = make_vec_env(scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, vec=cfg.vec, workers=cfg.workers)
     import torch
 
-    torch.set_num_threads(threads or os.cpu_count() or 1)
-    start_iteration = 0
+    torch.set_num_threads(threads)
+    monitor = None
     try:
         if resume:
-            ck = checkpoint_dir(run_dir)
-            if not (ck / "state.json").exists():
-                raise FileNotFoundError(f"no checkpoint to resume in {ck}")
-            state = json.loads((ck / "state.json").read_text())
-            venv = VecNormalize.load(str(ck / "vecnormalize.pkl"), venv)
-            model = PPO.load(ck / "model.zip", env=venv, device="cpu")
+            venv = load_normalizer(run_dir, venv)
+            model = load_model(run_dir, venv)
             model.num_timesteps = state["timesteps"]
-            start_iteration = state["iteration"]
+            # the checkpoint has loaded: now the new budget may be written and a stale COMPLETE removed
+            if TrainConfig.load(run_dir / "config.json") != cfg:
+                cfg.save(run_dir / "config.json")
+            if cfg.iterations > start_iteration:
+                (run_dir / "COMPLETE").unlink(missing_ok=True)
         else:
             venv = VecNormalize(venv, norm_obs=p.norm_obs, norm_reward=p.norm_reward, clip_obs=p.clip_obs,
                                 gamma=p.gamma)
-            model = build_model(cfg, venv, run_dir / "tb")
+            model = build_model(cfg, venv)
+        phase = state["phase"]
         if cfg.curriculum == "c1":  # SB3 resets the envs before the first callback: set the phase now
-            venv.env_method("set_phase", c1_phase(min(start_iteration, cfg.iterations - 1), cfg.iterations,
-                                                  cfg.c1_phase_shares))
-        monitor = TrainingMonitor(run_dir, cfg, start_iteration, progress=progress)
+            phase = c1_phase(start_iteration, cfg.iterations, cfg.c1_phase_shares, floor=phase)
+            venv.env_method("set_phase", phase)
+        monitor = TrainingMonitor(run_dir, cfg, start_iteration, progress=progress, start_phase=phase,
+                                  update_threads=threads, rollout_threads=1)
         remaining = (cfg.iterations - start_iteration) * p.samples_per_iteration
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=monitor, reset_num_timesteps=not resume,
-                        tb_log_name="ppo", progress_bar=False)
+                        log_interval=None, progress_bar=False)
             monitor.finish()
         model.num_timesteps = monitor.iteration * p.samples_per_iteration  # whole iterations only
         save_checkpoint(run_dir, model, monitor.iteration, monitor.phase)
@@ -176,8 +279,10 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
             print(f"\n{monitor.stop_requested}: saved the checkpoint after iteration {monitor.iteration} in "
                   f"{run_dir / CHECKPOINT}; continue with: junction train --resume {run_dir}", file=sys.stderr)
             return 130 if monitor.stop_requested == "SIGINT" else 143
-        (run_dir / "COMPLETE").write_text(f"{monitor.iteration} iterations\n")
+        atomic_write(run_dir / "COMPLETE", f"{monitor.iteration} iterations\n")
         print(f"finished {monitor.iteration} iterations; run directory {run_dir}")
         return 0
     finally:
+        if monitor is not None:
+            monitor.close()
         venv.close()

@@ -1,0 +1,155 @@
+"""Atomic writes: a reader sees the previous complete file (or directory) or the new one, never a part.
+
+One helper for every writer of the project (``sumo_net`` is at the bottom of the import chain
+``sumo_net <- generate <- env <- train``, so all of them can import it):
+
+- :func:`atomic_write` writes bytes or text to a file;
+- :func:`atomic_path` yields a temporary path for a library that writes by file name
+  (``np.savez``, ``lxml``, ``model.save``), then moves it into place;
+- :func:`atomic_dir` yields a temporary directory and swaps it in for the old one;
+  :func:`complete_dir` finds the complete directory after a kill at any point of the swap.
+
+Files are fsynced before the rename and the parent directory after it, so that a power loss
+does not undo the order either. Temporary names start with ``.NAME.tmp-PID`` in the target's
+directory (``os.replace`` is atomic within one file system only).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def fsync_dir(path: str | Path) -> None:
+    """Flush a directory's entries (renames, new files) to disk; a no-op where unsupported."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def fsync_file(path: str | Path) -> None:
+    """Flush one file's data to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _tmp_name(path: Path, tag: str = "tmp") -> Path:
+    return path.with_name(f".{path.name}.{tag}-{os.getpid()}")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success fsync it and rename it to ``path``.
+
+    On an exception the temporary file is removed and ``path`` is left as it was. The file gets
+    the ordinary permissions of a new file (``0o666 & ~umask``).
+    """
+    path = Path(path)
+    tmp = _tmp_name(path)
+    with contextlib.suppress(FileNotFoundError):
+        tmp.unlink()
+    try:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())
+        fsync_file(tmp)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+    fsync_dir(path.parent)
+
+
+def atomic_write(path: str | Path, data: bytes | str, encoding: str = "utf-8") -> Path:
+    """Write ``data`` to ``path`` atomically (text is encoded with ``encoding``)."""
+    path = Path(path)
+    raw = data.encode(encoding) if isinstance(data, str) else data
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(raw)
+    return path
+
+
+def _old_name(path: Path) -> Path:
+    return path.with_name(f".{path.name}.old")
+
+
+def complete_dir(path: str | Path) -> Path | None:
+    """The complete directory written by :func:`atomic_dir` at ``path``, or ``None`` if there is none.
+
+    A kill between the two renames of a swap leaves only the previous directory, under
+    ``.NAME.old``: it is returned then. ``path`` itself, when it exists, is always complete (it
+    only ever appears by renaming a finished temporary directory).
+    """
+    path = Path(path)
+    if path.is_dir():
+        return path
+    old = _old_name(path)
+    return old if old.is_dir() else None
+
+
+def _recover(path: Path) -> None:
+    """Bring a directory interrupted mid-swap back to the plain state: ``path`` complete, no ``.old``."""
+    old = _old_name(path)
+    if old.is_dir():
+        if path.is_dir():  # the swap finished; only the clean-up was interrupted
+            shutil.rmtree(old)
+        else:
+            os.replace(old, path)
+            fsync_dir(path.parent)
+    for stale in path.parent.glob(f".{path.name}.tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+
+
+def _fsync_tree(root: Path) -> None:
+    for dirpath, _, filenames in os.walk(root):
+        for name in filenames:
+            fsync_file(Path(dirpath) / name)
+        fsync_dir(dirpath)
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | Path) -> Iterator[Path]:
+    """Yield an empty temporary directory; on success swap it in for ``path`` as one unit.
+
+    Steps: fsync every file, rename the old ``path`` to ``.NAME.old``, rename the new directory to
+    ``path``, remove ``.NAME.old``. A kill at any point leaves either the old or the new complete
+    directory, found by :func:`complete_dir`; the next :func:`atomic_dir` on ``path`` first
+    restores that state. On an exception the temporary directory is removed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _recover(path)
+    tmp = _tmp_name(path)
+    tmp.mkdir()
+    try:
+        yield tmp
+        os.chmod(tmp, 0o777 & ~_umask())
+        _fsync_tree(tmp)
+        old = _old_name(path)
+        if path.exists():
+            os.replace(path, old)
+            fsync_dir(path.parent)
+        os.replace(tmp, path)
+        fsync_dir(path.parent)
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
