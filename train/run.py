@@ -141,7 +141,7 @@ def _new_run(args) -> tuple[Path, TrainConfig, Path]:
     _check_out(out)  # before any work: generating the default set takes minutes
     if args.name is not None:
         _check_name(args.name)
-    _ppo_from_args(args)  # bad sizes are refused before the scenario set is generated
+    _config_from_args(args, args.layout)  # bad values are refused before the scenario set is generated
     scenarios = args.scenarios or default_scenarios(args.layout)
     layout = load_scenario_set(scenarios).layout.kind
     cfg = _config_from_args(args, layout)

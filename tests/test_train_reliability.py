@@ -1,0 +1,223 @@
+"""``junction train`` reliability: bad values refused before any work, resume semantics, corrupt
+checkpoints named, TensorBoard equal to progress.csv, the progress bar over whole iterations, and
+the torch thread switch between rollout and update (real SUMO, tiny budgets)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from train.config import ConfigError, TrainConfig, c1_phase
+
+TINY = ["--envs", "2", "--n-steps", "16", "--batch-size", "32"]
+SPI = 32  # samples per iteration of TINY
+
+
+def junction(*args: str, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "train.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, **kw)
+
+
+def rows(run: Path) -> list[dict]:
+    with (run / "progress.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def tb_steps(run: Path, tag: str = "progress/update_s") -> list[int]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run / "tb"))
+    acc.Reload()
+    return [e.step for e in acc.Scalars(tag)] if tag in acc.Tags()["scalars"] else []
+
+
+def assert_tb_matches_csv(run: Path) -> None:
+    table = rows(run)
+    assert [int(r["iteration"]) for r in table] == list(range(1, len(table) + 1))
+    assert tb_steps(run) == [int(r["timesteps"]) for r in table]
+    assert tb_steps(run, "train/value_loss") == [int(r["timesteps"]) for r in table]
+
+
+@pytest.fixture(scope="module")
+def tiny_set(tmp_path_factory) -> Path:
+    from generate.sampling import default_settings
+    from generate.writer import generate_set
+
+    return generate_set(default_settings("four-way", count=8, seed=0), tmp_path_factory.mktemp("set") / "s")
+
+
+@pytest.fixture(scope="module")
+def done_run(tmp_path_factory, tiny_set) -> tuple[Path, subprocess.CompletedProcess]:
+    """A finished 4-iteration curriculum-1 run, trained with the progress bar on. Copy before changing."""
+    out = tmp_path_factory.mktemp("runs")
+    r = junction("train", "--scenarios", str(tiny_set), "--curriculum", "c1", "--iterations", "4",
+                 "--checkpoint-every", "1", "--out", str(out), "--name", "a", *TINY)
+    assert r.returncode == 0, r.stderr
+    return out / "a", r
+
+
+def copy_run(done_run, tmp_path: Path) -> Path:
+    return Path(shutil.copytree(done_run[0], tmp_path / "run"))
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--envs", "0"], "--envs: must be >= 1, got 0"),
+    (["--envs", "-2"], "--envs: must be >= 1, got -2"),
+    (["--n-steps", "0"], "--n-steps: must be >= 1, got 0"),
+    (["--threads", "-1"], "--threads: must be >= 1, got -1"),
+    (["--threads", "0"], "--threads: must be >= 1, got 0"),
+    (["--checkpoint-every", "0"], "--checkpoint-every: must be >= 1, got 0"),
+    (["--iterations", "0"], "--iterations: must be >= 1, got 0"),
+    (["--seed", "-1"], "--seed: must be >= 0, got -1"),
+    (["--envs", "x"], "expected a whole number, got 'x'"),
+    (["--envs", "2", "--n-steps", "16", "--batch-size", "24"], "batch_size 24 must divide the 32 samples"),
+    (["--vec", "workers", "--workers", "3", "--envs", "4"], "4 envs do not split evenly over 3 workers"),
+    (["--name", "a/b"], "a run name is one directory name"),
+])
+def test_bad_values_get_one_line_before_any_work(flags, message, tmp_path, monkeypatch, capsys):
+    from train.cli import main
+
+    monkeypatch.chdir(tmp_path)  # without --scenarios, train would generate scenarios/four-way here
+    try:
+        code = main(["train", "--out", str(tmp_path / "runs"), *flags])
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert message in err[-1] and "Traceback" not in "\n".join(err)
+    assert not (tmp_path / "scenarios").exists() and not (tmp_path / "runs").exists()
+
+
+def test_out_in_the_way_is_refused_before_any_work(tmp_path, monkeypatch, capsys):
+    from train.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "file").write_text("x")
+    for out, message in ((tmp_path / "file", "is a file, not a directory"),
+                         (tmp_path / "file" / "runs", "is a file, not a directory")):
+        assert main(["train", "--out", str(out), "--iterations", "1"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0] and str(tmp_path / "file") in err[0]
+    assert not (tmp_path / "scenarios").exists()
+
+
+def test_progress_bar_counts_whole_iterations(done_run):
+    err = done_run[1].stderr
+    assert "4/4 [" in err and ("it/s" in err or "s/it" in err)  # one tick per rollout + update
+    assert "step/s" not in err
+
+
+def test_run_logs_agree(done_run):
+    run = done_run[0]
+    assert_tb_matches_csv(run)
+    table = rows(run)
+    assert [int(r["timesteps"]) for r in table] == [SPI * i for i in range(1, 5)]
+    assert all(r["value_loss"] not in ("", "nan") for r in table)
+    state = json.loads((run / "checkpoint" / "state.json").read_text())
+    assert (state["iteration"], state["timesteps"]) == (4, 4 * SPI)
+    assert set(state["files"]) == {"model.zip", "vecnormalize.pkl"}
+
+
+def test_resume_below_the_completed_count_is_refused_and_changes_nothing(done_run, tmp_path):
+    run = copy_run(done_run, tmp_path)
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.name != "command.txt"}
+    r = junction("train", "--resume", str(run), "--iterations", "3", "--no-progress")
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1] == (f"junction train: error: {run} has completed 4 iterations; "
+                                                 "--iterations 3 is below that (pass 4 or more)")
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.name != "command.txt"} == before
+
+
+@pytest.mark.parametrize("damage, named", [
+    ("truncate vecnormalize.pkl", "vecnormalize.pkl"),
+    ("truncate state.json", "state.json"),
+    ("flip model.zip", "model.zip"),
+    ("delete model.zip", "model.zip"),
+])
+def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_run, tmp_path):
+    run = copy_run(done_run, tmp_path)
+    action, name = damage.split()
+    path = run / "checkpoint" / name
+    data = path.read_bytes()
+    if action == "truncate":
+        path.write_bytes(data[: len(data) // 2])
+    elif action == "flip":
+        path.write_bytes(data[: len(data) // 2] + bytes(b ^ 0xFF for b in data[len(data) // 2:][:64])
+                         + data[len(data) // 2 + 64:])
+    else:
+        path.unlink()
+    config = (run / "config.json").read_bytes()
+    r = junction("train", "--resume", str(run), "--iterations", "6", "--no-progress")
+    assert r.returncode == 2
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("junction train: error: ") and str(run / "checkpoint" / named) in err[0]
+    assert (run / "config.json").read_bytes() == config and (run / "COMPLETE").exists()
+
+
+def test_corrupt_files_without_recorded_hashes_are_named(done_run, tmp_path):
+    """Checkpoints written before the hashes existed: the loaders themselves name the file."""
+    from train.checkpoint import CheckpointError, load_model, load_normalizer
+
+    run = copy_run(done_run, tmp_path)
+    for name, load in (("vecnormalize.pkl", load_normalizer), ("model.zip", load_model)):
+        path = run / "checkpoint" / name
+        path.write_bytes(path.read_bytes()[:100])
+        with pytest.raises(CheckpointError, match=str(path).replace(".", r"\.")):
+            load(run, None)
+
+
+def test_extension_keeps_the_phase_and_drops_complete(done_run, tmp_path):
+    run = copy_run(done_run, tmp_path)
+    last_phase = int(rows(run)[-1]["phase"])
+    r = junction("train", "--resume", str(run), "--iterations", "7", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    table = rows(run)
+    phases = [int(x["phase"]) for x in table]
+    assert phases == sorted(phases) and min(phases[4:]) == last_phase  # never back (c1_phase(4, 7) is 2)
+    assert json.loads((run / "config.json").read_text())["iterations"] == 7
+    assert (run / "COMPLETE").read_text() == "7 iterations\n"
+    assert_tb_matches_csv(run)
+
+
+def test_c1_phase_floor_never_goes_back():
+    shares = TrainConfig().c1_phase_shares
+    assert c1_phase(10, 30, shares) == 1  # what a plain recomputation would give after 10 of 30
+    assert [c1_phase(i, 30, shares, floor=4) for i in range(10, 30)] == [4] * 20
+    mid = [c1_phase(i, 30, shares, floor=c1_phase(4, 10, shares)) for i in range(4, 30)]
+    assert mid == sorted(mid) and mid[0] == 2 and mid[-1] == 4
+
+
+def test_config_load_names_the_file(tmp_path):
+    path = tmp_path / "config.json"
+    for text, message in (('{"iterations": 5', "not a readable JSON file"), ("[1]", "expected a JSON object"),
+                          ('{"ppo": {"n_envs": 0}}', "ppo.n_envs must be a whole number >= 1"),
+                          ('{"checkpoint_every": 0}', "checkpoint_every must be a whole number >= 1"),
+                          ('{"ppo": 3}', "ppo must be a JSON object"), ('{"bogus": 1}', "unknown config key")):
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=message) as info:
+            TrainConfig.load(path)
+        assert str(path) in str(info.value)
+
+
+def test_rollout_runs_on_one_thread_and_the_update_on_the_configured_count(tmp_path):
+    import torch
+
+    from train.callbacks import TrainingMonitor
+
+    before = torch.get_num_threads()
+    cfg = TrainConfig(curriculum="none", iterations=2)
+    monitor = TrainingMonitor(tmp_path, cfg, 0, progress=False, update_threads=2, rollout_threads=1)
+    try:
+        monitor._on_rollout_start()
+        assert torch.get_num_threads() == 1
+        monitor._on_rollout_end()
+        assert torch.get_num_threads() == 2
+    finally:
+        monitor.close()
+        torch.set_num_threads(before)
