@@ -266,6 +266,8 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
         if cfg.curriculum == "c1":  # SB3 resets the envs before the first callback: set the phase now
             phase = c1_phase(start_iteration, cfg.iterations, cfg.c1_phase_shares, floor=phase)
             venv.env_method("set_phase", phase)
+        if not resume:  # iteration 0: a run killed before its first checkpoint can be resumed too
+            save_checkpoint(run_dir, model, 0, phase)
         monitor = TrainingMonitor(run_dir, cfg, start_iteration, progress=progress, start_phase=phase,
                                   update_threads=threads, rollout_threads=1)
         remaining = (cfg.iterations - start_iteration) * p.samples_per_iteration

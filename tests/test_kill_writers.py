@@ -1,0 +1,113 @@
+"""kill -9 of ``junction train`` at seeded random points: the checkpoint on disk is always a complete
+one (the previous or the new), ``--resume`` works, and TensorBoard agrees with progress.csv.
+
+Every kill point inside the checkpoint swap itself is covered call by call in test_atomic.py; here
+the kills land wherever the seeded delays put them (rollout, update, log rows, checkpoint save).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+TINY = ["--envs", "2", "--n-steps", "16", "--batch-size", "32", "--no-progress"]
+ITERATIONS, EXTENDED, KILLS = 8, 11, 4
+
+
+@pytest.fixture(scope="module")
+def tiny_set(tmp_path_factory) -> Path:
+    from generate.sampling import default_settings
+    from generate.writer import generate_set
+
+    return generate_set(default_settings("four-way", count=8, seed=0), tmp_path_factory.mktemp("set") / "s")
+
+
+def _rows(run: Path) -> int:
+    try:
+        with (run / "progress.csv").open(newline="") as f:
+            return sum(1 for r in csv.DictReader(f) if None not in r.values())
+    except FileNotFoundError:
+        return 0
+
+
+def _start(args: list[str]) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "train.cli", "train", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _kill_after_progress(proc: subprocess.Popen, run: Path, delay: float) -> bool:
+    """Once the process has logged a new row, wait ``delay`` s and kill -9 it; False if it ended first."""
+    start_rows = _rows(run)
+    while proc.poll() is None and _rows(run) <= start_rows:
+        time.sleep(0.02)
+    time.sleep(delay)
+    if proc.poll() is not None:
+        return False
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    return True
+
+
+def _check_checkpoint(run: Path, previous: int) -> int:
+    """The checkpoint is complete (hashes match) and not older than the last one seen."""
+    from train.checkpoint import checkpoint_dir, read_state
+
+    state = read_state(run)  # raises CheckpointError on a missing or half-written file
+    assert sorted(p.name for p in checkpoint_dir(run).iterdir()) == ["model.zip", "state.json", "vecnormalize.pkl"]
+    assert previous <= state["iteration"] <= _rows(run)
+    return state["iteration"]
+
+
+def _assert_logs_agree(run: Path, iterations: int) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    with (run / "progress.csv").open(newline="") as f:
+        table = list(csv.DictReader(f))
+    assert [int(r["iteration"]) for r in table] == list(range(1, iterations + 1))
+    acc = EventAccumulator(str(run / "tb"))
+    acc.Reload()
+    for tag in ("progress/update_s", "train/value_loss"):
+        assert [e.step for e in acc.Scalars(tag)] == [int(r["timesteps"]) for r in table], tag
+
+
+def test_kill_minus_9_at_random_points_then_resume(tmp_path, tiny_set):
+    rng = random.Random(20261216)
+    run = tmp_path / "r"
+    args = ["--scenarios", str(tiny_set), "--curriculum", "c1", "--iterations", str(ITERATIONS),
+            "--checkpoint-every", "1", "--out", str(tmp_path), "--name", "r", *TINY]
+    done, kills = 0, 0
+    proc = _start(args)
+    for _ in range(KILLS):
+        killed = _kill_after_progress(proc, run, rng.uniform(0.0, 0.5))
+        if not killed:
+            break
+        kills += 1
+        done = _check_checkpoint(run, done)
+        assert not (run / "COMPLETE").exists()
+        proc = _start(["--resume", str(run), "--no-progress"])
+    assert proc.wait(timeout=120) == 0, proc.stderr.read()
+    assert kills >= 3
+    assert (run / "COMPLETE").exists()
+    _assert_logs_agree(run, ITERATIONS)
+
+    # an extended run killed part-way must not keep the finished run's COMPLETE
+    proc = _start(["--resume", str(run), "--iterations", str(EXTENDED), "--no-progress"])
+    assert _kill_after_progress(proc, run, rng.uniform(0.0, 0.2))
+    assert not (run / "COMPLETE").exists()
+    _check_checkpoint(run, ITERATIONS)
+    r = subprocess.run([sys.executable, "-m", "train.cli", "train", "--resume", str(run), "--no-progress"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (run / "COMPLETE").read_text() == f"{EXTENDED} iterations\n"
+    _assert_logs_agree(run, EXTENDED)
+    with (run / "progress.csv").open(newline="") as f:
+        phases = [int(r["phase"]) for r in csv.DictReader(f)]
+    assert phases == sorted(phases)
