@@ -57,11 +57,13 @@ def _tmp_name(path: Path, tag: str = "tmp") -> Path:
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
+def atomic_path(path: str | Path, overwrite: bool = True) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success fsync it and rename it to ``path``.
 
     On an exception the temporary file is removed and ``path`` is left as it was. The file gets
-    the ordinary permissions of a new file (``0o666 & ~umask``).
+    the ordinary permissions of a new file (``0o666 & ~umask``). With ``overwrite=False`` an
+    existing ``path`` (even one made by another process meanwhile) raises ``FileExistsError``
+    (a hard link, which never replaces; a plain rename after a check where links are unsupported).
     """
     path = Path(path)
     tmp = _tmp_name(path)
@@ -71,18 +73,32 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         fsync_file(tmp)
-        os.replace(tmp, path)
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            _place_new(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     fsync_dir(path.parent)
 
 
-def atomic_write(path: str | Path, data: bytes | str, encoding: str = "utf-8") -> Path:
-    """Write ``data`` to ``path`` atomically (text is encoded with ``encoding``)."""
+def _place_new(tmp: Path, path: Path) -> None:
+    try:
+        os.link(tmp, path)  # atomic, and never replaces an existing file
+    except FileExistsError:
+        raise FileExistsError(f"{path} exists") from None
+    except OSError:  # no hard links on this file system
+        if path.exists():
+            raise FileExistsError(f"{path} exists") from None
+        os.replace(tmp, path)
+
+
+def atomic_write(path: str | Path, data: bytes | str, encoding: str = "utf-8", overwrite: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (text is encoded with ``encoding``); see :func:`atomic_path`."""
     path = Path(path)
     raw = data.encode(encoding) if isinstance(data, str) else data
-    with atomic_path(path) as tmp:
+    with atomic_path(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as f:
             f.write(raw)
     return path

@@ -120,3 +120,12 @@ def test_complete_dir_falls_back_to_the_previous_directory(tmp_path):
     _write_version(target, "new")
     assert complete_dir(target) == target and not (tmp_path / ".checkpoint.old").exists()
     shutil.rmtree(target)
+
+
+def test_atomic_write_without_overwrite_refuses_an_existing_file(tmp_path):
+    path = tmp_path / "ep-000.npz"
+    atomic_write(path, b"first", overwrite=False)
+    with pytest.raises(FileExistsError, match=r"ep-000\.npz exists"):
+        atomic_write(path, b"second", overwrite=False)
+    assert path.read_bytes() == b"first"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ep-000.npz"]
