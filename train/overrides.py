@@ -14,6 +14,10 @@ from typing import Any
 
 
 def _parse(key: str, text: str, current: Any) -> Any:
+    if current is None:  # an optional field (e.g. ppo.batch_size): a whole number, or none
+        if text.strip().lower() in ("none", "null"):
+            return None
+        current = 0
     try:
         if isinstance(current, bool):
             low = text.strip().lower()
