@@ -5,13 +5,16 @@ other wrappers) and writes one file per episode into a directory when the episod
 :func:`load_episode` reads one back and refuses a truncated, corrupt or foreign file with an
 :class:`EpisodeFormatError` that names the file.
 
-File format ``sumo-junction-rl/episode``, version 1: a NumPy ``.npz`` (zip, compressed) whose
+File format ``sumo-junction-rl/episode``, version 2: a NumPy ``.npz`` (zip, compressed) whose
 entry ``header`` is a JSON string (format, version, scenario id, scenarios directory, step
-length, outcome, the docs of every field, ...) and whose other entries are the arrays of
+length, outcome, the content hash of the scenario set (``scenario_set_hash``, see
+:func:`generate.scenario.scenario_set_hash`), the docs of every field, ...) and whose other entries are the arrays of
 :data:`FIELDS`. With T steps, rows ``0..T`` are the states after ``reset`` and after each
 step; ``n`` is the scenario's number of targets; N the look-ahead. All poses are in our frame:
 metres in the net's coordinates, headings in radians counter-clockwise from +x, target
 positions at the vehicle centre (:mod:`env.coordinates` converts to SUMO's frame).
+Version 1 files (before the scenario-set hash) are refused with a message to re-record them:
+without the hash a replay cannot tell whether a scenario set is the one recorded.
 Files are written atomically (a temporary file in the same directory, then a link/rename),
 so a reader never sees a half-written episode.
 """
@@ -31,9 +34,10 @@ import gymnasium as gym
 import numpy as np
 
 from env.dynamics import VEHICLE1, center_pose
+from generate.scenario import scenario_set_hash
 
 FORMAT = "sumo-junction-rl/episode"
-VERSION = 1
+VERSION = 2  # 2: the header holds ``scenario_set_hash``
 REWARD_TERMS = ("advance_long", "advance_lat", "terminal", "dropout_bonus")
 
 #: name -> (dtype kind, shape in symbols, doc). Symbols: T steps, n targets, N look-ahead, A action size.
@@ -128,6 +132,7 @@ class EpisodeRecorder(gym.Wrapper):
         self.directory.mkdir(parents=True, exist_ok=True)
         self.paths: list[Path] = []
         self._rows: dict[str, list] | None = None
+        self.set_hash = scenario_set_hash(env.unwrapped.scenario_set.root)
 
     @property
     def last_path(self) -> Path | None:
@@ -209,6 +214,7 @@ class EpisodeRecorder(gym.Wrapper):
             "format": FORMAT, "version": VERSION,
             "scenario": sc.id, "split": sc.split,
             "scenarios_dir": str(Path(base.scenario_set.root).resolve()),
+            "scenario_set_hash": self.set_hash,
             "layout": base.scenario_set.layout.kind,
             "step_length": base.config.step_length, "lookahead": base.config.lookahead,
             "path_resolution": base.config.path_resolution,
@@ -288,17 +294,63 @@ def load_episode(path: str | Path) -> Episode:
     return Episode(path=path, header=header, **arrays)
 
 
+def check_episode_set(episode: Episode, root: str | Path) -> None:
+    """Refuse a scenario set other than the one the episode was recorded on.
+
+    Raises:
+        EpisodeFormatError: the content hash of ``root`` differs from the episode's
+            (a set with the same ids but other nets, routes, egos or goals).
+    """
+    got = scenario_set_hash(root)
+    want = episode.header["scenario_set_hash"]
+    if got != want:
+        raise EpisodeFormatError(
+            f"{episode.path}: recorded on another scenario set than {root} (content hash {want[:12]}..., "
+            f"{root} has {got[:12]}...); pass the set it was recorded on with --scenarios"
+        )
+
+
 def _check_header(path: Path, header) -> None:
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         got = header.get("format") if isinstance(header, dict) else type(header).__name__
         raise EpisodeFormatError(f"{path}: header 'format' must be {FORMAT!r}, got {got!r}")
     if header.get("version") != VERSION:
+        hint = (" (version 1 does not identify its scenario set; record it again with `junction eval --record`)"
+                if header.get("version") == 1 else "")
         raise EpisodeFormatError(
-            f"{path}: header 'version' is {header.get('version')!r}; this code reads version {VERSION}"
+            f"{path}: header 'version' is {header.get('version')!r}; this code reads version {VERSION}{hint}"
         )
-    for key in ("scenario", "scenarios_dir", "step_length", "lookahead", "steps", "outcome", "ego", "reward_terms"):
+    for key in ("scenario", "scenarios_dir", "scenario_set_hash", "step_length", "lookahead", "steps", "outcome",
+                "total_reward", "ego", "reward_terms"):
         if key not in header:
             raise EpisodeFormatError(f"{path}: header lacks {key!r}")
+    for key, ok in _HEADER_TYPES.items():
+        if not ok(header[key]):
+            raise EpisodeFormatError(f"{path}: header {key!r} has a bad value {header[key]!r}")
+    if "path_resolution" in header and not (_number(header["path_resolution"]) and header["path_resolution"] > 0):
+        raise EpisodeFormatError(f"{path}: header 'path_resolution' has a bad value {header['path_resolution']!r}")
+
+
+def _number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def _count(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 10**7
+
+
+_HEADER_TYPES = {
+    "scenario": lambda v: isinstance(v, str) and v != "",
+    "scenarios_dir": lambda v: isinstance(v, str),
+    "scenario_set_hash": lambda v: isinstance(v, str),
+    "step_length": lambda v: _number(v) and v > 0,
+    "lookahead": _count,
+    "steps": _count,
+    "outcome": lambda v: isinstance(v, str),
+    "total_reward": _number,
+    "ego": lambda v: isinstance(v, dict) and all(_number(v.get(k)) and v[k] > 0 for k in ("length", "width")),
+    "reward_terms": lambda v: v == list(REWARD_TERMS),
+}
 
 
 def _check_arrays(path: Path, header: dict, arrays: dict[str, np.ndarray]) -> None:

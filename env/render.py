@@ -231,7 +231,10 @@ def episode_frames(episode, scenarios: str | Path | None = None, width: int = 64
     from env.config import EnvConfig
     from generate.scenario import load_scenario_set
 
+    from env.recording import check_episode_set
+
     sset = load_scenario_set(scenarios or episode.header["scenarios_dir"])
+    check_episode_set(episode, sset.root)
     sc = sset.by_id(episode.scenario)
     n = len(episode.target_ids)
     r = FrameRenderer(sset.net_file, width, height, max_targets=max(n, 1), horizon=episode.header["lookahead"])

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from env.coordinates import centre_to_front, heading_to_sumo_angle
-from env.recording import Episode, _umask
+from env.recording import Episode, _umask, check_episode_set
 
 EGO_ID = "ego"
 EGO_TYPE = "replay_ego"
@@ -168,6 +168,7 @@ class SumoGuiReplay:
 
         self.episode = episode
         self.sset = load_scenario_set(scenarios or episode.header["scenarios_dir"])
+        check_episode_set(episode, self.sset.root)  # the same ids in another set draw the wrong goal
         self.scenario = self.sset.by_id(episode.scenario)
         ds = float(episode.header.get("path_resolution", 0.25))
         self.path_xy, self.goal_xy = scenario_geometry(self.sset.net_file, self.scenario, ds)

@@ -54,6 +54,8 @@ class GeneratorSettings:
             raise ValueError(f"test fraction must be in [0, 1], got {self.test_fraction}")
         if self.count < 1:
             raise ValueError(f"count must be >= 1, got {self.count}")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**63):
+            raise ValueError(f"seed must be an integer in [0, 2**63), got {self.seed}")
         for name in ("ego_stop_distance", "target_stop_distance", "target_speed", "goal_s"):
             a, b = getattr(self, name)
             if not (0 <= a <= b):

@@ -12,6 +12,7 @@ Each routes file opens as is with ``sumo-gui -n DIR/net.net.xml -r DIR/routes/<i
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -163,8 +164,14 @@ def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[T
             raise ScenarioError(f"{path}: <route id={el.get('id')!r}> attribute 'edges' {what}")
         routes[el.get("id")] = route_edges
     targets = []
+    seen: set[str] = set()
     for el in root.iter("vehicle"):
         vid = el.get("id")
+        if not vid:
+            raise ScenarioError(f"{path}: a <vehicle> has no attribute 'id'")
+        if vid in seen:  # libsumo would refuse it mid-episode ("vehicle ... already exists")
+            raise ScenarioError(f"{path}: duplicate <vehicle id={vid!r}>")
+        seen.add(vid)
         if el.get("type") not in type_ids:
             raise ScenarioError(f"{path}: <vehicle id={vid!r}> attribute 'type' names unknown vType {el.get('type')!r}")
         if el.get("route") not in routes:
@@ -333,3 +340,37 @@ def _check_targets(
         for a, b in zip(t.edges[:-1], t.edges[1:], strict=True):
             if connections and (a, b) not in connections:
                 raise ScenarioError(f"{where} attribute 'route': edge {a!r} is not connected to {b!r}")
+
+
+def scenario_set_hash(root: str | Path) -> str:
+    """Content hash of a scenario set: SHA-256 over the manifest, the net and every routes file
+    the manifest names (in manifest order), each prefixed by its relative name and size.
+
+    Two sets with the same scenario ids but other nets, routes, egos or goals get other hashes;
+    copying or moving a set keeps its hash. Recorded episodes store it (``junction replay``
+    refuses a set whose hash differs).
+
+    Raises:
+        ScenarioError: the manifest is unreadable or a file it names is missing.
+    """
+    root = Path(root)
+    mpath = root / MANIFEST
+    try:
+        manifest = mpath.read_bytes()
+        data = json.loads(manifest.decode("utf-8"))
+        names = [str(data.get("net", NET_FILE))] + [str(e["routes"]) for e in data["scenarios"]]
+    except OSError as exc:
+        raise ScenarioError(f"{mpath}: cannot read the manifest: {exc.strerror or exc}") from None
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ScenarioError(f"{mpath}: malformed manifest ({type(exc).__name__}: {exc})") from None
+    digest = hashlib.sha256()
+    for name, blob in [(MANIFEST, manifest), *((n, None) for n in names)]:
+        if blob is None:
+            try:
+                blob = (root / name).read_bytes()
+            except OSError as exc:
+                raise ScenarioError(f"{root / name}: cannot read it ({exc.strerror or exc}), named by {mpath}") \
+                    from None
+        digest.update(f"{name}\0{len(blob)}\0".encode())
+        digest.update(blob)
+    return digest.hexdigest()

@@ -11,14 +11,62 @@ from pathlib import Path
 
 import numpy as np
 
+from generate.paths import OutputPathError, check_output_dir
 from generate.sampling import GeneratorSettings, Sampler
-from generate.scenario import MANIFEST, NET_FILE, Scenario, manifest_dict, write_routes
+from generate.scenario import MANIFEST, NET_FILE, SCHEMA, Scenario, manifest_dict, write_routes
 from sumo_net.build import build_net
 from sumo_net.layout import LAYOUTS
 
 
 class OutputExistsError(FileExistsError):
-    """The output directory exists and is not empty."""
+    """The output path cannot be used: a file, a directory that is not a scenario set, a
+    non-empty set without ``force``, or the current directory."""
+
+
+#: The entries a scenario set directory holds (a directory of only these is a set, even with a
+#: broken manifest, so that ``--force`` can repair it).
+SET_ENTRIES = frozenset({MANIFEST, NET_FILE, "routes"})
+
+
+def is_scenario_set(path: Path) -> bool:
+    """``path`` holds a manifest of our schema, or nothing but the entries of a set."""
+    try:
+        data = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
+        if isinstance(data, dict) and data.get("schema") == SCHEMA:
+            return True
+    except (OSError, ValueError):
+        pass
+    names = {p.name for p in path.iterdir()}
+    return MANIFEST in names and names <= SET_ENTRIES
+
+
+def check_set_output(out: Path, force: bool) -> Path:
+    """The rules of ``generate --out`` (checked before any work), returning the absolute path.
+
+    ``out`` may be missing, an empty directory, or (with ``force``) a scenario set, which is
+    replaced as a whole. Refused with the reason: a file; a non-empty directory that is not a
+    scenario set (even with ``force``: it is not ours to delete); the current directory or one of
+    its ancestors (replacing it would leave the shell in a deleted directory).
+    """
+    out = Path(os.path.abspath(out))
+    if out.exists() or out.is_symlink():
+        if not out.is_dir():
+            raise OutputExistsError(f"{out} is a file; --out names the directory of a scenario set")
+        cwd = Path.cwd().resolve()
+        if out.resolve() == cwd or out.resolve() in cwd.parents:
+            raise OutputExistsError(f"{out} is the current directory or one of its parents; name a new "
+                                    "directory below it, e.g. --out scenarios/NAME")
+        if any(out.iterdir()):
+            if not is_scenario_set(out):
+                raise OutputExistsError(f"{out} is not empty and is not a scenario set (no {MANIFEST} of "
+                                        f"{SCHEMA!r}); refusing to replace it, even with --force")
+            if not force:
+                raise OutputExistsError(f"{out} exists and is not empty; pass --force to replace it")
+    try:
+        check_output_dir(out, what="--out")
+    except OutputPathError as exc:
+        raise OutputExistsError(str(exc)) from None
+    return out
 
 
 def id_prefix(layout: str) -> str:
@@ -45,11 +93,9 @@ def generate_set(settings: GeneratorSettings, out: Path, force: bool = False, pr
 
     Everything is written to a temporary sibling directory that is renamed to ``out`` only
     when complete, so an interrupted run leaves nothing that looks like a finished set.
-    A non-empty ``out`` is refused unless ``force``.
+    ``out`` must pass :func:`check_set_output` (an existing set is replaced only with ``force``).
     """
-    out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        raise OutputExistsError(f"{out} exists and is not empty; pass --force to replace it")
+    out = check_set_output(Path(out), force)
     layout = LAYOUTS[settings.layout]
     net_cached = build_net(layout)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -47,19 +47,35 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_replay)
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Every output path, before sumo-gui or the renderer starts."""
+    from generate.paths import check_output_file
+
+    if args.fcd:
+        check_output_file(args.fcd, (".xml",), what="--fcd")
+    if args.video:
+        check_output_file(args.video, (".gif", ".mp4"), what="--video")
+    if args.screenshot:
+        check_output_file(args.screenshot, (".png", ".jpg", ".jpeg", ".bmp", ".gif", ".svg", ".eps", ".pdf", ".ps"),
+                          what="--screenshot")
+
+
 def run_replay(args: argparse.Namespace) -> int:
-    from env.recording import EpisodeFormatError, load_episode
+    from env.recording import EpisodeFormatError, check_episode_set, load_episode
+    from generate.paths import OutputPathError
     from env.replay import ReplayError, SumoGuiReplay, virtual_display, write_fcd, write_video
     from generate.scenario import ScenarioError, load_scenario_set
     from traci.exceptions import FatalTraCIError, TraCIException
 
     try:
+        _check_outputs(args)
         episode = load_episode(args.episode)
         scenarios = args.scenarios
         if scenarios is None and not Path(episode.header["scenarios_dir"]).is_dir():
             raise ScenarioError(f"{args.episode}: its scenario set {episode.header['scenarios_dir']} is gone; "
                                 "pass --scenarios DIR")
         load_scenario_set(scenarios or episode.header["scenarios_dir"]).by_id(episode.scenario)  # fail early
+        check_episode_set(episode, scenarios or episode.header["scenarios_dir"])
         print(f"{args.episode}: scenario {episode.scenario}, {episode.steps} steps, outcome {episode.outcome}, "
               f"reward {episode.header['total_reward']:.1f}")
         if args.fcd:
@@ -79,7 +95,7 @@ def run_replay(args: argparse.Namespace) -> int:
             replay.run(screenshot=args.screenshot, screenshot_step=args.screenshot_step)
         if args.screenshot:
             print(f"screenshot: {args.screenshot}")
-    except (EpisodeFormatError, ScenarioError, ReplayError, FileNotFoundError) as exc:
+    except (EpisodeFormatError, ScenarioError, ReplayError, OutputPathError, FileNotFoundError) as exc:
         print(f"junction replay: error: {exc}", file=sys.stderr)
         return 2
     except (TraCIException, FatalTraCIError) as exc:  # e.g. the sumo-gui window was closed
