@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
+from env.actions import check_actions
 from env.config import EnvConfig
 from env.core import JunctionCore
 from env.curriculum import Curriculum, resolve_curriculum
@@ -31,6 +31,11 @@ class JunctionEnv(gym.Env):
         evaluation: no future state is ever observed.
         config: :class:`EnvConfig`.
         render_mode: None or ``"rgb_array"`` (a top-down frame, see :mod:`env.render`).
+
+    ``reset(options={"scenario": id})`` starts scenario ``id`` of this env's split (another
+    split's id is refused unless ``options["any_split"]`` is true). ``step`` accepts what
+    :mod:`env.actions` documents: a real array of shape ``(A,)``. After ``close()``, ``step``
+    is refused and ``reset`` starts SUMO again.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012
@@ -49,6 +54,7 @@ class JunctionEnv(gym.Env):
             raise ScenarioError(
                 f"{self.scenario_set.root}: holds {self.scenario_set.layout.kind} scenarios, this env is {layout}"
             )
+        self.split = split
         self.pool = self.scenario_set.split(split)
         if not self.pool:
             raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")
@@ -63,13 +69,14 @@ class JunctionEnv(gym.Env):
         self.scenario = None
         self._sizes = np.zeros((1, self.config.max_targets, 2))
         self._done = True
+        self._closed = False
 
     # ------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
         if "scenario" in options:
-            self.scenario = self.scenario_set.by_id(options["scenario"])
+            self.scenario = self._chosen(options["scenario"], bool(options.get("any_split", False)))
         else:
             self.scenario = self.pool[int(self.np_random.integers(len(self.pool)))]
         try:
@@ -90,16 +97,15 @@ class JunctionEnv(gym.Env):
         drop, _ = self.curriculum.drop(None)
         self._dropped = drop[0].copy()
         self._done = False
+        self._closed = False
         return LAYOUT.drop_future(obs, drop)[0], {"scenario": sc.id}
 
     def step(self, action):
+        if self._closed:
+            raise RuntimeError("step() called on a closed env; call reset() to start SUMO again")
         if self._done:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        act = np.asarray(action, dtype=np.float64).reshape(1, -1)
-        if act.shape[1] != self.action_space.shape[0]:
-            raise ValueError(f"action must have {self.action_space.shape[0]} values, got {np.asarray(action)!r}")
-        if not all(map(math.isfinite, act[0].tolist())):
-            raise ValueError(f"action contains NaN or infinite values: {np.asarray(action)!r}")
+        act = check_actions(action, self.action_space.shape)[None]
         self._core.apply(act)
         self.traffic.advance()
         obs, code, terms = self._observe(first=False)
@@ -137,9 +143,22 @@ class JunctionEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         self.traffic.close()
+        self._done = self._closed = True
         super().close()
 
     # ------------------------------------------------------------ helpers
+    def _chosen(self, scenario_id, any_split: bool):
+        """``reset(options={"scenario": id})``: a scenario of this env's split; one of another
+        split only with ``options["any_split"] = True``."""
+        sc = self.scenario_set.by_id(scenario_id)
+        if not any_split and sc not in self.pool:
+            raise ScenarioError(
+                f"{self.scenario_set.root / 'manifest.json'}: scenario {sc.id!r} is in split {sc.split!r}, this env "
+                f"draws from split {self.split!r}; pass options={{'scenario': ..., 'any_split': True}} "
+                "to use it anyway"
+            )
+        return sc
+
     def _observe(self, first: bool):
         states, present = self.traffic.window()
         return self._core.observe(states[None], present[None], self._sizes, first=first)

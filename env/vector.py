@@ -20,6 +20,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from env.actions import check_actions
 from env.config import EnvConfig
 from env.core import JunctionCore
 from env.curriculum import Curriculum, resolve_curriculum
@@ -57,6 +58,7 @@ class BatchedJunctionVecEnv(VecEnv):
         self.step_index = np.zeros(n_envs, dtype=np.int64)  # ego steps since the episode began
         self._actions: np.ndarray | None = None
         self._all = np.arange(n_envs)
+        self._closed = False
 
     # ------------------------------------------------------------ episodes
     def _start(self, e: int) -> None:
@@ -84,15 +86,14 @@ class BatchedJunctionVecEnv(VecEnv):
 
     # ------------------------------------------------------------ stepping
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
+        """Actions of shape (E, A), real and finite (see :mod:`env.actions`); checked here, before any
+        env moves."""
+        if self._closed:
+            raise RuntimeError(f"{type(self).__name__}: step on a closed VecEnv; make a new one")
+        self._actions = check_actions(actions, (self.num_envs, self.action_space.shape[0]), what="actions")
 
     def step_wait(self):
         act = self._actions
-        if act.shape[1] != self.action_space.shape[0]:
-            raise ValueError(f"actions must have {self.action_space.shape[0]} values each, got shape {act.shape}")
-        if not np.all(np.isfinite(act)):
-            bad = np.flatnonzero(~np.isfinite(act).all(axis=1))
-            raise ValueError(f"actions of envs {bad.tolist()} contain NaN or infinite values: {act[bad]!r}")
         core = self.core
         core.apply(act)
         self.step_index += 1
@@ -139,4 +140,6 @@ class BatchedJunctionVecEnv(VecEnv):
         return [False] * len(self._get_indices(indices))
 
     def close(self) -> None:
-        """Nothing runs between steps (SUMO closed after filling the bank); safe to call twice."""
+        """Nothing runs between steps (SUMO closed after filling the bank); safe to call twice.
+        Later steps are refused."""
+        self._closed = True

@@ -39,11 +39,44 @@ def test_non_finite_action_is_refused_showing_it(fw_env, bad):
     assert np.isfinite(obs).all()
 
 
-@pytest.mark.parametrize("bad", [[0.0], [0.0, 0.0, 0.0], []])
-def test_wrong_action_length_is_refused(fw_env, bad):
+@pytest.mark.parametrize("bad", [[0.0], [0.0, 0.0, 0.0], [], [[0.0, 0.0]], [[0.0], [0.0]]])
+def test_wrong_action_shape_is_refused(fw_env, bad):
+    """(1, 2) and (2, 1) hold two values but are not what the action space holds: refused too."""
     fw_env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"action must have 2 values, got array\("):
+    with pytest.raises(ValueError, match=r"action must have 2 values \(shape \(2,\)\), got shape .*: array\("):
         fw_env.step(np.array(bad, dtype=np.float32))
+
+
+@pytest.mark.parametrize("bad", [np.array([0.1 + 1j, 0.0]), np.array([True, False]), np.array(["0", "0"]),
+                                 np.array([0.0, None], dtype=object)])
+def test_non_real_action_is_refused(fw_env, bad):
+    fw_env.reset(seed=0)
+    with pytest.raises(ValueError, match=rf"action must hold real numbers \(float or int\), got dtype {bad.dtype}"):
+        fw_env.step(bad)
+    obs, *_ = fw_env.step([0, 0])  # a list of ints is a real array of shape (2,): accepted
+    assert np.isfinite(obs).all()
+
+
+def test_step_on_a_closed_env_is_refused(fourway_set, closing):
+    env = closing(JunctionEnv(fourway_set, split=None))
+    env.reset(seed=0)
+    env.close()
+    with pytest.raises(RuntimeError, match="closed env"):
+        env.step(ZERO)
+    env.reset(seed=0)  # reset starts SUMO again
+    obs, *_ = env.step(ZERO)
+    assert np.isfinite(obs).all()
+
+
+def test_reset_to_a_scenario_of_another_split_is_refused(fourway_set, closing):
+    env = closing(JunctionEnv(fourway_set, split="train"))
+    test_id = next(s.id for s in env.scenario_set.scenarios if s.split == "test")
+    with pytest.raises(ScenarioError, match=rf"scenario '{test_id}' is in split 'test', this env draws from split "
+                                            r"'train'; pass .*any_split") as err:
+        env.reset(options={"scenario": test_id})
+    assert str(fourway_set / "manifest.json") in str(err.value)
+    _, info = env.reset(options={"scenario": test_id, "any_split": True})
+    assert info == {"scenario": test_id}
 
 
 def test_step_before_reset_is_refused(fw_env):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -78,8 +80,18 @@ def test_vector_env_errors(fourway_set):
         vec.env_method("render")
     with pytest.raises(TypeError):
         vec.env_method("set_phase", 1)  # curriculum "none" has no phases
+    for bad in (np.zeros(4), np.zeros((1, 4)), np.zeros((4, 1)), np.zeros((2, 2, 1))):  # 4 values, but not (E, A)
+        with pytest.raises(ValueError, match=r"actions must have 2 values for each of 2 envs \(shape \(2, 2\)\), got "
+                                             rf"shape {re.escape(str(bad.shape))}"):
+            vec.step(bad)
+    with pytest.raises(ValueError, match="real numbers"):
+        vec.step(np.zeros((2, 2), dtype=complex))
+    obs, *_ = vec.step(np.zeros((2, 2), dtype=np.int64))  # any real dtype of the right shape
+    assert np.isfinite(obs).all()
     vec.close()
     vec.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        vec.step(np.zeros((2, 2)))
 
 
 def test_worker_processes_give_the_same_as_one_batched_env(fourway_set):
