@@ -28,7 +28,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", choices=("ttc", "random"), help="a baseline instead of a run")
     p.add_argument("--scenarios", type=Path, required=True)
     p.add_argument("--split", default="test", choices=("train", "test"))
-    p.add_argument("--limit", type=int, help="only the first N scenarios of the split")
+    p.add_argument("--limit", type=int, help="only the first N >= 1 scenarios of the split (the report says "
+                                             "complete: false)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
     p.add_argument("--seed", type=int, default=0, help="seed of the random policy")
     p.add_argument("--out", type=Path, help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json)")
@@ -101,6 +102,26 @@ def summarize(results: list[dict]) -> dict:
     return report
 
 
+def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
+    """Refuse, before any episode runs, what would give an empty or unwritable report; returns the
+    report path."""
+    from generate.paths import check_output_dir, check_output_file
+
+    if args.limit is not None and args.limit < 1:
+        raise ValueError(f"--limit must be >= 1, got {args.limit}")
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if not split:
+        raise ValueError(f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with "
+                         "--test-fraction 0 or 1?)")
+    name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
+    out = args.out or (args.run_dir / name if args.run_dir else Path(name))
+    check_output_file(out, what="--out")
+    if args.record:
+        check_output_dir(args.record, what="--record")
+    return out
+
+
 def run_eval(args: argparse.Namespace) -> int:
     from generate.scenario import ScenarioError, load_scenario_set
 
@@ -124,10 +145,14 @@ def run_eval(args: argparse.Namespace) -> int:
             if trained and trained != sset.layout.kind:
                 raise ValueError(f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is "
                                  f"{sset.layout.kind}")
+        split = [s.id for s in sset.split(args.split)]
+        out = _check_request(args, split)
     except (ScenarioError, FileNotFoundError, ValueError) as exc:
+        if snapshot is not None:
+            snapshot.cleanup()
         print(f"junction eval: error: {exc}", file=sys.stderr)
         return 2
-    ids = [s.id for s in sset.split(args.split)][: args.limit]
+    ids = split[: args.limit]
     workers = max(1, min(args.workers, len(ids)))
     chunks = [ids[i::workers] for i in range(workers)]
     record = str(args.record) if args.record else None
@@ -148,15 +173,14 @@ def run_eval(args: argparse.Namespace) -> int:
         r["goal"] = direction[r["scenario"]]
     report = {"policy": str(args.run_dir) if args.run_dir else spec, "scenarios": str(args.scenarios),
               "layout": sset.layout.kind, "split": args.split,
+              # a --limit run covers part of the split: plots label it partial
+              "split_size": len(split), "complete": len(ids) == len(split), "limit": args.limit,
               "command": shlex.join(["junction", *sys.argv[1:]]), **summarize(results), "results": results}
     if args.run_dir is not None:
         report["curriculum"] = run_policy.curriculum
         report["iteration"] = run_policy.state["iteration"]
     else:
         report["curriculum"] = args.policy
-    name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
-    default = args.run_dir / name if args.run_dir else Path(name)
-    out = args.out or default
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".tmp")
     tmp.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
