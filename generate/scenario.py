@@ -143,7 +143,7 @@ def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[T
         raise ScenarioError(f"routes file missing: {path}")
     try:
         root = etree.parse(str(path)).getroot()
-    except etree.XMLSyntaxError as exc:
+    except (OSError, etree.XMLSyntaxError) as exc:  # lxml raises OSError for bad bytes in the encoding
         raise ScenarioError(f"{path}: malformed XML: {exc}") from None
     vtypes = tuple(
         VType(
