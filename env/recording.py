@@ -34,10 +34,12 @@ import gymnasium as gym
 import numpy as np
 
 from env.dynamics import VEHICLE1, center_pose
+from generate.paths import pid_alive
 from generate.scenario import scenario_set_hash
 
 FORMAT = "sumo-junction-rl/episode"
 VERSION = 2  # 2: the header holds ``scenario_set_hash``
+PARTIAL = ".partial-"  # temporaries: .partial-PID-SCENARIO-XXXX.npz.tmp, renamed when complete
 REWARD_TERMS = ("advance_long", "advance_lat", "terminal", "dropout_bonus")
 
 #: name -> (dtype kind, shape in symbols, doc). Symbols: T steps, n targets, N look-ahead, A action size.
@@ -130,6 +132,7 @@ class EpisodeRecorder(gym.Wrapper):
         super().__init__(env)
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
+        remove_stale_partials(self.directory)
         self.paths: list[Path] = []
         self._rows: dict[str, list] | None = None
         self.set_hash = scenario_set_hash(env.unwrapped.scenario_set.root)
@@ -238,7 +241,8 @@ class EpisodeRecorder(gym.Wrapper):
 def save_episode(directory: Path, header: dict, arrays: dict[str, np.ndarray]) -> Path:
     """Write ``header`` + ``arrays`` atomically as ``DIR/<scenario>-<k>.npz`` (k: first free)."""
     directory = Path(directory)
-    fd, tmp = tempfile.mkstemp(prefix=f".{header['scenario']}-", suffix=".npz.tmp", dir=directory)
+    fd, tmp = tempfile.mkstemp(prefix=f"{PARTIAL}{os.getpid()}-{header['scenario']}-", suffix=".npz.tmp",
+                               dir=directory)
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; an episode is an ordinary file
         with os.fdopen(fd, "wb") as f:
@@ -260,6 +264,14 @@ def save_episode(directory: Path, header: dict, arrays: dict[str, np.ndarray]) -
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def remove_stale_partials(directory: Path) -> None:
+    """Delete the temporaries of writers killed mid-write (their pid no longer exists)."""
+    for p in Path(directory).glob(f"{PARTIAL}*.npz.tmp"):
+        pid = p.name[len(PARTIAL):].split("-", 1)[0]
+        if pid.isdigit() and not pid_alive(int(pid)):
+            p.unlink(missing_ok=True)
 
 
 def _umask() -> int:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from generate.paths import OutputPathError, check_output_dir
+from generate.paths import OutputPathError, check_output_dir, pid_alive
 from generate.sampling import GeneratorSettings, Sampler
 from generate.scenario import MANIFEST, NET_FILE, SCHEMA, Scenario, manifest_dict, write_routes
 from sumo_net.build import build_net
@@ -95,6 +95,7 @@ def generate_set(settings: GeneratorSettings, out: Path, force: bool = False, pr
     when complete, so an interrupted run leaves nothing that looks like a finished set.
     ``out`` must pass :func:`check_set_output` (an existing set is replaced only with ``force``).
     """
+    _recover_swap(Path(os.path.abspath(out)))
     out = check_set_output(Path(out), force)
     layout = LAYOUTS[settings.layout]
     net_cached = build_net(layout)
@@ -112,10 +113,7 @@ def generate_set(settings: GeneratorSettings, out: Path, force: bool = False, pr
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
         os.chmod(tmp, 0o755)
         if out.exists():
-            trash = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, trash)
-            os.replace(tmp, out)
-            shutil.rmtree(trash, ignore_errors=True)
+            _swap_in(tmp, out)
         else:
             os.replace(tmp, out)
     except BaseException:
@@ -124,23 +122,56 @@ def generate_set(settings: GeneratorSettings, out: Path, force: bool = False, pr
     return out
 
 
+def _rename_exchange(a: Path, b: Path) -> bool:
+    """Swap two directories atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False where the
+    system or file system cannot."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
+def _swap_in(tmp: Path, out: Path) -> None:
+    """Put the complete set ``tmp`` at ``out`` and delete the previous one. A kill -9 at any point
+    leaves the previous set or the new one at ``out``: atomic exchange where the system has it;
+    otherwise two renames, and the next run restores ``.NAME.old-PID`` if it finds ``out`` missing
+    (:func:`_recover_swap`)."""
+    if _rename_exchange(tmp, out):
+        shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the previous set
+        return
+    trash = out.with_name(f".{out.name}.old-{os.getpid()}")
+    os.replace(out, trash)
+    os.replace(tmp, out)
+    shutil.rmtree(trash, ignore_errors=True)
+
+
+def _recover_swap(out: Path) -> None:
+    """After a run killed between the two renames of :func:`_swap_in`: restore the previous set
+    if ``out`` is missing, else delete the leftover."""
+    for p in sorted(out.parent.glob(f".{out.name}.old-*")):
+        pid = p.name[len(f".{out.name}.old-"):]
+        if pid.isdigit() and not pid_alive(int(pid)):
+            if not out.exists():
+                os.replace(p, out)
+            else:
+                shutil.rmtree(p, ignore_errors=True)
+
+
 def _remove_stale_partials(out: Path) -> None:
     """Remove the temporaries that killed runs (SIGKILL, power loss) left beside ``out``: those
     whose process no longer exists."""
     for p in out.parent.glob(f".{out.name}.partial-*"):
         pid = p.name[len(f".{out.name}.partial-"):].split("-", 1)[0]
-        if pid.isdigit() and not _alive(int(pid)):
+        if pid.isdigit() and not pid_alive(int(pid)):
             shutil.rmtree(p, ignore_errors=True)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process
-        return True
-    return True
 
 
 def _jsonable(obj):
