@@ -84,6 +84,10 @@ class WorkerVecEnv(VecEnv):
         return np.concatenate([o for o, _ in out])
 
     def step_async(self, actions: np.ndarray) -> None:
+        from env.actions import check_actions
+
+        # checked here, before the slicing below could split a wrongly shaped array across workers
+        actions = check_actions(actions, (self.num_envs, self.action_space.shape[0]), what="actions")
         for w, c in enumerate(self.conns):
             c.send(("step", actions[w * self.k:(w + 1) * self.k]))
 
