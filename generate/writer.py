@@ -48,7 +48,7 @@ def check_set_output(out: Path, force: bool) -> Path:
     scenario set (even with ``force``: it is not ours to delete); the current directory or one of
     its ancestors (replacing it would leave the shell in a deleted directory).
     """
-    out = Path(os.path.abspath(out))
+    out = Path(os.path.realpath(out) if Path(out).is_symlink() else os.path.abspath(out))  # a link: its target
     if out.exists() or out.is_symlink():
         if not out.is_dir():
             raise OutputExistsError(f"{out} is a file; --out names the directory of a scenario set")

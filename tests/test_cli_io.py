@@ -222,3 +222,33 @@ def test_old_episode_without_a_set_hash_is_refused_with_the_way_out(tmp_path, ep
                 data = buf.getvalue()
             zout.writestr(item, data)
     refused(junction("replay", old, "--no-gui"), str(old), "version", "junction eval --record")
+
+
+def _run_dir(path: Path, curriculum: str, seed: int) -> Path:
+    path.mkdir()
+    (path / "config.json").write_text(json.dumps({"curriculum": curriculum, "seed": seed}))
+    rows = "".join(f"{1000 * (i + 1)},{i + seed},{0.1 * i},{min(i, 4)}\n" for i in range(6))
+    (path / "progress.csv").write_text("timesteps,mean_reward_10,success_rate,phase\n" + rows)
+    return path
+
+
+def test_plot_tells_seeds_of_one_method_apart(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from train.plot import _draw_curves, read_progress
+
+    runs = [_run_dir(tmp_path / f"c1-s{s}", "c1", s) for s in (0, 1)] + [_run_dir(tmp_path / "ppo", "none", 3)]
+    fig, (ax_r, ax_s) = plt.subplots(1, 2)
+    _draw_curves(ax_r, ax_s, [(r, *read_progress(r)) for r in runs])
+    lines = {ln.get_label(): (ln.get_color(), ln.get_linestyle())
+             for ln in ax_r.get_lines() if ln.get_label()[0] != "_"}
+    plt.close(fig)
+    assert lines == {"Curriculum 1 seed 0 (c1-s0)": ("tab:orange", "-"),
+                     "Curriculum 1 seed 1 (c1-s1)": ("tab:orange", "--"), "PPO seed 3 (ppo)": ("tab:blue", "-")}
+    png = tmp_path / "curves.svg"
+    proc = junction("plot", *runs, "--out", png)
+    assert proc.returncode == 0, proc.stderr
+    assert "Curriculum 1 seed 1 (c1-s1)" in png.read_text()

@@ -285,3 +285,16 @@ def test_fuzz_env_reset(one_env, seed, options):
         assert any(w in str(exc) for w in ("seed", "options", "scenario")), exc
         return
     assert obs.shape == one_env.observation_space.shape and info["scenario"] == one_env.scenario.id
+
+
+@FUZZ
+@given(csv_blob=st.binary(max_size=60) | st.sampled_from(
+    [b"timesteps,mean_reward_10,success_rate\n1,nan,0.5\n", b"timesteps,mean_reward_10\n1,2\n",
+     b"timesteps,mean_reward_10,success_rate,phase\nx,1,1,0\n", b"\xff\xfe", b"a\0b\n"]),
+       cfg=JSON | st.just({"curriculum": "c1", "seed": 0}))
+def test_fuzz_run_dirs_given_to_plot(tmp_path, csv_blob, cfg):
+    from train.plot import read_progress
+
+    (tmp_path / "progress.csv").write_bytes(csv_blob)
+    (tmp_path / "config.json").write_text(json.dumps(cfg))
+    expect_loads_or_names(lambda: read_progress(tmp_path), PlotInputError, str(tmp_path))
