@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from env.recording import EpisodeFormatError, load_episode
@@ -210,9 +210,7 @@ def test_fuzz_eval_report_bytes(tmp_path, blob):
     expect_loads_or_names(lambda: load_report(path), PlotInputError, str(path))
 
 
-@pytest.mark.xfail(strict=True, reason="train/config.py (another engineer's file): TrainConfig.load raises TypeError "
-                   "and JSONDecodeError without the file name for some inputs; reported to the lead")
-@settings(FUZZ, phases=[Phase.generate])  # no shrinking of the known failure: it only costs time
+@settings(FUZZ)
 @given(value=JSON, key=st.sampled_from(["ppo", "env", "c2", "iterations", "seed", "c1_phase_shares", "curriculum"]))
 def test_fuzz_config_json(tmp_path, value, key):
     from train.config import TrainConfig

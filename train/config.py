@@ -106,6 +106,8 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
         if self.curriculum not in CURRICULA:
             raise ValueError(f"curriculum must be one of {', '.join(CURRICULA)}, got {self.curriculum!r}")
+        if self.split not in ("train", "fit"):
+            raise ValueError(f"split must be train or fit (train without its val part), got {self.split!r}")
         if self.vec not in VEC_KINDS:
             raise ValueError(f"vec must be one of {', '.join(VEC_KINDS)}, got {self.vec!r}")
         if self.vec == "workers" and self.ppo.n_envs % self.workers:

@@ -120,12 +120,15 @@ def _check_name(name: str) -> None:
 def default_scenarios(layout: str) -> Path:
     """``scenarios/LAYOUT``, generated with the paper's defaults if missing."""
     from generate.sampling import default_settings
-    from generate.writer import generate_set
+    from generate.writer import OutputExistsError, generate_set
 
     root = Path("scenarios") / layout
     if not (root / "manifest.json").exists():
         print(f"generating the default {layout} scenario set in {root} ...", file=sys.stderr)
-        generate_set(default_settings(layout), root, force=True)
+        try:
+            generate_set(default_settings(layout), root, force=True)
+        except OutputExistsError as exc:  # scenarios/LAYOUT holds something that is not a scenario set
+            raise ValueError(f"cannot write the default scenario set: {exc}; pass --scenarios DIR") from None
     return root
 
 
