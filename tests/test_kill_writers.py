@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 TINY = ["--envs", "2", "--n-steps", "16", "--batch-size", "32", "--no-progress"]
-ITERATIONS, EXTENDED, KILLS = 8, 11, 4
+ITERATIONS, EXTENDED, KILLS = 14, 18, 4  # a kill cycle advances at most 3 iterations
 
 
 @pytest.fixture(scope="module")
@@ -38,17 +38,36 @@ def _rows(run: Path) -> int:
         return 0
 
 
+def _last_iteration_s(run: Path) -> float:
+    """Rollout + update seconds of the last complete row (0 if none)."""
+    try:
+        with (run / "progress.csv").open(newline="") as f:
+            table = [r for r in csv.DictReader(f) if None not in r.values()]
+        return float(table[-1]["rollout_s"]) + float(table[-1]["update_s"]) if table else 0.0
+    except (FileNotFoundError, ValueError):
+        return 0.0
+
+
 def _start(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "train.cli", "train", *args], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
 
 
-def _kill_after_progress(proc: subprocess.Popen, run: Path, delay: float) -> bool:
-    """Once the process has logged a new row, wait ``delay`` s and kill -9 it; False if it ended first."""
-    start_rows = _rows(run)
-    while proc.poll() is None and _rows(run) <= start_rows:
-        time.sleep(0.02)
-    time.sleep(delay)
+def _kill_after_progress(proc: subprocess.Popen, run: Path, rng: random.Random) -> bool:
+    """kill -9 the process at a seeded random point: after 1 or 2 new rows of progress.csv, plus a random
+    fraction of an iteration (at most 3 iterations per cycle, at any machine speed).
+    False if the process ended first."""
+    from train.checkpoint import CheckpointError, read_state
+
+    try:
+        done = read_state(run)["iteration"]  # the resumed process truncates progress.csv to this
+    except CheckpointError:
+        done = 0  # a new run
+    target = done + 1 + rng.randrange(2)
+    fraction = rng.random()
+    while proc.poll() is None and _rows(run) < target:
+        time.sleep(0.01)
+    time.sleep(fraction * _last_iteration_s(run))
     if proc.poll() is not None:
         return False
     os.kill(proc.pid, signal.SIGKILL)
@@ -86,7 +105,7 @@ def test_kill_minus_9_at_random_points_then_resume(tmp_path, tiny_set):
     done, kills = 0, 0
     proc = _start(args)
     for _ in range(KILLS):
-        killed = _kill_after_progress(proc, run, rng.uniform(0.0, 0.5))
+        killed = _kill_after_progress(proc, run, rng)
         if not killed:
             break
         kills += 1
@@ -94,13 +113,13 @@ def test_kill_minus_9_at_random_points_then_resume(tmp_path, tiny_set):
         assert not (run / "COMPLETE").exists()
         proc = _start(["--resume", str(run), "--no-progress"])
     assert proc.wait(timeout=120) == 0, proc.stderr.read()
-    assert kills >= 3
+    assert kills == KILLS
     assert (run / "COMPLETE").exists()
     _assert_logs_agree(run, ITERATIONS)
 
     # an extended run killed part-way must not keep the finished run's COMPLETE
     proc = _start(["--resume", str(run), "--iterations", str(EXTENDED), "--no-progress"])
-    assert _kill_after_progress(proc, run, rng.uniform(0.0, 0.2))
+    assert _kill_after_progress(proc, run, rng)
     assert not (run / "COMPLETE").exists()
     _check_checkpoint(run, ITERATIONS)
     r = subprocess.run([sys.executable, "-m", "train.cli", "train", "--resume", str(run), "--no-progress"],
