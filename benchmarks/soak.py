@@ -12,6 +12,7 @@ progress.csv. Prints RSS at the start and end of each part and the largest sampl
 from __future__ import annotations
 
 import argparse
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -70,6 +71,7 @@ def soak_train(scenarios: Path, iterations: int, n_envs: int, n_steps: int) -> l
         if proc.poll() is None:
             proc.terminate()
         _, err = proc.communicate()
+    shutil.rmtree(out, ignore_errors=True)
     if proc.returncode != 0:
         raise SystemExit(f"training failed ({proc.returncode}):\n{err}")
     return trace
@@ -90,12 +92,13 @@ def main() -> None:
     ap.add_argument("--n-steps", type=int, default=512)
     ap.add_argument("--samples", type=int, default=20)
     args = ap.parse_args()
-    scenarios = args.scenarios
+    scenarios, tmp = args.scenarios, None
     if scenarios is None:
         from generate.sampling import default_settings
         from generate.writer import generate_set
 
-        scenarios = generate_set(default_settings("four-way", count=200, seed=0), Path(tempfile.mkdtemp()) / "fw")
+        tmp = Path(tempfile.mkdtemp(prefix="soak-set-"))
+        scenarios = generate_set(default_settings("four-way", count=200, seed=0), tmp / "fw")
     t = time.perf_counter()
     report(f"env: {args.steps} batched steps, {args.envs} envs", "step", soak_env(scenarios, args.steps, args.envs,
                                                                                   args.samples))
@@ -104,6 +107,8 @@ def main() -> None:
     report(f"train: {args.iterations} iterations of {args.envs} x {args.n_steps}", "iteration",
            soak_train(scenarios, args.iterations, args.envs, args.n_steps))
     print(f"  {time.perf_counter() - t:.0f} s")
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":
