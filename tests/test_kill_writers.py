@@ -48,9 +48,25 @@ def _last_iteration_s(run: Path) -> float:
         return 0.0
 
 
+_LIVE: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_process_left():
+    """A failed assertion must not leave a trainer running."""
+    yield
+    while _LIVE:
+        proc = _LIVE.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 def _start(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "train.cli", "train", *args], stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen([sys.executable, "-m", "train.cli", "train", *args], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
+    _LIVE.append(proc)
+    return proc
 
 
 def _kill_after_progress(proc: subprocess.Popen, run: Path, rng: random.Random) -> bool:
