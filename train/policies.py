@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -18,22 +17,26 @@ class RunPolicy:
     def __init__(self, run_dir: Path):
         import pickle
 
-        from stable_baselines3 import PPO
+        from train.checkpoint import CheckpointError, load_model, read_state
 
         ck = checkpoint_dir(Path(run_dir))
         if not (ck / "model.zip").exists():
             raise FileNotFoundError(f"no trained model in {ck} (model.zip missing)")
         self.config = TrainConfig.load(Path(run_dir) / "config.json")
-        self.state = json.loads((ck / "state.json").read_text())
-        self.model = PPO.load(ck / "model.zip", device="cpu")
+        self.state = read_state(Path(run_dir))  # checks the files against their hashes
+        self.model = load_model(Path(run_dir), None)
         self.obs_rms, self.clip_obs, self.epsilon = None, 10.0, 1e-8
         norm = ck / "vecnormalize.pkl"
         if self.config.ppo.norm_obs and not norm.exists():
             raise FileNotFoundError(f"{norm} is missing: the model was trained on normalised observations")
         if norm.exists():
-            with norm.open("rb") as f:
-                vn = pickle.load(f)
-            if vn.norm_obs:
+            try:
+                with norm.open("rb") as f:
+                    vn = pickle.load(f)
+                norm_obs = vn.norm_obs
+            except Exception as exc:  # a pickle can fail in any way: name the file
+                raise CheckpointError(f"{norm}: truncated or corrupt normaliser ({type(exc).__name__}: {exc})") from None
+            if norm_obs:
                 self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
 
     @property
