@@ -35,7 +35,8 @@ class RunPolicy:
                     vn = pickle.load(f)
                 norm_obs = vn.norm_obs
             except Exception as exc:  # a pickle can fail in any way: name the file
-                raise CheckpointError(f"{norm}: truncated or corrupt normaliser ({type(exc).__name__}: {exc})") from None
+                why = f"{type(exc).__name__}: {exc}"
+                raise CheckpointError(f"{norm}: truncated or corrupt normaliser ({why})") from None
             if norm_obs:
                 self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
 
