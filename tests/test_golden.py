@@ -1,0 +1,77 @@
+"""Behaviour pinned by ``tests/golden/golden.npz`` (real SUMO): the stored actions, replayed
+through the live env and the batched vector env, give the stored steps.
+
+Observations, float32 rewards, outcome codes, terminated/truncated/done flags, scenario ids
+and terminal observations must be equal exactly; float64 ego states and reward terms to 1e-12
+and 1e-9 (the one-env float path and the batched path already differ in the last digits of the
+KS1 state, see ``env/vector.py``). ``tests/golden/README.md`` says when regenerating is legitimate.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_HERE = Path(__file__).with_name("golden")
+_spec = importlib.util.spec_from_file_location("make_golden", _HERE / "make_golden.py")
+mg = sys.modules.setdefault("make_golden", importlib.util.module_from_spec(_spec))
+_spec.loader.exec_module(mg)
+
+#: Float64 fields compared with a tolerance [same unit as the field]; all others exactly.
+TOLERANCE = {"ego": 1e-12, "first_ego": 1e-12, "terms": 1e-9}
+
+
+@pytest.fixture(scope="module")
+def golden() -> dict[str, np.ndarray]:
+    with np.load(mg.GOLDEN, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+@pytest.fixture(scope="module")
+def golden_sets(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> dict[str, Path]:
+    return mg.make_sets(tmp_path_factory.mktemp("golden-sets"))
+
+
+def _compare(golden: dict, got: dict, prefix: str) -> None:
+    want = sorted(k for k in golden if k.startswith(prefix))
+    assert want, f"{mg.GOLDEN} holds no {prefix}* arrays"
+    assert sorted(k for k in got if k.startswith(prefix)) == want
+    for key in want:
+        a, b = golden[key], got[key]
+        field = key.rsplit(".", 1)[1]
+        assert a.shape == b.shape, f"{key}: shape {b.shape}, golden {a.shape} (an episode ended at another step)"
+        assert a.dtype == b.dtype, f"{key}: dtype {b.dtype}, golden {a.dtype}"
+        if field in TOLERANCE:
+            bad = np.abs(a - b) > TOLERANCE[field]
+        else:
+            bad = a != b
+        if bad.any():
+            where = np.argwhere(bad)[0]
+            pytest.fail(f"{key}: first differs at index {tuple(where.tolist())}: got {b[tuple(where)]!r}, "
+                        f"golden {a[tuple(where)]!r} ({int(bad.sum())} value(s) differ)")
+
+
+def test_golden_scenario_sets_regenerate(golden, golden_sets):
+    """The sets are regenerated from their seed, not stored: a changed generator fails here first."""
+    _compare(golden, mg.set_hashes(golden_sets), "set_hash.")
+
+
+def test_golden_live_env(golden, golden_sets):
+    _compare(golden, mg.run_live(golden_sets, golden), "live.")
+
+
+def test_golden_batched_vec_env(golden, golden_sets):
+    _compare(golden, mg.run_vec(golden_sets, golden), "vec.")
+
+
+def test_golden_covers_every_outcome(golden):
+    """The recorded scripts end episodes in every outcome, both envs (else the file pins too little)."""
+    from env.termination import OUTCOMES
+
+    for kind in ("live.", "vec."):
+        codes = np.concatenate([golden[k].ravel() for k in golden if k.startswith(kind) and k.endswith(".code")])
+        assert sorted({OUTCOMES[c] for c in codes.tolist()}) == sorted(OUTCOMES), kind
