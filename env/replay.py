@@ -21,7 +21,6 @@ import io
 import os
 import shutil
 import subprocess
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -29,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from env.coordinates import centre_to_front, heading_to_sumo_angle
-from env.recording import Episode, _umask, check_episode_set
+from env.recording import Episode, check_episode_set
+from sumo_net.atomic import atomic_path
 
 EGO_ID = "ego"
 EGO_TYPE = "replay_ego"
@@ -331,15 +331,8 @@ def write_fcd(episode: Episode, path: str | Path) -> Path:
             etree.SubElement(step, "vehicle", id=vid, x=repr(x), y=repr(y), angle=repr(angle),
                              type="ego" if vid == ego else "target", speed=repr(speed))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())
-        etree.ElementTree(root).write(tmp, pretty_print=True, xml_declaration=True, encoding="UTF-8")
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+    with atomic_path(path) as tmp:
+        etree.ElementTree(root).write(str(tmp), pretty_print=True, xml_declaration=True, encoding="UTF-8")
     return path
 
 
@@ -359,19 +352,15 @@ def write_video(episode: Episode, path: str | Path, scenarios: str | Path | None
     fps = (1.0 / episode.step_length) * (speed if speed > 0 else 1.0)
     frames = episode_frames(episode, scenarios, *size)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.partial{suffix}")
-    try:
+    with atomic_path(path) as tmp:  # the temporary's name has no video suffix: formats are explicit
         if suffix == ".gif":
             from PIL import Image
 
             images = [Image.fromarray(f) for f in frames]
-            images[0].save(tmp, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+            images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps),
+                           loop=0)
         else:
             _ffmpeg(ffmpeg, frames, tmp, fps, size)
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
     return path
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from sumo_net.atomic import atomic_path
 from sumo_net.layout import ARM_DIRECTIONS, Layout
 
 SUMO_VERSION = "1.28.0"
@@ -129,22 +130,26 @@ def build_net(layout: Layout, tiles: int | None = None, out: Path | None = None)
             etree.ElementTree(tree).write(
                 str(tmpdir / fname), pretty_print=True, xml_declaration=True, encoding="UTF-8"
             )
-        result_path = tmpdir / "out.net.xml"
-        cmd = [
-            str(netconvert_binary()),
-            "--node-files", str(tmpdir / "plain.nod.xml"),
-            "--edge-files", str(tmpdir / "plain.edg.xml"),
-            "--output-file", str(result_path),
-            *netconvert_args(layout),
-        ]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        messages = [ln for ln in (proc.stdout + proc.stderr).splitlines() if ln.startswith(("Warning", "Error"))]
-        if proc.returncode != 0 or messages or not result_path.exists():
-            detail = "\n".join(messages) or proc.stderr.strip() or f"exit code {proc.returncode}"
-            raise NetBuildError(f"netconvert failed for layout {layout} (tiles={tiles}):\n{detail}")
-        _strip_generated_header(result_path, layout, tiles)
-        os.replace(result_path, target)
+        with atomic_path(target) as result_path:  # netconvert writes the net by file name
+            _netconvert(tmpdir, result_path, layout, tiles)
     return target
+
+
+def _netconvert(tmpdir: Path, result_path: Path, layout: Layout, tiles: int | None) -> None:
+    """Run netconvert on the plain XML in ``tmpdir``, writing ``result_path``; errors raise."""
+    cmd = [
+        str(netconvert_binary()),
+        "--node-files", str(tmpdir / "plain.nod.xml"),
+        "--edge-files", str(tmpdir / "plain.edg.xml"),
+        "--output-file", str(result_path),
+        *netconvert_args(layout),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    messages = [ln for ln in (proc.stdout + proc.stderr).splitlines() if ln.startswith(("Warning", "Error"))]
+    if proc.returncode != 0 or messages or not result_path.exists():
+        detail = "\n".join(messages) or proc.stderr.strip() or f"exit code {proc.returncode}"
+        raise NetBuildError(f"netconvert failed for layout {layout} (tiles={tiles}):\n{detail}")
+    _strip_generated_header(result_path, layout, tiles)
 
 
 def _strip_generated_header(path: Path, layout: Layout, tiles: int | None) -> None:
@@ -160,7 +165,8 @@ def _strip_generated_header(path: Path, layout: Layout, tiles: int | None) -> No
 
 
 def copy_net(layout: Layout, dest: Path, tiles: int | None = None) -> Path:
-    """Build (cached) and copy the net to ``dest``."""
+    """Build (cached) and copy the net to ``dest`` (atomically)."""
     dest.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(build_net(layout, tiles), dest)
+    with atomic_path(dest) as tmp:
+        shutil.copyfile(build_net(layout, tiles), tmp)
     return dest

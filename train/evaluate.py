@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from env.termination import OUTCOMES
+from sumo_net.atomic import atomic_write
 
 REPORT_OUTCOMES = OUTCOMES[1:]
 
@@ -183,9 +184,7 @@ def run_eval(args: argparse.Namespace) -> int:
     else:
         report["curriculum"] = args.policy
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(out.suffix + ".tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
-    tmp.replace(out)
+    atomic_write(out, json.dumps(report, indent=1) + "\n")
     o = report["outcomes"]
     print(f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
           f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}")

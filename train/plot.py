@@ -16,6 +16,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from sumo_net.atomic import atomic_path
+
 LABELS = {"none": "PPO", "c1": "Curriculum 1", "c2": "Curriculum 2", "ttc": "TTC", "random": "Random"}
 COLORS = {"none": "tab:blue", "c1": "tab:orange", "c2": "tab:green", "ttc": "tab:purple", "random": "tab:gray"}
 STYLES = ("-", "--", "-.", ":")
@@ -208,8 +210,7 @@ def run_plot(args: argparse.Namespace) -> int:
         fig.suptitle(args.title)
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.stem}.partial{args.out.suffix}")
-    fig.savefig(tmp, dpi=120, format=args.out.suffix[1:].lower())
-    tmp.replace(args.out)
+    with atomic_path(args.out) as tmp:
+        fig.savefig(tmp, dpi=120, format=args.out.suffix[1:].lower())
     print(f"wrote {args.out}")
     return 0
