@@ -16,10 +16,11 @@ def test_import_registers_ids_without_starting_sumo():
 
 
 def test_import_is_light():
-    """The environment packages do not pull in torch or stable-baselines3 (fast subprocess start)."""
+    """The environment packages do not pull in torch, stable-baselines3 or ``train`` (fast subprocess
+    start; imports flow sumo_net <- generate <- env <- train)."""
     import subprocess
 
-    code = ("import sys, env.junction_env, generate.cli; "
-            "print(sorted({'torch', 'stable_baselines3'} & set(sys.modules)))")
+    code = ("import sys, env.junction_env, env.replay_cli, generate.cli; "
+            "print(sorted({'torch', 'stable_baselines3', 'train'} & set(sys.modules)))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
