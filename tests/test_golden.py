@@ -1,10 +1,14 @@
 """Behaviour pinned by ``tests/golden/golden.npz`` (real SUMO): the stored actions, replayed
 through the live env and the batched vector env, give the stored steps.
 
-Observations, float32 rewards, outcome codes, terminated/truncated/done flags, scenario ids
-and terminal observations must be equal exactly; float64 ego states and reward terms to 1e-12
-and 1e-9 (the one-env float path and the batched path already differ in the last digits of the
-KS1 state, see ``env/vector.py``). ``tests/golden/README.md`` says when regenerating is legitimate.
+Float32 rewards, outcome codes, terminated/truncated/done flags, scenario ids and the vector
+env's observations must be equal exactly; float64 ego states to 1e-12 [m, rad, m/s], reward
+terms to 1e-9 and the live env's observations to 1e-9 absolute. The one-env float path of
+``env/core.py`` and the batched path differ in the last digits of the KS1 state (about 1e-14,
+see ``env/vector.py``); run through the batched path at E = 1 (the planned single engine), the
+live cases keep every reward and 500,121 of 500,133 observation values, and the 12 others are
+values within 1e-12 of zero (e.g. the lateral position of the 0 m waypoint) that move by ulps.
+``tests/golden/README.md`` says when regenerating is legitimate.
 """
 
 from __future__ import annotations
@@ -21,8 +25,12 @@ _spec = importlib.util.spec_from_file_location("make_golden", _HERE / "make_gold
 mg = sys.modules.setdefault("make_golden", importlib.util.module_from_spec(_spec))
 _spec.loader.exec_module(mg)
 
-#: Float64 fields compared with a tolerance [same unit as the field]; all others exactly.
-TOLERANCE = {"ego": 1e-12, "first_ego": 1e-12, "terms": 1e-9}
+#: Fields compared with an absolute tolerance [the field's unit], by run kind; all others exactly.
+TOLERANCE = {
+    "live.": {"ego": 1e-12, "first_ego": 1e-12, "terms": 1e-9, "obs": 1e-9, "first_obs": 1e-9},
+    "vec.": {"ego": 1e-12, "first_ego": 1e-12, "terms": 1e-9},
+    "set_hash.": {},
+}
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +53,9 @@ def _compare(golden: dict, got: dict, prefix: str) -> None:
         field = key.rsplit(".", 1)[1]
         assert a.shape == b.shape, f"{key}: shape {b.shape}, golden {a.shape} (an episode ended at another step)"
         assert a.dtype == b.dtype, f"{key}: dtype {b.dtype}, golden {a.dtype}"
-        if field in TOLERANCE:
-            bad = np.abs(a - b) > TOLERANCE[field]
+        tol = TOLERANCE[prefix].get(field)
+        if tol is not None:
+            bad = np.abs(a.astype(np.float64) - b.astype(np.float64)) > tol
         else:
             bad = a != b
         if bad.any():
