@@ -5,9 +5,9 @@ Float32 rewards, outcome codes, terminated/truncated/done flags, scenario ids an
 env's observations must be equal exactly; float64 ego states to 1e-12 [m, rad, m/s], reward
 terms to 1e-9 and the live env's observations to 1e-9 absolute. The one-env float path of
 ``env/core.py`` and the batched path differ in the last digits of the KS1 state (about 1e-14,
-see ``env/vector.py``); run through the batched path at E = 1 (the planned single engine), the
-live cases keep every reward and 500,121 of 500,133 observation values, and the 12 others are
-values within 1e-12 of zero (e.g. the lateral position of the 0 m waypoint) that move by ulps.
+see ``env/vector.py``). Run through the batched path at E = 1 (the planned single engine), the
+live cases keep every reward and outcome; 614 of 634,938 observation values move, all of them
+the 0 m waypoint's x and y in the ego frame, which are rounding noise below 1e-14.
 ``tests/golden/README.md`` says when regenerating is legitimate.
 """
 

@@ -1,6 +1,6 @@
 """Record the golden file that pins the environment's behaviour: ``python tests/golden/make_golden.py``.
 
-Fixed seeded action scripts over the first six scenarios of small generated sets (both layouts),
+Fixed seeded action scripts over two small generated sets of 10 scenarios (both layouts),
 run through the live :class:`env.junction_env.JunctionEnv` (libsumo) and the batched
 :class:`env.vector.BatchedJunctionVecEnv` (trajectory bank). Every step's observation, reward
 terms, float32 total reward, outcome code, terminated/truncated flags and float64 ego state go
@@ -34,7 +34,7 @@ if __name__ == "__main__":  # the worktree's packages, not an installed copy
 
 GOLDEN = Path(__file__).with_name("golden.npz")
 LAYOUTS = {"fw": "four-way", "tj": "t-junction"}
-SET_COUNT, SET_SEED = 6, 0
+SET_COUNT, SET_SEED = 10, 0
 SHORT_TIME_OUT = 10.0  # [s] of the standstill cases (see the module docstring)
 PRED_CYCLE = np.array([-1.0, -0.5, 0.0, 0.5, 0.8, 1.0, 0.3, -0.8], dtype=np.float32)
 
