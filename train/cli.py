@@ -9,7 +9,8 @@ import sys
 
 #: Modules whose ``add_parsers`` registers their subcommands, in help order. Each is light to
 #: import: torch, SUMO and friends are imported only when a command runs.
-SUBCOMMANDS = ("generate.cli", "train.run", "train.evaluate", "train.plot", "train.replay_cli")
+SUBCOMMANDS = ("generate.cli", "train.run", "train.evaluate", "train.plot", "train.replay_cli",
+               "train.reproduce")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -114,11 +114,11 @@ def run_eval(args: argparse.Namespace) -> int:
         if args.run_dir is not None:
             import tempfile
 
-            from train.policies import RunPolicy, snapshot_run
+            from train.policies import load_policy, snapshot_run
 
             snapshot = tempfile.TemporaryDirectory(prefix="eval-run-")
             spec = str(snapshot_run(args.run_dir, Path(snapshot.name) / "run"))
-            run_policy = RunPolicy(spec)  # fail early, with a clear message, on a bad run dir
+            run_policy = load_policy(spec)[0]  # fail early, with a clear message, on a bad run dir
             info_file = args.run_dir / "run.json"
             trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
             if trained and trained != sset.layout.kind:

@@ -51,14 +51,16 @@ class RunPolicy:
 
 
 def load_policy(spec: str | Path, seed: int = 0) -> tuple[object, str, EnvConfig]:
-    """``"ttc"``, ``"random"`` or a run directory: the policy, its curriculum and its env config."""
+    """``"ttc"``, ``"random"``, a run directory or an exported agent directory (``junction reproduce
+    --export``): the policy, its curriculum and its env config."""
+    from train.export import ExportedPolicy, is_agent_dir
     from train.ttc import RandomPolicy, TTCPolicy
 
     if spec == "ttc":
         return TTCPolicy(), "none", EnvConfig()
     if spec == "random":
         return RandomPolicy(seed=seed), "none", EnvConfig()
-    pol = RunPolicy(Path(spec))
+    pol = ExportedPolicy(Path(spec)) if is_agent_dir(Path(spec)) else RunPolicy(Path(spec))
     return pol, pol.curriculum, pol.config.env
 
 
@@ -67,6 +69,10 @@ def snapshot_run(run_dir: Path, dest: Path) -> Path:
     checkpoint; evaluation workers must all read the same one)."""
     import shutil
 
+    from train.export import is_agent_dir
+
+    if is_agent_dir(run_dir):  # an exported agent never changes: read it in place
+        return Path(run_dir)
     dest.mkdir(parents=True, exist_ok=True)
     for name in ("config.json", "run.json"):
         if (run_dir / name).exists():

@@ -1,0 +1,164 @@
+"""Exported agents: a run's policy and observation normaliser with no pickles and no optimiser state.
+
+An agent directory holds exactly:
+
+* ``agent.json``: format tag, curriculum, layout, iteration, normaliser settings, network shape and the
+  sha256 of ``weights.npz``;
+* ``config.json``: the run's resolved :class:`train.config.TrainConfig` (plain JSON);
+* ``weights.npz``: the policy's tensors (``policy/...``), the normaliser's running mean and variance
+  (``obs_rms/...``) and the bounds of the action space (``space/...``), as plain numeric arrays;
+* ``run.json``: the layout it was trained on (``junction eval`` checks it against ``--scenarios``).
+
+Loading reads JSON and ``np.load(..., allow_pickle=False)``: no code runs, unlike SB3's ``model.zip`` and
+``vecnormalize.pkl``, which unpickle. Any other file, a hash mismatch, an object array, a missing or
+extra tensor, or a tensor of the wrong shape is refused with an error naming the file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from train.config import TrainConfig
+
+FORMAT = "sumo-junction-rl/agent"
+VERSION = 1
+AGENT_FILES = ("agent.json", "config.json", "run.json", "weights.npz")
+
+
+class AgentError(ValueError):
+    """An exported agent directory that is incomplete, tampered with or foreign."""
+
+
+def is_agent_dir(path: Path) -> bool:
+    return (Path(path) / "agent.json").exists()
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def export_agent(run_dir: Path, dest: Path, layout: str | None = None) -> Path:
+    """Write ``run_dir``'s checkpoint (a trusted run of ours) as an agent directory ``dest`` (atomic)."""
+    from train.policies import RunPolicy
+
+    run_dir, dest = Path(run_dir), Path(dest)
+    pol = RunPolicy(run_dir)
+    policy = pol.model.policy
+    arrays = {f"policy/{k}": v.detach().cpu().numpy() for k, v in policy.state_dict().items()}
+    arrays["space/action_low"] = np.asarray(policy.action_space.low)
+    arrays["space/action_high"] = np.asarray(policy.action_space.high)
+    if pol.obs_rms is not None:
+        arrays["obs_rms/mean"] = np.asarray(pol.obs_rms.mean, dtype=np.float64)
+        arrays["obs_rms/var"] = np.asarray(pol.obs_rms.var, dtype=np.float64)
+    if layout is None and (run_dir / "run.json").exists():
+        layout = json.loads((run_dir / "run.json").read_text()).get("layout")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.partial-", dir=dest.parent))
+    try:
+        np.savez(tmp / "weights.npz", **arrays)
+        shutil.copyfile(run_dir / "config.json", tmp / "config.json")
+        (tmp / "run.json").write_text(json.dumps({"layout": layout}) + "\n")
+        meta = {"format": FORMAT, "version": VERSION, "curriculum": pol.curriculum, "layout": layout,
+                "iteration": pol.state["iteration"], "timesteps": pol.state["timesteps"], "source": run_dir.name,
+                "observation_shape": list(policy.observation_space.shape),
+                "normalizer": {"enabled": pol.obs_rms is not None, "clip_obs": pol.clip_obs, "epsilon": pol.epsilon},
+                "sha256": {"weights.npz": _sha256(tmp / "weights.npz"), "config.json": _sha256(tmp / "config.json")}}
+        (tmp / "agent.json").write_text(json.dumps(meta, indent=1) + "\n")
+        if dest.exists():
+            shutil.rmtree(dest)
+        tmp.replace(dest)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return dest
+
+
+def _read_meta(root: Path) -> dict:
+    extra = sorted(p.name for p in root.iterdir() if p.name not in AGENT_FILES)
+    if extra:
+        raise AgentError(f"{root / extra[0]}: unexpected file in an agent directory "
+                         f"(allowed: {', '.join(AGENT_FILES)})")
+    for name in AGENT_FILES:
+        if not (root / name).is_file():
+            raise AgentError(f"{root / name} is missing")
+    try:
+        meta = json.loads((root / "agent.json").read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise AgentError(f"{root / 'agent.json'}: not JSON ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT or meta.get("version") != VERSION:
+        raise AgentError(f"{root / 'agent.json'}: not a {FORMAT} v{VERSION} file")
+    for name, digest in meta.get("sha256", {}).items():
+        if name in AGENT_FILES and _sha256(root / name) != digest:
+            raise AgentError(f"{root / name}: sha256 does not match agent.json (the file was changed)")
+    if set(meta.get("sha256", {})) != {"weights.npz", "config.json"}:
+        raise AgentError(f"{root / 'agent.json'}: sha256 must list weights.npz and config.json")
+    return meta
+
+
+def _load_arrays(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (ValueError, OSError, EOFError) as exc:  # object arrays need pickle: refused
+        raise AgentError(f"{path}: not a plain numeric npz ({exc})") from None
+
+
+class ExportedPolicy:
+    """An exported agent as a policy for :func:`train.evaluate.evaluate_chunk` (same interface as RunPolicy)."""
+
+    def __init__(self, root: Path):
+        import gymnasium as gym
+        import torch
+        from stable_baselines3.common.policies import ActorCriticPolicy
+
+        root = Path(root)
+        meta = _read_meta(root)
+        self.config = TrainConfig.load(root / "config.json")
+        self.state = {"iteration": meta["iteration"], "timesteps": meta["timesteps"]}
+        arrays = _load_arrays(root / "weights.npz")
+        p = self.config.ppo
+        try:
+            obs_space = gym.spaces.Box(-np.inf, np.inf, tuple(meta["observation_shape"]), np.float32)
+            act_space = gym.spaces.Box(arrays["space/action_low"], arrays["space/action_high"], dtype=np.float32)
+        except (KeyError, ValueError, TypeError) as exc:
+            raise AgentError(f"{root / 'weights.npz'}: bad or missing space bounds ({exc})") from None
+        arch = [p.hidden_units] * p.hidden_layers
+        activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
+        self.policy = ActorCriticPolicy(obs_space, act_space, lambda _: 0.0, net_arch={"pi": arch, "vf": arch},
+                                        activation_fn=activation, log_std_init=p.log_std_init, ortho_init=False)
+        expected = self.policy.state_dict()
+        given = {k[len("policy/"):]: v for k, v in arrays.items() if k.startswith("policy/")}
+        if set(given) != set(expected):
+            diff = sorted(set(given) ^ set(expected))
+            raise AgentError(f"{root / 'weights.npz'}: tensors do not match the network of config.json ({diff[:3]})")
+        for k, v in given.items():
+            if v.shape != tuple(expected[k].shape) or v.dtype != np.float32:
+                raise AgentError(f"{root / 'weights.npz'}: tensor {k} has shape {v.shape} {v.dtype}, "
+                                 f"expected {tuple(expected[k].shape)} float32")
+        self.policy.load_state_dict({k: torch.from_numpy(v) for k, v in given.items()})
+        self.policy.set_training_mode(False)
+        norm = meta["normalizer"]
+        self.clip_obs, self.epsilon = float(norm["clip_obs"]), float(norm["epsilon"])
+        self.mean = self.var = None
+        if norm["enabled"]:
+            if "obs_rms/mean" not in arrays or "obs_rms/var" not in arrays:
+                raise AgentError(f"{root / 'weights.npz'}: normaliser statistics missing")
+            self.mean, self.var = arrays["obs_rms/mean"], arrays["obs_rms/var"]
+
+    @property
+    def curriculum(self) -> str:
+        return self.config.curriculum
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.mean is None:
+            return obs
+        z = (obs - self.mean) / np.sqrt(self.var + self.epsilon)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        return self.policy.predict(self.normalize(np.atleast_2d(obs)), deterministic=deterministic)

@@ -1,0 +1,289 @@
+"""``junction reproduce``: the paper's whole table (methods x layouts x seeds) in one command, on Ray.
+
+Why Ray core tasks and not Ray Tune: a run directory already is a resumable trial (config.json,
+checkpoint/, progress.csv, COMPLETE), and ``junction train --resume`` already continues it. Tune
+would keep a second copy of that state (its experiment checkpoint and trial dirs, restored with
+``Tuner.restore``) that can disagree with ours, and its search/scheduler machinery is unused in a
+fixed grid. A core task per run is idempotent instead: it resumes the run from its own checkpoint
+and returns at once for a finished run, so a Ray retry (``max_retries``), a rerun after Ctrl-C or
+``kill -9`` of the driver, or a reboot all take the same path. Evaluations are tasks that depend
+on their run's training task. Ray does the scheduling: ``--cpus-per-run K`` is each training
+task's ``num_cpus`` and its torch thread count.
+
+Where it runs: ``ray.init(num_cpus=...)`` on this machine by default; ``--address`` joins a
+cluster. Scenario sets travel with the tasks as Ray objects (a tar, unpacked once per node into
+the node's cache and checked against the set's hash); the output directory must be one shared
+path (the same on every node, e.g. NFS), because the runs write their directories there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from train.config import PAPER_ITERATIONS, TrainConfig
+from train.table import METHODS
+
+RECORD = "reproduce.json"
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reproduce", help="the paper's table: train, evaluate and tabulate every run, on Ray")
+    p.add_argument("--layouts", default="four-way,t-junction", help="comma-separated (default: both)")
+    p.add_argument("--methods", default=",".join(METHODS), help="comma-separated of none,c1,c2 (default: all)")
+    p.add_argument("--seeds", default="0,1,2", help="comma-separated (default: 0,1,2)")
+    p.add_argument("--iterations", type=int, help="PPO iterations per run (default: the paper's 650 / 600)")
+    p.add_argument("--out", type=Path, default=Path("reproduce"), help="output directory (default: reproduce)")
+    p.add_argument("--scenarios-root", type=Path, default=Path("scenarios"),
+                   help="scenario sets are ROOT/LAYOUT, generated with the paper's settings if missing")
+    p.add_argument("--scenarios", action="append", default=[], metavar="LAYOUT=DIR", help="use this set for LAYOUT")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override the run config, e.g. env.time_out=30 or ppo.batch_size=16384 (repeatable)")
+    p.add_argument("--address", help="join this Ray cluster ('auto': the one `ray start` made here)")
+    p.add_argument("--cpus", type=int, help="CPUs of the local Ray (default: all cores; ignored with --address)")
+    p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs and torch threads per training run (default 1)")
+    p.add_argument("--retries", type=int, default=3, help="Ray retries of a task whose worker died (default 3)")
+    p.add_argument("--export", type=Path, metavar="DIR", help="also write every run as a pickle-free agent to DIR")
+    p.add_argument("--progress-every", type=float, default=30.0, help="seconds between progress reports")
+    p.set_defaults(func=run_reproduce)
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    layout: str
+    method: str
+    seed: int
+    config: TrainConfig
+    run_dir: Path
+
+    @property
+    def name(self) -> str:
+        return self.run_dir.name
+
+
+def _csv(text: str, kind=str) -> list:
+    return [kind(x.strip()) for x in text.split(",") if x.strip()]
+
+
+def config_hash(cfg: TrainConfig) -> str:
+    return hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
+def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
+    """{layout: (set dir, hash)}; default sets are generated with the paper's settings when missing."""
+    from generate.sampling import default_settings
+    from generate.scenario import MANIFEST, load_scenario_set
+    from generate.writer import generate_set
+    from train.reproduce_tasks import scenario_set_hash
+
+    given = {}
+    for text in args.scenarios:
+        layout, sep, path = text.partition("=")
+        if not sep or layout not in PAPER_ITERATIONS:
+            raise ValueError(f"--scenarios expects LAYOUT=DIR with LAYOUT one of {sorted(PAPER_ITERATIONS)}, "
+                             f"got {text!r}")
+        given[layout] = Path(path)
+    sets = {}
+    for layout in layouts:
+        root = given.get(layout, args.scenarios_root / layout)
+        if layout not in given and not (root / MANIFEST).exists():
+            print(f"generating the paper's {layout} scenario set in {root} ...", file=sys.stderr, flush=True)
+            generate_set(default_settings(layout), root, force=True)
+        kind = load_scenario_set(root).layout.kind
+        if kind != layout:
+            raise ValueError(f"{root} is a {kind} scenario set, not {layout}")
+        sets[layout] = (root.resolve(), scenario_set_hash(root))
+    return sets
+
+
+def plan(args) -> tuple[list[Run], dict, TrainConfig]:
+    """Every run of the grid, its resolved config and directory; checks against earlier records."""
+    from train.overrides import apply_overrides
+
+    layouts, methods, seeds = _csv(args.layouts), _csv(args.methods), _csv(args.seeds, int)
+    for name, values, allowed in (("layout", layouts, PAPER_ITERATIONS), ("method", methods, METHODS)):
+        bad = [v for v in values if v not in allowed]
+        if bad or not values:
+            raise ValueError(f"unknown {name}(s) {bad or values}; choose from {', '.join(allowed)}")
+    if not seeds:
+        raise ValueError("--seeds is empty")
+    if args.iterations is not None and args.iterations < 1:
+        raise ValueError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.cpus_per_run < 1:
+        raise ValueError(f"--cpus-per-run must be >= 1, got {args.cpus_per_run}")
+    base = apply_overrides(TrainConfig(), args.overrides)
+    runs = []
+    for layout in layouts:
+        iterations = args.iterations or PAPER_ITERATIONS[layout]
+        for method in methods:
+            for seed in seeds:
+                cfg = dataclasses.replace(base, curriculum=method, seed=seed, iterations=iterations)
+                runs.append(Run(layout, method, seed, cfg, args.out / "runs" / f"{layout}_{method}_seed{seed}"))
+    return runs, {"layouts": layouts, "methods": methods, "seeds": seeds}, base
+
+
+def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig, overrides: dict) -> dict:
+    """Refuse an output directory made with other scenario sets or another base config; update its record."""
+    path = out / RECORD
+    record = json.loads(path.read_text()) if path.exists() else {"scenario_hashes": {}}
+    if "config_hash" in record and record["config_hash"] != config_hash(base):
+        was = " ".join(f"--set {k}={v}" for k, v in record.get("overrides", {}).items()) or "no --set"
+        raise ValueError(f"{path}: this directory was made with another run config ({was}); use another --out")
+    for layout, (root, digest) in sets.items():
+        old = record["scenario_hashes"].get(layout)
+        if old is not None and old != digest:
+            raise ValueError(f"{path}: its {layout} runs trained on scenario set sha256 {old[:12]}, {root} is "
+                             f"{digest[:12]}; use another --out")
+    record["scenario_hashes"].update({k: d for k, (_, d) in sets.items()})
+    record.update(config_hash=config_hash(base), overrides=overrides, config=base.to_dict())
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(path, record)
+    return record
+
+
+def prepare_run(run: Run, root: Path, digest: str) -> None:
+    """Write a new run's config.json and run.json, or check an existing run's against them."""
+    run.run_dir.mkdir(parents=True, exist_ok=True)
+    cfg_file, info_file = run.run_dir / "config.json", run.run_dir / "run.json"
+    if cfg_file.exists():
+        if TrainConfig.load(cfg_file) != run.config:
+            raise ValueError(f"{cfg_file}: differs from this command's config for the run; use another --out")
+        info = json.loads(info_file.read_text())
+        if info.get("scenario_hash") != digest:
+            raise ValueError(f"{info_file}: trained on another scenario set; use another --out")
+        return
+    _write_json(info_file, {"scenarios": str(root), "layout": run.layout, "scenario_hash": digest,
+                            "config_hash": config_hash(run.config)})
+    _write_json(cfg_file, run.config.to_dict())
+
+
+def _eval_done(out: Path, digest: str, iteration: int | None) -> dict | None:
+    if not out.exists():
+        return None
+    report = json.loads(out.read_text())
+    return report if report.get("scenario_hash") == digest and report.get("iteration") == iteration else None
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    from generate.scenario import ScenarioError
+    from train.overrides import overrides_dict
+
+    try:
+        runs, grid, base = plan(args)
+        sets = resolve_sets(args, grid["layouts"])
+        check_record(args.out, sets, base, overrides_dict(args.overrides))
+        for run in runs:
+            prepare_run(run, *sets[run.layout])
+    except (ValueError, ScenarioError, FileNotFoundError, OSError) as exc:
+        print(f"junction reproduce: error: {exc}", file=sys.stderr)
+        return 2
+    with (args.out / "command.txt").open("a") as f:
+        f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
+    from train.reproduce_ray import execute
+
+    reports, failures = execute(args, runs, sets)
+    if failures:
+        for name, err in failures.items():
+            print(f"junction reproduce: error: {name} failed: {err}", file=sys.stderr)
+        print(f"junction reproduce: {len(failures)} task(s) failed; rerun the same command to continue",
+              file=sys.stderr)
+        return 1
+    write_outputs(args, runs, grid, sets, reports)
+    return 0
+
+
+def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) -> None:
+    from train.table import build_table, plot_layout, write_table
+
+    layouts = {}
+    for layout in grid["layouts"]:
+        by_method = {m: [{"seed": r.seed, "run_dir": str(r.run_dir), "report": reports[r.name]}
+                         for r in runs if r.layout == layout and r.method == m] for m in grid["methods"]}
+        layouts[layout] = {"runs": by_method, "baselines": {b: reports[f"{layout}_{b}"] for b in ("ttc", "random")}}
+    from train.overrides import overrides_dict
+
+    meta = {**grid, "command": shlex.join(["junction", *sys.argv[1:]]), "overrides": overrides_dict(args.overrides),
+            "iterations": {lay: runs_of[0].config.iterations for lay in grid["layouts"]
+                           if (runs_of := [r for r in runs if r.layout == lay])},
+            "scenarios": {lay: {"path": str(p), "sha256": d} for lay, (p, d) in sets.items()},
+            "config_hash": config_hash(dataclasses.replace(runs[0].config, curriculum="c1", seed=0)),
+            "config": json.loads((args.out / RECORD).read_text())["config"]}
+    table = build_table(layouts, meta)
+    write_table(table, args.out)
+    figures = []
+    for layout in grid["layouts"]:
+        figures += plot_layout(layout, table["layouts"][layout], layouts[layout]["runs"], args.out / "figures")
+    print(f"wrote {args.out / 'table.md'}, {args.out / 'table.json'} and {len(figures)} figures in "
+          f"{args.out / 'figures'}")
+    if args.export:
+        from train.export import export_agent
+
+        for run in runs:
+            export_agent(run.run_dir, args.export / run.name, layout=run.layout)
+        print(f"exported {len(runs)} agents to {args.export}")
+
+
+def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]:
+    """One line per run (done / running at iteration i of N / waiting) and an overall ETA line."""
+    from train.reproduce_tasks import is_locked
+
+    lines, remaining_s, unknown = [], 0.0, 0
+    for run in runs:
+        n = run.config.iterations
+        done_it, times = _progress(run.run_dir)
+        if (run.run_dir / "COMPLETE").exists():
+            state = "done, evaluating" if run.name in evaluating else "done"
+        elif is_locked(run.run_dir):
+            state = f"running at iteration {done_it} of {n}"
+        else:
+            state = f"waiting ({done_it} of {n} iterations done)" if done_it else "waiting"
+        lines.append(f"  {run.name:<28} {state}")
+        if not (run.run_dir / "COMPLETE").exists():
+            per_it = _median(times) or _median([t for r in runs if r.layout == run.layout
+                                                for t in _progress(r.run_dir)[1]])
+            if per_it is None:
+                unknown += 1
+            else:
+                remaining_s += (n - done_it) * per_it
+    if unknown:
+        lines.append(f"  ETA: unknown until {unknown} more run(s) measure an iteration")
+    else:
+        lines.append(f"  ETA: {_hms(remaining_s / max(1, slots))} of training left ({slots} runs at a time)")
+    return lines
+
+
+def _progress(run_dir: Path) -> tuple[int, list[float]]:
+    """(last iteration, seconds per iteration of the last 20 rows) from progress.csv."""
+    import csv
+
+    path = run_dir / "progress.csv"
+    if not path.exists():
+        return 0, []
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    try:
+        return (int(rows[-1]["iteration"]) if rows else 0,
+                [float(r["rollout_s"]) + float(r["update_s"]) for r in rows[-20:]])
+    except (KeyError, ValueError):  # a row being written
+        return 0, []
+
+
+def _median(xs: list[float]) -> float | None:
+    return sorted(xs)[len(xs) // 2] if xs else None
+
+
+def _hms(seconds: float) -> str:
+    s = int(seconds)
+    return f"{s // 3600}h{s % 3600 // 60:02d}m{s % 60:02d}s"
+
