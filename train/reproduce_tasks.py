@@ -82,9 +82,13 @@ def materialise_set(path: str, digest: str, blob: bytes | None) -> Path:
 
 @contextmanager
 def run_lock(run_dir: Path):
-    """Exclusive lock on ``RUN/.lock`` (released by the kernel when the holder dies)."""
+    """Exclusive lock on ``RUN/.lock`` (released by the kernel when the holder dies); the file holds
+    the holder's pid."""
     with (Path(run_dir) / ".lock").open("a") as f:
         fcntl.flock(f, fcntl.LOCK_EX)
+        f.truncate(0)
+        f.write(f"{os.getpid()}\n")
+        f.flush()
         try:
             yield
         finally:

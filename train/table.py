@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -157,8 +158,10 @@ def plot_layout(layout: str, rows: dict, runs: dict[str, list[dict]], out_dir: P
         steps = np.asarray(curves[0]["timesteps"][:n])
         for ax, key in ((ax_r, "reward10"), (ax_s, "success")):
             ys = np.asarray([c[key][:n] for c in curves])
-            ax.plot(steps, np.nanmean(ys, axis=0), color=COLORS[method], label=LABELS[method])
-            ax.fill_between(steps, np.nanmin(ys, axis=0), np.nanmax(ys, axis=0), color=COLORS[method], alpha=0.2)
+            with warnings.catch_warnings():  # an iteration in which no episode ended is NaN: no point drawn
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ax.plot(steps, np.nanmean(ys, axis=0), color=COLORS[method], label=LABELS[method])
+                ax.fill_between(steps, np.nanmin(ys, axis=0), np.nanmax(ys, axis=0), color=COLORS[method], alpha=0.2)
     ax_r.set(xlabel="environment steps", ylabel="mean episode reward (10-update average)", title=f"{layout}: training")
     ax_s.set(xlabel="environment steps", ylabel="train success rate", ylim=(0, 1), title=f"{layout}: train success")
     for ax in (ax_r, ax_s):

@@ -1,0 +1,167 @@
+"""``junction reproduce`` end to end on a local Ray (tiny budget), its resume after SIGKILL of the
+driver, the table against ``junction eval``, determinism, and the pure parts (overrides,
+convergence, scenario-set hash, refusals)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from train.config import TrainConfig
+from train.overrides import apply_overrides
+from train.reproduce_tasks import is_locked, scenario_set_hash
+from train.table import convergence
+
+TINY_SET = ["--set", "ppo.n_envs=2", "--set", "ppo.n_steps=32", "--set", "ppo.batch_size=64"]
+RUNS = ("four-way_none_seed0", "four-way_none_seed1", "four-way_c2_seed0", "four-way_c2_seed1")
+#: progress.csv columns that do not measure wall time
+STABLE = ("iteration", "timesteps", "episodes", "mean_reward", "mean_reward_10", "success_rate", "mean_length",
+          "phase", "mean_pred")
+
+
+def junction(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "train.cli", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def reproduce_args(scenarios: Path, out: Path, *extra: str) -> list[str]:
+    return ["reproduce", "--layouts", "four-way", "--methods", "none,c2", "--seeds", "0,1", "--iterations", "2",
+            "--scenarios", f"four-way={scenarios}", "--out", str(out), "--cpus", "1", "--progress-every", "2",
+            *TINY_SET, *extra]
+
+
+def stable_rows(run: Path) -> list[dict]:
+    with (run / "progress.csv").open(newline="") as f:
+        return [{k: r[k] for k in STABLE} for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory, fourway_set) -> dict:
+    """A reproduce killed with SIGKILL once its first run finished, then rerun to the end."""
+    out = tmp_path_factory.mktemp("reproduce") / "out"
+    cmd = [sys.executable, "-m", "train.cli", *reproduce_args(fourway_set, out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 180
+    first = None
+    while time.monotonic() < deadline and proc.poll() is None and first is None:
+        first = next((n for n in RUNS if (out / "runs" / n / "COMPLETE").exists()), None)
+        time.sleep(0.05)
+    assert first is not None and proc.poll() is None, proc.stderr.read() if proc.poll() is not None else "timeout"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    proc.stderr.close()
+    while any(is_locked(out / "runs" / n) for n in RUNS if (out / "runs" / n).exists()):  # orphans die
+        assert time.monotonic() < deadline, "a Ray worker outlived its killed driver"
+        time.sleep(0.2)
+    finished = {n: (out / "runs" / n / "progress.csv").read_bytes() for n in RUNS
+                if (out / "runs" / n / "COMPLETE").exists()}
+    mtimes = {n: (out / "runs" / n / "progress.csv").stat().st_mtime_ns for n in finished}
+    rerun = junction(*reproduce_args(fourway_set, out))
+    assert rerun.returncode == 0, rerun.stderr
+    return {"out": out, "finished": finished, "mtimes": mtimes, "rerun": rerun, "scenarios": fourway_set}
+
+
+def test_rerun_after_sigkill_trains_only_what_is_missing(reproduced):
+    out = reproduced["out"]
+    assert reproduced["finished"]
+    for name, data in reproduced["finished"].items():  # finished before the kill: not trained again
+        assert (out / "runs" / name / "progress.csv").read_bytes() == data
+        assert (out / "runs" / name / "progress.csv").stat().st_mtime_ns == reproduced["mtimes"][name]
+    assert f"{4 - len(reproduced['finished'])} run(s) to train" in reproduced["rerun"].stdout
+    for name in RUNS:
+        assert [int(r["iteration"]) for r in stable_rows(out / "runs" / name)] == [1, 2]
+        assert (out / "runs" / name / "COMPLETE").exists()
+    again = junction(*reproduce_args(reproduced["scenarios"], out))  # all done: no Ray, nothing recomputed
+    assert again.returncode == 0, again.stderr
+    assert "nothing to do" in again.stdout
+
+
+def test_table_equals_junction_eval(reproduced, tmp_path):
+    out = reproduced["out"]
+    table = json.loads((out / "table.json").read_text())
+    assert (out / "table.md").read_text().startswith("# Reproduction")
+    assert {p.name for p in (out / "figures").iterdir()} == {"four-way-training.png", "four-way-success.png"}
+    assert table["overrides"] == {"ppo.n_envs": "2", "ppo.n_steps": "32", "ppo.batch_size": "64"}
+    assert table["scenarios"]["four-way"]["sha256"] == scenario_set_hash(reproduced["scenarios"])
+    rows = table["layouts"]["four-way"]
+    name = "four-way_c2_seed1"
+    r = junction("eval", str(out / "runs" / name), "--scenarios", str(reproduced["scenarios"]),
+                 "--out", str(tmp_path / "e.json"))
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "e.json").read_text())
+    seed = next(s for s in rows["c2"]["seeds"] if s["run"] == name)
+    assert seed["success_rate"] == report["success_rate"]
+    assert seed["by_goal"] == {g: v["success_rate"] for g, v in report["by_goal"].items()}
+    own = json.loads((out / "runs" / name / "eval-test.json").read_text())
+    assert own["results"] == report["results"]  # episode for episode
+    assert rows["c2"]["pred"]["mean"] == pytest.approx(
+        sum(json.loads((out / "runs" / n / "eval-test.json").read_text())["pred"]["mean"]
+            for n in ("four-way_c2_seed0", "four-way_c2_seed1")) / 2)
+    ttc = json.loads((out / "baselines" / "four-way-ttc-test.json").read_text())
+    assert rows["ttc"]["success"]["best"] == ttc["success_rate"] and ttc["episodes"] == report["episodes"]
+    cfg = TrainConfig.load(out / "runs" / name / "config.json")
+    assert (cfg.ppo.n_envs, cfg.ppo.n_steps, cfg.ppo.batch_size, cfg.curriculum, cfg.seed) == (2, 32, 64, "c2", 1)
+
+
+def test_a_reproduce_run_equals_junction_train_with_the_same_seed(reproduced, tmp_path):
+    """Training is deterministic for a seed and thread count (reproduce uses --cpus-per-run 1)."""
+    r = junction("train", "--scenarios", str(reproduced["scenarios"]), "--curriculum", "none", "--seed", "1",
+                 "--iterations", "2", "--envs", "2", "--n-steps", "32", "--batch-size", "64", "--threads", "1",
+                 "--out", str(tmp_path), "--name", "plain", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert stable_rows(tmp_path / "plain") == stable_rows(reproduced["out"] / "runs" / "four-way_none_seed1")
+
+
+def test_refuses_another_scenario_set_or_config_in_the_same_dir(reproduced, tmp_path):
+    other = tmp_path / "set"
+    shutil.copytree(reproduced["scenarios"], other)
+    route = sorted((other / "routes").iterdir())[0]
+    os.chmod(route, 0o644)
+    route.write_bytes(route.read_bytes() + b"\n")  # same scenarios, other bytes: another set
+    r = junction(*reproduce_args(other, reproduced["out"]))
+    assert r.returncode == 2 and "scenario set sha256" in r.stderr and "reproduce.json" in r.stderr
+    r = junction(*reproduce_args(reproduced["scenarios"], reproduced["out"], "--set", "env.time_out=30"))
+    assert r.returncode == 2 and "another run config" in r.stderr, r.stderr
+    r = junction(*reproduce_args(reproduced["scenarios"], tmp_path / "o", "--set", "ppo.batch_size=big"))
+    assert r.returncode == 2 and r.stderr.strip() == "junction reproduce: error: --set ppo.batch_size: expected int, "\
+        "got 'big'"
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_overrides_are_typed_and_dotted():
+    cfg = apply_overrides(TrainConfig(), ["env.time_out=30", "ppo.batch_size=16384", "env.reward.goal=1000",
+                                          "c2.kappa=0.8,0.3,-0.3,-0.8", "ppo.norm_reward=false"])
+    assert cfg.env.time_out == 30.0 and isinstance(cfg.env.time_out, float)
+    assert cfg.ppo.batch_size == 16384 and cfg.env.reward.goal == 1000.0 and cfg.ppo.norm_reward is False
+    assert cfg.c2.kappa == (0.8, 0.3, -0.3, -0.8)
+    for bad, msg in (("ppo.batchsize=1", "has no field 'batchsize'"), ("env=1", "is a section"),
+                     ("seed=3", "set by --seeds"), ("ppo.n_envs=2.5", "expected int"), ("ppo", "KEY=VALUE"),
+                     ("env.time_out.x=1", "is a value")):
+        with pytest.raises(ValueError, match=msg):
+            apply_overrides(TrainConfig(), [bad])
+
+
+def test_convergence_is_the_first_iteration_that_stays_within_5_percent():
+    reward = [-900.0, -300.0, 190.0, 230.0, 196.0, 200.0]  # final 200: band [190, 210]; 230 leaves it
+    its = list(range(1, 7))
+    assert convergence(its, [i * 10 for i in its], reward) == (5, 50)
+    assert convergence(its, [i * 10 for i in its], [*reward[:3], 205.0, 196.0, 200.0]) == (3, 30)
+    assert convergence([1, 2], [10, 20], [1.0, float("nan")]) == (None, None)
+
+
+def test_scenario_set_hash_sees_every_file(fourway_set, tmp_path):
+    copy = tmp_path / "set"
+    shutil.copytree(fourway_set, copy)
+    assert scenario_set_hash(copy) == scenario_set_hash(fourway_set)
+    route = sorted((copy / "routes").iterdir())[-1]
+    os.chmod(route, 0o644)
+    route.write_bytes(route.read_bytes() + b"\n")
+    assert scenario_set_hash(copy) != scenario_set_hash(fourway_set)
