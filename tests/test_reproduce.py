@@ -64,7 +64,7 @@ def reproduced(tmp_path_factory, fourway_set) -> dict:
     finished = {n: (out / "runs" / n / "progress.csv").read_bytes() for n in RUNS
                 if (out / "runs" / n / "COMPLETE").exists()}
     mtimes = {n: (out / "runs" / n / "progress.csv").stat().st_mtime_ns for n in finished}
-    rerun = junction(*reproduce_args(fourway_set, out))
+    rerun = junction(*reproduce_args(fourway_set, out, "--export", str(out / "agents")))
     assert rerun.returncode == 0, rerun.stderr
     return {"out": out, "finished": finished, "mtimes": mtimes, "rerun": rerun, "scenarios": fourway_set}
 
@@ -89,6 +89,7 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
     table = json.loads((out / "table.json").read_text())
     assert (out / "table.md").read_text().startswith("# Reproduction")
     assert {p.name for p in (out / "figures").iterdir()} == {"four-way-training.png", "four-way-success.png"}
+    assert sorted(p.name for p in (out / "agents").iterdir()) == sorted(RUNS)
     assert table["overrides"] == {"ppo.n_envs": "2", "ppo.n_steps": "32", "ppo.batch_size": "64"}
     assert table["scenarios"]["four-way"]["sha256"] == scenario_set_hash(reproduced["scenarios"])
     rows = table["layouts"]["four-way"]
@@ -118,6 +119,31 @@ def test_a_reproduce_run_equals_junction_train_with_the_same_seed(reproduced, tm
                  "--out", str(tmp_path), "--name", "plain", "--no-progress")
     assert r.returncode == 0, r.stderr
     assert stable_rows(tmp_path / "plain") == stable_rows(reproduced["out"] / "runs" / "four-way_none_seed1")
+
+
+def test_a_worker_killed_mid_run_is_retried_and_resumes_from_its_checkpoint(reproduced, tmp_path):
+    """The retry resumes: rows up to the checkpoint equal the uninterrupted run's (rows after it differ,
+    see the README: a checkpoint holds neither the envs' running episodes nor the RNG streams)."""
+    out, run = tmp_path / "out", tmp_path / "out" / "runs" / "four-way_none_seed1"
+    args = ["reproduce", "--layouts", "four-way", "--methods", "none", "--seeds", "1", "--iterations", "4",
+            "--scenarios", f"four-way={reproduced['scenarios']}", "--out", str(out), "--cpus", "2",
+            "--progress-every", "60", "--no-baselines", "--set", "checkpoint_every=2", *TINY_SET]
+    proc = subprocess.Popen([sys.executable, "-m", "train.cli", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    state, killed, deadline = run / "checkpoint" / "state.json", None, time.monotonic() + 180
+    while killed is None and time.monotonic() < deadline and proc.poll() is None:
+        if state.exists() and not (run / "COMPLETE").exists():
+            killed = int((run / ".lock").read_text())
+            checkpoint = json.loads(state.read_text())["iteration"]
+            os.kill(killed, signal.SIGKILL)
+        time.sleep(0.02)
+    _, stderr = proc.communicate(timeout=240)
+    assert killed is not None and proc.returncode == 0, stderr
+    assert int((run / ".lock").read_text()) != killed  # another worker finished the run
+    rows = stable_rows(run)
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
+    plain = stable_rows(reproduced["out"] / "runs" / "four-way_none_seed1")  # curriculum none: no schedule
+    assert rows[:min(checkpoint, 2)] == plain[:checkpoint]
 
 
 def test_refuses_another_scenario_set_or_config_in_the_same_dir(reproduced, tmp_path):

@@ -48,6 +48,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cpus", type=int, help="CPUs of the local Ray (default: all cores; ignored with --address)")
     p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs and torch threads per training run (default 1)")
     p.add_argument("--retries", type=int, default=3, help="Ray retries of a task whose worker died (default 3)")
+    p.add_argument("--no-baselines", action="store_true", help="skip the TTC and random evaluations (no table rows)")
     p.add_argument("--export", type=Path, metavar="DIR", help="also write every run as a pickle-free agent to DIR")
     p.add_argument("--progress-every", type=float, default=30.0, help="seconds between progress reports")
     p.set_defaults(func=run_reproduce)
@@ -210,7 +211,8 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) 
     for layout in grid["layouts"]:
         by_method = {m: [{"seed": r.seed, "run_dir": str(r.run_dir), "report": reports[r.name]}
                          for r in runs if r.layout == layout and r.method == m] for m in grid["methods"]}
-        layouts[layout] = {"runs": by_method, "baselines": {b: reports[f"{layout}_{b}"] for b in ("ttc", "random")}}
+        layouts[layout] = {"runs": by_method, "baselines": {b: reports[f"{layout}_{b}"] for b in ("ttc", "random")
+                                                                         if f"{layout}_{b}" in reports}}
     from train.overrides import overrides_dict
 
     meta = {**grid, "command": shlex.join(["junction", *sys.argv[1:]]), "overrides": overrides_dict(args.overrides),

@@ -47,7 +47,7 @@ def execute(args, runs: list, sets: dict) -> tuple[dict, dict]:
             reports[run.name] = done
     baselines = []
     for layout, (_, digest) in sets.items():
-        for name in ("ttc", "random"):
+        for name in () if args.no_baselines else ("ttc", "random"):
             out = args.out / "baselines" / f"{layout}-{name}-test.json"
             done = _eval_done(out, digest, None)
             if done is None:
