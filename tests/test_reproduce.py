@@ -191,3 +191,30 @@ def test_scenario_set_hash_sees_every_file(fourway_set, tmp_path):
     os.chmod(route, 0o644)
     route.write_bytes(route.read_bytes() + b"\n")
     assert scenario_set_hash(copy) != scenario_set_hash(fourway_set)
+
+
+def test_progress_lines_and_eta_from_measured_iteration_times(tmp_path):
+    import dataclasses
+
+    from train.callbacks import CSV_FIELDS
+    from train.reproduce import Run, status_lines
+    from train.reproduce_tasks import run_lock
+
+    def run(name: str, done: int, seconds: float) -> Run:
+        d = tmp_path / name
+        d.mkdir()
+        with (d / "progress.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=CSV_FIELDS, restval="")
+            w.writeheader()
+            w.writerows({"iteration": i, "rollout_s": seconds / 2, "update_s": seconds / 2} for i in range(1, done + 1))
+        return Run("four-way", "c1", 0, dataclasses.replace(TrainConfig(), iterations=10), d)
+
+    finished, waiting, running = run("finished", 10, 9.0), run("waiting", 4, 3.0), run("running", 2, 2.0)
+    (finished.run_dir / "COMPLETE").write_text("10 iterations\n")
+    with run_lock(running.run_dir):
+        lines = status_lines([finished, waiting, running], evaluating={"finished"}, slots=2)
+    assert lines[0].split() == ["finished", "done,", "evaluating"]
+    assert lines[1].split() == ["waiting", "waiting", "(4", "of", "10", "iterations", "done)"]
+    assert lines[2].split() == ["running", "running", "at", "iteration", "2", "of", "10"]
+    eta = (6 * 3.0 + 8 * 2.0) / 2  # remaining iterations x measured s per iteration, 2 runs at a time
+    assert lines[3].split()[:2] == ["ETA:", f"0h00m{int(eta):02d}s"]
