@@ -75,6 +75,17 @@ def config_hash(cfg: TrainConfig) -> str:
     return hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
+def read_json(path: Path) -> dict:
+    """A JSON object from ``path``; a damaged file is an error naming it."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc}); remove it to recompute") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    return data
+
+
 def _write_json(path: Path, data: dict) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
@@ -137,7 +148,7 @@ def plan(args) -> tuple[list[Run], dict, TrainConfig]:
 def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig, overrides: dict) -> dict:
     """Refuse an output directory made with other scenario sets or another base config; update its record."""
     path = out / RECORD
-    record = json.loads(path.read_text()) if path.exists() else {"scenario_hashes": {}}
+    record = read_json(path) if path.exists() else {"scenario_hashes": {}}
     if "config_hash" in record and record["config_hash"] != config_hash(base):
         was = " ".join(f"--set {k}={v}" for k, v in record.get("overrides", {}).items()) or "no --set"
         raise ValueError(f"{path}: this directory was made with another run config ({was}); use another --out")
@@ -160,7 +171,7 @@ def prepare_run(run: Run, root: Path, digest: str) -> None:
     if cfg_file.exists():
         if TrainConfig.load(cfg_file) != run.config:
             raise ValueError(f"{cfg_file}: differs from this command's config for the run; use another --out")
-        info = json.loads(info_file.read_text())
+        info = read_json(info_file)
         if info.get("scenario_hash") != digest:
             raise ValueError(f"{info_file}: trained on another scenario set; use another --out")
         return
@@ -172,8 +183,35 @@ def prepare_run(run: Run, root: Path, digest: str) -> None:
 def _eval_done(out: Path, digest: str, iteration: int | None) -> dict | None:
     if not out.exists():
         return None
-    report = json.loads(out.read_text())
+    report = read_json(out)
     return report if report.get("scenario_hash") == digest and report.get("iteration") == iteration else None
+
+
+def missing_work(args, runs: list[Run], sets: dict) -> dict:
+    """What is left: runs to train, runs to evaluate, baselines to evaluate, and the reusable reports."""
+    from train.callbacks import checkpoint_dir
+    from train.reproduce_tasks import EVAL_FILE
+
+    work = {"reports": {}, "train": [r for r in runs if not (r.run_dir / "COMPLETE").exists()], "eval": [],
+            "baselines": []}
+    for run in runs:
+        state = checkpoint_dir(run.run_dir) / "state.json"
+        done = None
+        if run not in work["train"] and state.exists():
+            done = _eval_done(run.run_dir / EVAL_FILE, sets[run.layout][1], read_json(state)["iteration"])
+        if done is None:
+            work["eval"].append(run)
+        else:
+            work["reports"][run.name] = done
+    for layout, (_, digest) in sets.items():
+        for name in () if args.no_baselines else ("ttc", "random"):
+            out = args.out / "baselines" / f"{layout}-{name}-test.json"
+            done = _eval_done(out, digest, None)
+            if done is None:
+                work["baselines"].append((layout, name, out))
+            else:
+                work["reports"][f"{layout}_{name}"] = done
+    return work
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
@@ -186,6 +224,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         check_record(args.out, sets, base, overrides_dict(args.overrides))
         for run in runs:
             prepare_run(run, *sets[run.layout])
+        work = missing_work(args, runs, sets)  # a damaged report or checkpoint state fails here, by name
     except (ValueError, ScenarioError, FileNotFoundError, OSError) as exc:
         print(f"junction reproduce: error: {exc}", file=sys.stderr)
         return 2
@@ -193,7 +232,12 @@ def run_reproduce(args: argparse.Namespace) -> int:
         f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
     from train.reproduce_ray import execute
 
-    reports, failures = execute(args, runs, sets)
+    try:
+        reports, failures = execute(args, runs, sets, work)
+    except KeyboardInterrupt:
+        print(f"junction reproduce: interrupted; rerun the same command to continue (runs resume from their "
+              f"checkpoints in {args.out / 'runs'})", file=sys.stderr)
+        return 130
     if failures:
         for name, err in failures.items():
             print(f"junction reproduce: error: {name} failed: {err}", file=sys.stderr)

@@ -8,7 +8,6 @@ the TTC / random baselines ask for one CPU.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -27,33 +26,13 @@ def init_ray(args):
     return ray
 
 
-def execute(args, runs: list, sets: dict) -> tuple[dict, dict]:
-    """Train and evaluate what is missing; ({name: eval report}, {name: error}) when all tasks ended."""
-    from train.callbacks import checkpoint_dir
-    from train.reproduce import _eval_done
+def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
+    """Train and evaluate what ``work`` (:func:`train.reproduce.missing_work`) lists as missing;
+    ({name: eval report}, {name: error}) when all tasks have ended."""
     from train.reproduce_tasks import pack_set
 
-    reports, failures, pending = {}, {}, {}
-    todo_train = [r for r in runs if not (r.run_dir / "COMPLETE").exists()]
-    todo_eval = []
-    for run in runs:
-        state = checkpoint_dir(run.run_dir) / "state.json"
-        done = None
-        if run not in todo_train and state.exists():
-            done = _eval_done(run.run_dir / EVAL_FILE, sets[run.layout][1], json.loads(state.read_text())["iteration"])
-        if done is None:
-            todo_eval.append(run)
-        else:
-            reports[run.name] = done
-    baselines = []
-    for layout, (_, digest) in sets.items():
-        for name in () if args.no_baselines else ("ttc", "random"):
-            out = args.out / "baselines" / f"{layout}-{name}-test.json"
-            done = _eval_done(out, digest, None)
-            if done is None:
-                baselines.append((layout, name, out))
-            else:
-                reports[f"{layout}_{name}"] = done
+    reports, failures, pending = dict(work["reports"]), {}, {}
+    todo_train, todo_eval, baselines = work["train"], work["eval"], work["baselines"]
     if not (todo_train or todo_eval or baselines):
         print(f"all {len(runs)} runs trained and evaluated; nothing to do")
         return reports, failures
