@@ -257,14 +257,11 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) 
                          for r in runs if r.layout == layout and r.method == m] for m in grid["methods"]}
         layouts[layout] = {"runs": by_method, "baselines": {b: reports[f"{layout}_{b}"] for b in ("ttc", "random")
                                                                          if f"{layout}_{b}" in reports}}
-    from train.overrides import overrides_dict
-
-    meta = {**grid, "command": shlex.join(["junction", *sys.argv[1:]]), "overrides": overrides_dict(args.overrides),
-            "iterations": {lay: runs_of[0].config.iterations for lay in grid["layouts"]
-                           if (runs_of := [r for r in runs if r.layout == lay])},
+    record = read_json(args.out / RECORD)
+    meta = {**grid, "command": shlex.join(["junction", *sys.argv[1:]]), "overrides": record["overrides"],
+            "iterations": {r.layout: r.config.iterations for r in runs},
             "scenarios": {lay: {"path": str(p), "sha256": d} for lay, (p, d) in sets.items()},
-            "config_hash": config_hash(dataclasses.replace(runs[0].config, curriculum="c1", seed=0)),
-            "config": json.loads((args.out / RECORD).read_text())["config"]}
+            "config_hash": record["config_hash"], "config": record["config"]}
     table = build_table(layouts, meta)
     write_table(table, args.out)
     figures = []
