@@ -218,3 +218,5 @@ def test_progress_lines_and_eta_from_measured_iteration_times(tmp_path):
     assert lines[2].split() == ["running", "running", "at", "iteration", "2", "of", "10"]
     eta = (6 * 3.0 + 8 * 2.0) / 2  # remaining iterations x measured s per iteration, 2 runs at a time
     assert lines[3].split()[:2] == ["ETA:", f"0h00m{int(eta):02d}s"]
+    wide = status_lines([finished, waiting, running], evaluating=set(), slots=8)  # 2 unfinished runs: 2 at a time
+    assert wide[-1] == lines[3]

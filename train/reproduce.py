@@ -281,7 +281,7 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
     """One line per run (done / running at iteration i of N / waiting) and an overall ETA line."""
     from train.reproduce_tasks import is_locked
 
-    lines, remaining_s, unknown = [], 0.0, 0
+    lines, remaining_s, unknown, unfinished = [], 0.0, 0, 0
     for run in runs:
         n = run.config.iterations
         done_it, times = _progress(run.run_dir)
@@ -293,6 +293,7 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
             state = f"waiting ({done_it} of {n} iterations done)" if done_it else "waiting"
         lines.append(f"  {run.name:<28} {state}")
         if not (run.run_dir / "COMPLETE").exists():
+            unfinished += 1
             per_it = _median(times) or _median([t for r in runs if r.layout == run.layout
                                                 for t in _progress(r.run_dir)[1]])
             if per_it is None:
@@ -302,7 +303,8 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
     if unknown:
         lines.append(f"  ETA: unknown until {unknown} more run(s) measure an iteration")
     else:
-        lines.append(f"  ETA: {_hms(remaining_s / max(1, slots))} of training left ({slots} runs at a time)")
+        at_once = max(1, min(slots, unfinished))
+        lines.append(f"  ETA: {_hms(remaining_s / at_once)} of training left ({at_once} run(s) at a time)")
     return lines
 
 

@@ -69,7 +69,8 @@ def _wait_all(ray, pending: dict, reports: dict, failures: dict, runs: list, slo
 
     last = 0.0
     while pending:
-        ready, _ = ray.wait(list(pending), num_returns=1, timeout=max(0.5, every))
+        # short waits: Python runs a Ctrl-C's KeyboardInterrupt only between them
+        ready, _ = ray.wait(list(pending), num_returns=1, timeout=min(1.0, max(0.1, every)))
         for ref in ready:
             kind, name = pending.pop(ref)
             try:
