@@ -230,10 +230,13 @@ def run_reproduce(args: argparse.Namespace) -> int:
         return 2
     with (args.out / "command.txt").open("a") as f:
         f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
-    from train.reproduce_ray import execute
+    from train.reproduce_ray import ClusterError, execute
 
     try:
         reports, failures = execute(args, runs, sets, work)
+    except ClusterError as exc:
+        print(f"junction reproduce: error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"junction reproduce: interrupted; rerun the same command to continue (runs resume from their "
               f"checkpoints in {args.out / 'runs'})", file=sys.stderr)

@@ -15,12 +15,37 @@ import time
 from train.reproduce_tasks import EVAL_FILE, evaluate, train_run
 
 
+class ClusterError(RuntimeError):
+    """``--address`` names no reachable Ray cluster."""
+
+
+def _check_reachable(address: str, timeout: float = 10.0) -> None:
+    """Fail fast on a HOST:PORT where nothing listens (``ray.init`` would retry for many minutes)."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        return  # "auto" or a form Ray resolves itself
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ClusterError(f"cannot join the Ray cluster at {address}: {exc} (is `ray start --head` running "
+                           "there?)") from None
+
+
 def init_ray(args):
     import ray
 
     kw = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
     if args.address:
-        ray.init(address=args.address, **kw)
+        _check_reachable(args.address)
+        try:
+            ray.init(address=args.address, **kw)
+        except (ConnectionError, RuntimeError) as exc:
+            detail = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+            hint = (" (a cluster with token authentication: set RAY_AUTH_MODE=token and the cluster's token, "
+                    "see README)" if "auth" in str(exc).lower() or "auth" in str(exc.__cause__).lower() else "")
+            raise ClusterError(f"cannot join the Ray cluster at {args.address}: {detail}{hint}") from None
     else:
         ray.init(num_cpus=args.cpus or os.cpu_count() or 1, **kw)
     return ray
