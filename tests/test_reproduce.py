@@ -220,3 +220,33 @@ def test_progress_lines_and_eta_from_measured_iteration_times(tmp_path):
     assert lines[3].split()[:2] == ["ETA:", f"0h00m{int(eta):02d}s"]
     wide = status_lines([finished, waiting, running], evaluating=set(), slots=8)  # 2 unfinished runs: 2 at a time
     assert wide[-1] == lines[3]
+
+
+def test_a_shipped_set_is_unpacked_once_per_node_and_checked(fourway_set, tmp_path, monkeypatch):
+    from train.reproduce_tasks import materialise_set, pack_set
+
+    monkeypatch.setenv("SUMO_JUNCTION_CACHE", str(tmp_path / "cache"))
+    digest = scenario_set_hash(fourway_set)
+    assert materialise_set(str(fourway_set), digest, None) == fourway_set  # on this node: used in place
+    blob = pack_set(fourway_set)
+    elsewhere = str(tmp_path / "not-on-this-node")
+    local = materialise_set(elsewhere, digest, blob)
+    assert local == tmp_path / "cache" / "reproduce-sets" / digest and scenario_set_hash(local) == digest
+    assert materialise_set(elsewhere, digest, None) == local  # cached: no blob needed
+    with pytest.raises(ValueError, match="does not match sha256"):
+        materialise_set(elsewhere, "0" * 64, blob)
+    with pytest.raises(FileNotFoundError, match="not on this node"):
+        materialise_set(elsewhere, "1" * 64, None)
+
+
+def test_an_address_where_no_cluster_listens_is_one_line(fourway_set, tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port that was free a moment ago and has no listener
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = junction(*reproduce_args(fourway_set, tmp_path / "o", "--address", f"127.0.0.1:{port}"), timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1].startswith(f"junction reproduce: error: cannot join the Ray cluster at "
+                                                        f"127.0.0.1:{port}: ")
+    assert "Traceback" not in r.stderr
