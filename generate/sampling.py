@@ -41,7 +41,9 @@ class GeneratorSettings:
     target_stop_distance: tuple[float, float] = (15.0, 70.0)  # [m] target front to the stop line
     target_speed: tuple[float, float] = (5.0, 10.0)  # [m/s]
     target_spacing: float = 15.0  # [m] least gap between fronts of targets in one lane
-    goal_s: tuple[float, float] = (10.0, 30.0)  # [m] goal stretch along the exit lane
+    # [m] goal stretch along the exit lane, from its start, as CommonRoad's goals are whole exit lanelets
+    # (public ZAM_Tjunction-1_42_T-1); release 0.1 started it 10 m into the lane
+    goal_s: tuple[float, float] = (0.0, 30.0)
     heading_tolerance: float = 0.2  # [rad]
     ego_size: tuple[float, float] = (4.298, 1.674)  # [m] length, width (KS vehicle 1)
     vtype: VType = field(default_factory=VType)
@@ -54,6 +56,8 @@ class GeneratorSettings:
             raise ValueError(f"test fraction must be in [0, 1], got {self.test_fraction}")
         if self.count < 1:
             raise ValueError(f"count must be >= 1, got {self.count}")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**63):
+            raise ValueError(f"seed must be an integer in [0, 2**63), got {self.seed}")
         for name in ("ego_stop_distance", "target_stop_distance", "target_speed", "goal_s"):
             a, b = getattr(self, name)
             if not (0 <= a <= b):

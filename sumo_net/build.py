@@ -7,6 +7,7 @@ tiles and the SUMO version, and written atomically. netconvert's errors and warn
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import shutil
@@ -16,6 +17,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from sumo_net.atomic import atomic_path
 from sumo_net.layout import ARM_DIRECTIONS, Layout
 
 SUMO_VERSION = "1.28.0"
@@ -88,11 +90,18 @@ def _f(value: float) -> str:
     return f"{value:.3f}"
 
 
+#: segments per internal lane (netconvert's ``--junctions.internal-link-detail``; its default is 5)
+INTERNAL_LINK_DETAIL = 20
+
+
 def netconvert_args(layout: Layout) -> list[str]:
     return [
         "--no-turnarounds", "true",
         "--offset.disable-normalization", "true",
         "--junctions.corner-detail", "5",
+        # internal (junction) lanes as 20 segments instead of netconvert's 5 (4 straight pieces, whose
+        # heading jumped by up to 0.49 rad inside a turn and made the curvature input spike to 0.25 1/m)
+        "--junctions.internal-link-detail", str(INTERNAL_LINK_DETAIL),
         "--default.lanewidth", _f(layout.lane_width),
         "--default.junctions.radius", _f(layout.corner_radius),
         "--no-warnings", "false",
@@ -107,7 +116,9 @@ def build_net(layout: Layout, tiles: int | None = None, out: Path | None = None)
     """
     if tiles is not None and tiles < 1:
         raise ValueError(f"tiles must be >= 1, got {tiles}")
-    name = f"{layout.kind}-{layout.key()}" + ("" if tiles is None else f"-x{tiles}")
+    # the cache name carries a digest of the netconvert options, so that a change of them never reuses a stale net
+    opts = hashlib.sha256(" ".join(netconvert_args(layout)).encode()).hexdigest()[:8]
+    name = f"{layout.kind}-{layout.key()}-{opts}" + ("" if tiles is None else f"-x{tiles}")
     target = Path(out) if out is not None else cache_dir() / f"{name}-sumo{SUMO_VERSION}.net.xml"
     if out is None and target.exists():  # an explicit ``out`` may hold another layout's net: rebuild
         return target
@@ -119,22 +130,26 @@ def build_net(layout: Layout, tiles: int | None = None, out: Path | None = None)
             etree.ElementTree(tree).write(
                 str(tmpdir / fname), pretty_print=True, xml_declaration=True, encoding="UTF-8"
             )
-        result_path = tmpdir / "out.net.xml"
-        cmd = [
-            str(netconvert_binary()),
-            "--node-files", str(tmpdir / "plain.nod.xml"),
-            "--edge-files", str(tmpdir / "plain.edg.xml"),
-            "--output-file", str(result_path),
-            *netconvert_args(layout),
-        ]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        messages = [ln for ln in (proc.stdout + proc.stderr).splitlines() if ln.startswith(("Warning", "Error"))]
-        if proc.returncode != 0 or messages or not result_path.exists():
-            detail = "\n".join(messages) or proc.stderr.strip() or f"exit code {proc.returncode}"
-            raise NetBuildError(f"netconvert failed for layout {layout} (tiles={tiles}):\n{detail}")
-        _strip_generated_header(result_path, layout, tiles)
-        os.replace(result_path, target)
+        with atomic_path(target) as result_path:  # netconvert writes the net by file name
+            _netconvert(tmpdir, result_path, layout, tiles)
     return target
+
+
+def _netconvert(tmpdir: Path, result_path: Path, layout: Layout, tiles: int | None) -> None:
+    """Run netconvert on the plain XML in ``tmpdir``, writing ``result_path``; errors raise."""
+    cmd = [
+        str(netconvert_binary()),
+        "--node-files", str(tmpdir / "plain.nod.xml"),
+        "--edge-files", str(tmpdir / "plain.edg.xml"),
+        "--output-file", str(result_path),
+        *netconvert_args(layout),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    messages = [ln for ln in (proc.stdout + proc.stderr).splitlines() if ln.startswith(("Warning", "Error"))]
+    if proc.returncode != 0 or messages or not result_path.exists():
+        detail = "\n".join(messages) or proc.stderr.strip() or f"exit code {proc.returncode}"
+        raise NetBuildError(f"netconvert failed for layout {layout} (tiles={tiles}):\n{detail}")
+    _strip_generated_header(result_path, layout, tiles)
 
 
 def _strip_generated_header(path: Path, layout: Layout, tiles: int | None) -> None:
@@ -150,7 +165,8 @@ def _strip_generated_header(path: Path, layout: Layout, tiles: int | None) -> No
 
 
 def copy_net(layout: Layout, dest: Path, tiles: int | None = None) -> Path:
-    """Build (cached) and copy the net to ``dest``."""
+    """Build (cached) and copy the net to ``dest`` (atomically)."""
     dest.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(build_net(layout, tiles), dest)
+    with atomic_path(dest) as tmp:
+        shutil.copyfile(build_net(layout, tiles), tmp)
     return dest

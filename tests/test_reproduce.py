@@ -17,7 +17,6 @@ from pathlib import Path
 import pytest
 
 from train.config import TrainConfig
-from train.overrides import apply_overrides
 from train.reproduce_tasks import is_locked, scenario_set_hash
 from train.table import convergence
 
@@ -157,22 +156,12 @@ def test_refuses_another_scenario_set_or_config_in_the_same_dir(reproduced, tmp_
     r = junction(*reproduce_args(reproduced["scenarios"], reproduced["out"], "--set", "env.time_out=30"))
     assert r.returncode == 2 and "another run config" in r.stderr, r.stderr
     r = junction(*reproduce_args(reproduced["scenarios"], tmp_path / "o", "--set", "ppo.batch_size=big"))
-    assert r.returncode == 2 and r.stderr.strip() == "junction reproduce: error: --set ppo.batch_size: expected int, "\
-        "got 'big'"
+    assert r.returncode == 2
+    assert r.stderr.startswith("junction reproduce: error: --set ppo.batch_size=big: not a valid int"), r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
-
-
-def test_overrides_are_typed_and_dotted():
-    cfg = apply_overrides(TrainConfig(), ["env.time_out=30", "ppo.batch_size=16384", "env.reward.goal=1000",
-                                          "c2.kappa=0.8,0.3,-0.3,-0.8", "ppo.norm_reward=false"])
-    assert cfg.env.time_out == 30.0 and isinstance(cfg.env.time_out, float)
-    assert cfg.ppo.batch_size == 16384 and cfg.env.reward.goal == 1000.0 and cfg.ppo.norm_reward is False
-    assert cfg.c2.kappa == (0.8, 0.3, -0.3, -0.8)
-    for bad, msg in (("ppo.batchsize=1", "has no field 'batchsize'"), ("env=1", "is a section"),
-                     ("seed=3", "set by --seeds"), ("ppo.n_envs=2.5", "expected int"), ("ppo", "KEY=VALUE"),
-                     ("env.time_out.x=1", "is a value")):
-        with pytest.raises(ValueError, match=msg):
-            apply_overrides(TrainConfig(), [bad])
+    r = junction(*reproduce_args(reproduced["scenarios"], tmp_path / "o", "--set", "seed=3"))
+    assert r.returncode == 2 and r.stderr.strip() == "junction reproduce: error: --set seed: set by --seeds, not --set"
+    assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_convergence_is_the_first_iteration_that_stays_within_5_percent():

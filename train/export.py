@@ -20,6 +20,7 @@ import hashlib
 import json
 import shutil
 import tempfile
+import types
 from pathlib import Path
 
 import numpy as np
@@ -144,21 +145,21 @@ class ExportedPolicy:
         self.policy.set_training_mode(False)
         norm = meta["normalizer"]
         self.clip_obs, self.epsilon = float(norm["clip_obs"]), float(norm["epsilon"])
-        self.mean = self.var = None
+        self.obs_rms = None
         if norm["enabled"]:
             if "obs_rms/mean" not in arrays or "obs_rms/var" not in arrays:
                 raise AgentError(f"{root / 'weights.npz'}: normaliser statistics missing")
-            self.mean, self.var = arrays["obs_rms/mean"], arrays["obs_rms/var"]
+            self.obs_rms = types.SimpleNamespace(mean=arrays["obs_rms/mean"], var=arrays["obs_rms/var"])
 
     @property
     def curriculum(self) -> str:
         return self.config.curriculum
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
-        if self.mean is None:
-            return obs
-        z = (obs - self.mean) / np.sqrt(self.var + self.epsilon)
-        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+        """Exactly the run's own normalisation (:meth:`train.policies.RunPolicy.normalize`)."""
+        from train.policies import RunPolicy
+
+        return RunPolicy.normalize(self, obs)
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         return self.policy.predict(self.normalize(np.atleast_2d(obs)), deterministic=deterministic)

@@ -1,89 +1,83 @@
-"""``--set KEY=VALUE``: dotted, type-checked overrides of :class:`train.config.TrainConfig`.
+"""``--set KEY=VALUE``: dotted overrides of a :class:`train.config.TrainConfig`.
 
-``env.time_out=30``, ``ppo.batch_size=16384``, ``env.reward.goal=1000``, ``c2.kappa=0.8,0.3,-0.3,-0.8``.
-The value is parsed by the type of the dataclass field it names (int, float, bool, str, or a tuple
-of those written comma-separated); an unknown key or a value of the wrong type is an error naming
-the key.
+``env.time_out=30``, ``ppo.batch_size=2048``, ``env.waypoint_offsets=2,5,10,15,25``,
+``env.reward.goal=1000``, ``ppo.mask_unobserved=false``. Each value is parsed by the type of the
+field it replaces (bool: true/false, tuples: comma-separated); an unknown key or a value of the
+wrong type raises :class:`ValueError` naming the key.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import typing
-
-from train.config import TrainConfig
-
-#: Keys that ``junction reproduce`` sets from its own flags (``--methods``, ``--seeds``, ``--iterations``).
-RESERVED = {"curriculum": "--methods", "seed": "--seeds", "iterations": "--iterations"}
-_BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+import json
+from typing import Any
 
 
-def parse_assignment(text: str) -> tuple[str, str]:
-    key, sep, value = text.partition("=")
-    if not sep or not key.strip():
-        raise ValueError(f"--set expects KEY=VALUE (e.g. env.time_out=30), got {text!r}")
-    return key.strip(), value.strip()
-
-
-def _parse_scalar(key: str, kind: type, text: str):
+def _parse(key: str, text: str, current: Any) -> Any:
+    if current is None:  # an optional field (e.g. ppo.batch_size): a whole number, or none
+        if text.strip().lower() in ("none", "null"):
+            return None
+        current = 0
     try:
-        if kind is bool:
-            return _BOOL[text.lower()]
-        if kind is int:
+        if isinstance(current, bool):
+            low = text.strip().lower()
+            if low not in ("true", "false", "1", "0"):
+                raise ValueError("expected true or false")
+            return low in ("true", "1")
+        if isinstance(current, int):
             return int(text)
-        if kind is float:
-            return float(text)
-    except (KeyError, ValueError):
-        raise ValueError(f"--set {key}: expected {kind.__name__}, got {text!r}") from None
-    if kind is str:
-        return text
-    raise ValueError(f"--set {key}: fields of type {kind} cannot be set from the command line")
+        if isinstance(current, float):
+            value = float(text)
+            if value != value:
+                raise ValueError("NaN")
+            return value
+        if isinstance(current, tuple):
+            items = [t for t in text.replace("(", "").replace(")", "").split(",") if t.strip()]
+            kind = type(current[0]) if current else float
+            return tuple(kind(t) for t in items)
+        if isinstance(current, str):
+            return text
+    except ValueError as exc:
+        raise ValueError(f"--set {key}={text}: not a valid {type(current).__name__} ({exc})") from None
+    raise ValueError(f"--set {key}: cannot override a {type(current).__name__}")
 
 
-def _parse_value(key: str, hint, text: str):
-    if typing.get_origin(hint) is tuple:
-        args = typing.get_args(hint)
-        parts = [p.strip() for p in text.split(",")] if text else []
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_parse_scalar(key, args[0], p) for p in parts)
-        if len(parts) != len(args):
-            raise ValueError(f"--set {key}: expected {len(args)} comma-separated values, got {text!r}")
-        return tuple(_parse_scalar(key, a, p) for a, p in zip(args, parts, strict=True))
-    return _parse_scalar(key, hint, text)
-
-
-def _set(obj, path: list[str], text: str, full: str):
-    hints = typing.get_type_hints(type(obj))
-    names = {f.name for f in dataclasses.fields(obj)}
-    head = path[0]
-    if head not in names:
-        raise ValueError(f"--set {full}: {type(obj).__name__} has no field {head!r} "
-                         f"(fields: {', '.join(sorted(names))})")
-    hint = hints[head]
-    current = getattr(obj, head)
+def _replace(obj, path: list[str], text: str, full: str):
+    name = path[0]
+    names = [f.name for f in dataclasses.fields(obj)]
+    if name not in names:
+        raise ValueError(f"--set {full}: unknown key {name!r}; choose one of {', '.join(names)}")
+    current = getattr(obj, name)
     if len(path) > 1:
         if not dataclasses.is_dataclass(current):
-            raise ValueError(f"--set {full}: {head!r} is a value, not a section")
-        return dataclasses.replace(obj, **{head: _set(current, path[1:], text, full)})
+            raise ValueError(f"--set {full}: {name!r} has no fields")
+        return dataclasses.replace(obj, **{name: _replace(current, path[1:], text, full)})
     if dataclasses.is_dataclass(current):
-        raise ValueError(f"--set {full}: {head!r} is a section; name one of its fields ({full}.FIELD)")
-    return dataclasses.replace(obj, **{head: _parse_value(full, hint, text)})
+        raise ValueError(f"--set {full}: {name!r} is a group; set one of its fields ({name}.FIELD=VALUE)")
+    return dataclasses.replace(obj, **{name: _parse(full, text, current)})
 
 
-def apply_overrides(cfg: TrainConfig, assignments: list[str]) -> TrainConfig:
-    """``cfg`` with every ``KEY=VALUE`` of ``assignments`` applied, in order."""
-    for text in assignments:
-        key, value = parse_assignment(text)
-        if key in RESERVED:
-            raise ValueError(f"--set {key}: set by {RESERVED[key]}, not --set")
+def parse_overrides(items: list[str] | None) -> dict[str, str]:
+    """``["a.b=1", ...]`` -> ``{"a.b": "1"}`` in order; a malformed item raises ValueError."""
+    out: dict[str, str] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. env.time_out=30")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def apply_overrides(cfg, overrides: dict[str, str]):
+    """A copy of ``cfg`` (a frozen dataclass) with the dotted ``overrides`` applied."""
+    for key, text in overrides.items():
         try:
-            cfg = _set(cfg, key.split("."), value, key)
-        except (TypeError, ValueError) as exc:  # __post_init__ checks of the dataclasses
+            cfg = _replace(cfg, key.split("."), text, key)
+        except (TypeError, ValueError) as exc:  # a dataclass' own __post_init__ check
             msg = str(exc)
-            raise ValueError(msg if msg.startswith("--set") else f"--set {key}={value}: {msg}") from None
+            raise ValueError(msg if msg.startswith("--set") else f"--set {key}={text}: {msg}") from None
     return cfg
 
 
-def overrides_dict(assignments: list[str]) -> dict[str, str]:
-    """The assignments as ``{key: value}`` (later ones win), as recorded in ``table.json``."""
-    return dict(parse_assignment(a) for a in assignments)
+def overrides_json(overrides: dict[str, str]) -> str:
+    return json.dumps(overrides, sort_keys=True)

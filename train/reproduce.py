@@ -30,6 +30,8 @@ from train.config import PAPER_ITERATIONS, TrainConfig
 from train.table import METHODS
 
 RECORD = "reproduce.json"
+#: Run-config keys that reproduce sets from its own flags, not from ``--set``.
+RESERVED = {"curriculum": "--methods", "seed": "--seeds", "iterations": "--iterations"}
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
@@ -121,7 +123,7 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
 
 def plan(args) -> tuple[list[Run], dict, TrainConfig]:
     """Every run of the grid, its resolved config and directory; checks against earlier records."""
-    from train.overrides import apply_overrides
+    from train.overrides import apply_overrides, parse_overrides
 
     layouts, methods, seeds = _csv(args.layouts), _csv(args.methods), _csv(args.seeds, int)
     for name, values, allowed in (("layout", layouts, PAPER_ITERATIONS), ("method", methods, METHODS)):
@@ -134,7 +136,11 @@ def plan(args) -> tuple[list[Run], dict, TrainConfig]:
         raise ValueError(f"--iterations must be >= 1, got {args.iterations}")
     if args.cpus_per_run < 1:
         raise ValueError(f"--cpus-per-run must be >= 1, got {args.cpus_per_run}")
-    base = apply_overrides(TrainConfig(), args.overrides)
+    given = parse_overrides(args.overrides)
+    for key in given:
+        if key in RESERVED:
+            raise ValueError(f"--set {key}: set by {RESERVED[key]}, not --set")
+    base = apply_overrides(TrainConfig(), given)
     runs = []
     for layout in layouts:
         iterations = args.iterations or PAPER_ITERATIONS[layout]
@@ -216,12 +222,12 @@ def missing_work(args, runs: list[Run], sets: dict) -> dict:
 
 def run_reproduce(args: argparse.Namespace) -> int:
     from generate.scenario import ScenarioError
-    from train.overrides import overrides_dict
+    from train.overrides import parse_overrides
 
     try:
         runs, grid, base = plan(args)
         sets = resolve_sets(args, grid["layouts"])
-        check_record(args.out, sets, base, overrides_dict(args.overrides))
+        check_record(args.out, sets, base, parse_overrides(args.overrides))
         for run in runs:
             prepare_run(run, *sets[run.layout])
         work = missing_work(args, runs, sets)  # a damaged report or checkpoint state fails here, by name
