@@ -16,15 +16,15 @@ from pathlib import Path
 
 import pytest
 
+from train.callbacks import CSV_FIELDS
 from train.config import TrainConfig
 from train.reproduce_tasks import is_locked, scenario_set_hash
 from train.table import convergence
 
 TINY_SET = ["--set", "ppo.n_envs=2", "--set", "ppo.n_steps=32", "--set", "ppo.batch_size=64"]
 RUNS = ("four-way_none_seed0", "four-way_none_seed1", "four-way_c2_seed0", "four-way_c2_seed1")
-#: progress.csv columns that do not measure wall time
-STABLE = ("iteration", "timesteps", "episodes", "mean_reward", "mean_reward_10", "success_rate", "mean_length",
-          "phase", "mean_pred")
+#: progress.csv columns that do not measure wall time (SB3's losses included)
+STABLE = tuple(f for f in CSV_FIELDS if f not in ("rollout_s", "update_s"))
 
 
 def junction(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
