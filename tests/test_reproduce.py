@@ -122,7 +122,8 @@ def test_a_reproduce_run_equals_junction_train_with_the_same_seed(reproduced, tm
 
 def test_a_worker_killed_mid_run_is_retried_and_resumes_from_its_checkpoint(reproduced, tmp_path):
     """The retry resumes: rows up to the checkpoint equal the uninterrupted run's (rows after it differ,
-    see the README: a checkpoint holds neither the envs' running episodes nor the RNG streams)."""
+    see the README: the checkpoint holds no running episodes, and SB3's load reseeds the RNGs from the
+    run's seed instead of continuing their streams)."""
     out, run = tmp_path / "out", tmp_path / "out" / "runs" / "four-way_none_seed1"
     args = ["reproduce", "--layouts", "four-way", "--methods", "none", "--seeds", "1", "--iterations", "4",
             "--scenarios", f"four-way={reproduced['scenarios']}", "--out", str(out), "--cpus", "2",
