@@ -24,7 +24,11 @@ class EnvConfig:
 
     step_length: float = 0.1  # [s] ego and SUMO step
     lookahead: int = 4  # N future states of each target [steps]
-    time_out: float = 150.0  # [s], the paper's text: "a time-out of 150 sec" (release 0.1 read it as 15 s)
+    # [s]: the paper's "150 sec" read as 150 CommonRoad steps of 0.1 s. CommonRoad's own scenarios give the
+    # goal 146-147 steps (ZAM_Tjunction-1_42_T-1), and with 150 s no agent learned at all: PPO and curriculum 1
+    # stood still until the time-out (0.0 % train success after 1.6 M steps, mean episode 1,369 steps)
+    # where 15 s gave PPO 20.9 % (experiments/ablate_task.sh, docs/results.md)
+    time_out: float = 15.0
     # [m] along the path from the ego's projection, clamped to the path's ends: CommonRoad-RL's default
     # ``distances_route_reference_path``. -1000 is the path's start and 100 (beyond the goal lane's
     # end) its last point, so the goal direction is visible from the first step.

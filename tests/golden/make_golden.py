@@ -17,8 +17,8 @@ the stored actions instead):
 - ``standstill``: zero action; the ego stays at rest until a target hits it or the time-out.
 
 Standstill episodes use ``EnvConfig(time_out=10.0)`` (100 steps) so that the time-out outcome is
-pinned without 1,500 recorded steps; one default-config standstill is capped at 120 steps
-(no outcome) to pin the time-remaining entry at the default 150 s.
+pinned in few recorded steps; one default-config standstill runs to the default time-out of 15 s
+(150 steps; capped at 160).
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def live_cases() -> list[LiveCase]:
         for i in range(SET_COUNT):
             cases.append(LiveCase(f"live.{lay}.random.{i}", lay, i, "random", max_steps=200, seed=10 + i))
             cases.append(LiveCase(f"live.{lay}.pursuit.{i}", lay, i, "pursuit", seed=20 + i))
-        cases.append(LiveCase(f"live.{lay}.standstill_default.1", lay, 1, "standstill", max_steps=120))
+        cases.append(LiveCase(f"live.{lay}.standstill_default.1", lay, 1, "standstill", max_steps=160))
         for i in (0, 3):
             cases.append(LiveCase(f"live.{lay}.standstill.{i}", lay, i, "standstill", time_out=SHORT_TIME_OUT))
         for p in range(5):
