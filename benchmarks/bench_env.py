@@ -35,7 +35,8 @@ def breakdown(env, actions) -> tuple[float, list[tuple[str, float]]]:
         t2 = pc()
         states, present = traffic.window()
         t3 = pc()
-        obs, code, _ = core.observe(states[None], present[None], env._sizes)
+        res = core.observe(states[None], present[None], env._sizes)
+        obs, code = res.obs, res.code
         t4 = pc()
         drop, _ = env.curriculum.drop(act)
         LAYOUT.drop_future(obs, drop)

@@ -5,14 +5,20 @@ targets' look-ahead windows it computes observation, reward and termination for 
 environments at once, with no per-vehicle Python loops. The Gymnasium adapter uses it with
 E = 1; a vector env can use it with many.
 
+``observe`` is a chain of pure functions: :func:`project` (centre pose onto the reference
+path), :func:`observation`, ``_termination`` (the geometry here, the decisions and their order in
+``env/termination.py``) and the reward of ``env/reward.py``; it returns a :class:`StepResult`.
+
 For one env (E = 1, or a single ``idx``) ``observe`` and ``apply`` take a path on Python floats
 that performs the batched path's IEEE operations: at E = 1 numpy's per-call overhead, not the
-arithmetic, would set the step's cost. ``tests/test_core.py`` compares the two bit for bit.
+arithmetic, would set the step's cost. Its termination and reward call the same helpers as the
+batched path. ``tests/test_core.py`` compares the two bit for bit.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import shapely
@@ -25,22 +31,80 @@ from env.dynamics import (
     center_pose,
     constrain_input,
     constrain_input_float,
-    friction_violation,
     scale_action,
     scale_action_float,
     step_ks,
     step_ks_float,
 )
 from env.observation import LAYOUT, target_blocks, target_blocks_one
-from env.reward import reward_terms, terminal_table
+from env.reward import terminal_table, total
+from env.reward import terms as reward_values
 from env.road import PathBatch, RoadGeometry
-from env.termination import goal_reached, outcome
+from env.termination import dynamics_violated, goal_reached, outcome, outcome_one, timed_out
 
 _X, _Y, _HEAD, _CURV, _HALF, _CL, _CR, _BOUND = range(8)  # PathBatch.FIELDS
 # where each observation block starts (the layout is declared once, in env/observation.py)
 _EGO, _PATH, _GOAL, _ROAD = (LAYOUT.slices[name].start for name in ("ego", "path", "goal", "road"))
 _TARGETS = LAYOUT.slices["targets_now"].start
 assert [LAYOUT.slices[f"targets_future_{i}"].start for i in range(1, 5)] == [_TARGETS + 20 * i for i in range(1, 5)]
+
+
+class StepResult(NamedTuple):
+    """What :meth:`JunctionCore.observe` returns for E' envs."""
+
+    obs: np.ndarray  #: (E', 129) float32, every future state present
+    code: np.ndarray  #: (E',) outcome codes (:data:`env.termination.OUTCOMES`)
+    terms: np.ndarray  #: (E', 3) float64 reward terms (:data:`env.reward.TERMS`)
+    total: np.ndarray  #: (E',) float64 reward: :func:`env.reward.total` of the terms and the bonus
+
+
+class Projection(NamedTuple):
+    """The egos' centre poses and their projection on the reference path, (E,) each."""
+
+    cx: np.ndarray
+    cy: np.ndarray
+    yaw: np.ndarray
+    s: np.ndarray  #: [m] path arc length of the projection
+    lat: np.ndarray  #: [m] lateral offset, left positive
+    heading_err: np.ndarray  #: [rad] ego heading minus the path's at the projection, wrapped
+    at: np.ndarray  #: (E, 6, F) path samples (PathBatch.FIELDS) at the projection, then the waypoints
+
+
+def project(paths: PathBatch, x: np.ndarray, e: np.ndarray, offsets: np.ndarray, params) -> Projection:
+    """Centre pose of the KS states ``x`` (E, 5) of envs ``e`` and their projection on their paths."""
+    cx, cy, yaw = center_pose(x, params)
+    s, lat = paths.project(np.stack([cx, cy], axis=-1), e)
+    at = paths.sample(s[:, None] + offsets, e)
+    return Projection(cx, cy, yaw, s, lat, wrap_angle(yaw - at[:, 0, _HEAD]), at)
+
+
+def observation(x: np.ndarray, prev_accel: np.ndarray, yaw0: np.ndarray, p: Projection, d_long: np.ndarray,
+                d_lat: np.ndarray, time_left: np.ndarray, states: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """(E, 129) float32 observation (the layout of :data:`env.observation.LAYOUT`), every future
+    state present."""
+    cx, cy, yaw, lat, at = p.cx, p.cy, p.yaw, p.lat, p.at
+    n_e = len(cx)
+    obs = np.empty((n_e, LAYOUT.size), dtype=np.float32)
+    obs[:, _EGO] = x[:, 3]
+    obs[:, _EGO + 1] = prev_accel
+    obs[:, _EGO + 2] = x[:, 2]
+    obs[:, _EGO + 3] = wrap_angle(yaw - yaw0)  # relative to the start lane: the cut is a U-turn
+    wp = obs[:, _PATH:_PATH + 15].reshape(n_e, 5, 3)
+    wp[..., 0], wp[..., 1] = to_frame(at[:, 1:, _X] - cx[:, None], at[:, 1:, _Y] - cy[:, None], yaw[:, None])
+    wp[..., 2] = wrap_angle(at[:, 1:, _HEAD] - yaw[:, None])
+    half = at[:, 0, _HALF]
+    obs[:, _GOAL] = p.heading_err
+    obs[:, _GOAL + 1] = d_long
+    obs[:, _GOAL + 2] = d_lat
+    obs[:, _GOAL + 3] = time_left
+    obs[:, _ROAD] = at[:, 0, _CURV]
+    obs[:, _ROAD + 1] = lat
+    obs[:, _ROAD + 2] = at[:, 0, _CL] - lat
+    obs[:, _ROAD + 3] = at[:, 0, _CR] + lat
+    obs[:, _ROAD + 4] = half - lat
+    obs[:, _ROAD + 5] = half + lat
+    obs[:, _TARGETS:] = target_blocks(np.stack([cx, cy], axis=-1), yaw, states, present).reshape(n_e, -1)
+    return obs
 
 
 class JunctionCore:
@@ -113,73 +177,55 @@ class JunctionCore:
 
     # ------------------------------------------------------------ observation
     def observe(self, states: np.ndarray, present: np.ndarray, sizes: np.ndarray, first: bool = False,
-                idx: np.ndarray | None = None):
-        """Observation, outcome and reward terms of the envs ``idx`` (default: all) after a step,
-        or at reset (``first``: advancement is zero and time-out cannot fire).
+                idx: np.ndarray | None = None, bonus: np.ndarray | None = None) -> StepResult:
+        """Observation, outcome and reward of the envs ``idx`` (default: all) after a step, or at
+        reset (``first``: advancement is zero and time-out cannot fire).
 
         Args:
             states: (E', N+1, M, 4) targets [x, y, v, heading], now first; present: (E', N+1, M).
             sizes: (E', M, 2) target [length, width].
-
-        Returns:
-            obs (E', 129) float32 with every future state present, code (E',) outcome codes,
-            terms (E', 3) reward terms.
+            bonus: (E',) the curriculum's dropout bonus, added to the total (default: zero).
         """
+        if bonus is None:
+            bonus = np.zeros(self.n if idx is None else len(idx))
         if idx is None and self.n == 1:
-            return self._observe_one(0, states[0], present[0], sizes[0], first)
+            return self._observe_one(0, states[0], present[0], sizes[0], first, float(bonus[0]))
         if idx is not None and len(idx) == 1:
-            return self._observe_one(int(idx[0]), states[0], present[0], sizes[0], first)
+            return self._observe_one(int(idx[0]), states[0], present[0], sizes[0], first, float(bonus[0]))
         e = np.arange(self.n) if idx is None else idx
         x = self.x[e]
-        n_e = len(e)
-        cx, cy, yaw = center_pose(x, self.params)
-        xy = np.stack([cx, cy], axis=-1)
-        s, lat = self.paths.project(xy, e)
-        at = self.paths.sample(s[:, None] + self.offsets, e)  # (E, 6, F): the projection, then waypoints
-        head_s, curv, half, cl, cr = at[:, 0, _HEAD], at[:, 0, _CURV], at[:, 0, _HALF], at[:, 0, _CL], at[:, 0, _CR]
-        heading_err = wrap_angle(yaw - head_s)
+        p = project(self.paths, x, e, self.offsets, self.params)
         if first:
-            d_long = d_lat = np.zeros(n_e)
+            d_long = d_lat = np.zeros(len(e))
         else:
-            d_long, d_lat = s - self.prev_s[e], np.abs(self.prev_lat[e]) - np.abs(lat)
-        self.prev_s[e], self.prev_lat[e] = s, lat
+            d_long, d_lat = p.s - self.prev_s[e], np.abs(self.prev_lat[e]) - np.abs(p.lat)
+        self.prev_s[e], self.prev_lat[e] = p.s, p.lat
         t = self.t[e]
+        obs = observation(x, self.prev_accel[e], self.yaw0[e], p, d_long, d_lat, self.cfg.time_out - t,
+                          states, present)
+        code = self._termination(e, x, p, t, states, present, sizes, first)
+        values = reward_values(self.cfg.reward, self.table, d_long, d_lat, code)
+        return StepResult(obs, code, np.stack(values, axis=-1), total(values, bonus))
 
-        obs = np.empty((n_e, LAYOUT.size), dtype=np.float32)
-        obs[:, _EGO] = x[:, 3]
-        obs[:, _EGO + 1] = self.prev_accel[e]
-        obs[:, _EGO + 2] = x[:, 2]
-        obs[:, _EGO + 3] = wrap_angle(yaw - self.yaw0[e])  # relative to the start lane: the cut is a U-turn
-        wp = obs[:, _PATH:_PATH + 15].reshape(n_e, 5, 3)
-        wp[..., 0], wp[..., 1] = to_frame(at[:, 1:, _X] - cx[:, None], at[:, 1:, _Y] - cy[:, None], yaw[:, None])
-        wp[..., 2] = wrap_angle(at[:, 1:, _HEAD] - yaw[:, None])
-        obs[:, _GOAL] = heading_err
-        obs[:, _GOAL + 1] = d_long
-        obs[:, _GOAL + 2] = d_lat
-        obs[:, _GOAL + 3] = self.cfg.time_out - t
-        obs[:, _ROAD] = curv
-        obs[:, _ROAD + 1] = lat
-        obs[:, _ROAD + 2] = cl - lat
-        obs[:, _ROAD + 3] = cr + lat
-        obs[:, _ROAD + 4] = half - lat
-        obs[:, _ROAD + 5] = half + lat
-        obs[:, _TARGETS:] = target_blocks(xy, yaw, states, present).reshape(n_e, -1)
-
-        # termination
-        ego_pose = np.stack([cx, cy, yaw], axis=-1)
+    def _termination(self, e: np.ndarray, x: np.ndarray, p: Projection, t: np.ndarray, states: np.ndarray,
+                     present: np.ndarray, sizes: np.ndarray, first: bool) -> np.ndarray:
+        """(E',) outcome codes of envs ``e`` (:func:`env.termination.outcome`); reads, never writes."""
+        ego_pose = np.stack([p.cx, p.cy, p.yaw], axis=-1)
         hit = rectangles_overlap(ego_pose, self.size, states[:, 0][..., [0, 1, 3]], sizes)
         collision = np.any(hit & present[:, 0], axis=1)
-        off_road = self.off_road(cx, cy, yaw, at[:, 0, _BOUND], lat)
-        dynamics = friction_violation(x, self.prev_accel[e], self.params)
-        goal = goal_reached(s, lat, heading_err, self.paths.goal[e], self.paths.goal_half_width[e], self.tolerance[e])
-        time_out = np.full(n_e, False) if first else t >= self.cfg.time_out - 1e-9
-        code = outcome(collision, off_road, dynamics, goal, time_out)
-        return obs, code, reward_terms(self.cfg.reward, self.table, d_long, d_lat, code)
+        off_road = self.off_road(p.cx, p.cy, p.yaw, p.at[:, 0, _BOUND], p.lat)
+        dynamics = dynamics_violated(self.prev_accel[e], x[:, 3], x[:, 2], self.params)
+        goal_s = self.paths.goal[e]
+        goal = goal_reached(p.s, p.lat, p.heading_err, goal_s[:, 0], goal_s[:, 1], self.paths.goal_half_width[e],
+                            self.tolerance[e])
+        return outcome(collision, off_road, dynamics, goal, timed_out(t, self.cfg.time_out, first))
 
-    def _observe_one(self, k: int, states: np.ndarray, present: np.ndarray, sizes: np.ndarray, first: bool):
+    def _observe_one(self, k: int, states: np.ndarray, present: np.ndarray, sizes: np.ndarray, first: bool,
+                     bonus: float) -> StepResult:
         """:meth:`observe` of env ``k`` alone: the same IEEE operations on Python floats, since at
-        E = 1 numpy's per-call overhead would dominate the step. ``tests/test_core.py`` checks
-        that it equals the batched path bit for bit."""
+        E = 1 numpy's per-call overhead would dominate the step. Termination and reward call the
+        same helpers of env/termination.py and env/reward.py as the batched path.
+        ``tests/test_core.py`` checks that it equals the batched path bit for bit."""
         p, cfg = self.params, self.cfg
         px, py, steer, v, yaw = self.x[k].tolist()
         c, s_ = math.cos(yaw), math.sin(yaw)
@@ -207,7 +253,7 @@ class JunctionCore:
         obs[0, :_TARGETS] = head
         obs[0, _TARGETS:] = blocks.reshape(-1)
 
-        # termination (the same tests as observe(), in the same order)
+        # termination: the geometry here, the decisions in env/termination.py
         reach = 0.5 * (self._ego_diag + np.hypot(sizes[:, 0], sizes[:, 1]))
         collision = False
         if ((d2 <= reach * reach) & present[0]).any():  # bounding circles meet: the axis test
@@ -222,15 +268,10 @@ class JunctionCore:
                 xs.append(cx + c * lx - s_ * ly)
                 ys.append(cy + s_ * lx + c * ly)
             off_road = not shapely.contains_xy(self.area, xs, ys).all()
-        # numpy's tan, not math.tan: with numpy's SIMD loops they differ in the last bit (sin, cos
-        # and sqrt agree; tests/test_observation.py checks the conversions that rely on it)
-        lateral = v * (v / p.wheelbase * float(np.tan(steer)))
-        dynamics = accel * accel + lateral * lateral > p.a_max**2
-        goal_s = self.paths.goal[k]
-        goal = (float(goal_s[0]) <= s <= float(goal_s[1]) and abs(lat) <= float(self.paths.goal_half_width[k])
-                and abs(heading_err) <= float(self.tolerance[k]))
-        time_out = not first and t >= cfg.time_out - 1e-9
-        code = next((i for i, flag in enumerate((collision, off_road, dynamics, goal, time_out), 1) if flag), 0)
-        r = cfg.reward
-        terms = np.array([[r.rho_long * d_long, r.rho_lat * d_lat, self.table[code]]])
-        return obs, np.array([code]), terms
+        goal_s = self.paths.goal[k].tolist()
+        goal = goal_reached(s, lat, heading_err, goal_s[0], goal_s[1], float(self.paths.goal_half_width[k]),
+                            float(self.tolerance[k]))
+        code = outcome_one(collision, off_road, dynamics_violated(accel, v, steer, p), goal,
+                           timed_out(t, cfg.time_out, first))
+        values = reward_values(cfg.reward, self.table, d_long, d_lat, code)
+        return StepResult(obs, np.array([code]), np.array([values]), np.array([total(values, bonus)]))

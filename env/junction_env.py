@@ -12,7 +12,7 @@ from env.config import EnvConfig
 from env.core import JunctionCore
 from env.curriculum import Curriculum, resolve_curriculum
 from env.observation import LAYOUT
-from env.reward import TERMS
+from env import reward
 from env.road import scenario_road
 from env.termination import OUTCOMES
 from env.traffic import SumoTraffic
@@ -97,7 +97,7 @@ class JunctionEnv(gym.Env):
         self._core.reset(0, road, sc.ego.s, sc.ego.speed, sc.goal.heading_tolerance)
         lengths, widths = self.traffic.sizes
         self._sizes[0, :, 0], self._sizes[0, :, 1] = lengths, widths
-        obs, _, _ = self._observe(first=True)
+        obs = self._observe(first=True).obs
         drop, _ = self.curriculum.drop(None)
         self._dropped = drop[0].copy()
         self._done = False
@@ -112,16 +112,13 @@ class JunctionEnv(gym.Env):
         act = check_actions(action, self.action_space.shape)[None]
         self._core.apply(act)
         self.traffic.advance()
-        obs, code, terms = self._observe(first=False)
         drop, bonus = self.curriculum.drop(act)
+        res = self._observe(first=False, bonus=bonus)
         self._dropped = drop[0].copy()
-        values, b = terms[0].tolist(), float(bonus[0])
-        reward = values[0] + values[1] + values[2] + b  # numpy's order for terms.sum() + bonus (vector env)
-        c = int(code[0])
+        c = int(res.code[0])
         terminated = c != 0
         self._done = terminated
-        info = dict(zip(TERMS, values, strict=True))
-        info["dropout_bonus"] = b
+        info = reward.info(res.terms[0].tolist(), float(bonus[0]))
         info["dropped"] = drop[0].copy()
         if self.curriculum.action_dim == 3:
             info["pred"] = float(np.clip(act[0, 2], -1, 1))
@@ -129,7 +126,7 @@ class JunctionEnv(gym.Env):
             info["outcome"] = OUTCOMES[c]
             info["is_success"] = OUTCOMES[c] == "goal"
             info["scenario"] = self.scenario.id
-        return LAYOUT.drop_future(obs, drop)[0], reward, terminated, False, info
+        return LAYOUT.drop_future(res.obs, drop)[0], float(res.total[0]), terminated, False, info
 
     def render(self):
         """A top-down RGB frame (H, W, 3) uint8 with ``render_mode="rgb_array"``, else None."""
@@ -163,9 +160,9 @@ class JunctionEnv(gym.Env):
             )
         return sc
 
-    def _observe(self, first: bool):
+    def _observe(self, first: bool, bonus: np.ndarray | None = None):
         states, present = self.traffic.window()
-        return self._core.observe(states[None], present[None], self._sizes, first=first)
+        return self._core.observe(states[None], present[None], self._sizes, first=first, bonus=bonus)
 
     def set_phase(self, phase: int) -> None:
         """Curriculum 1's phase (for ``VecEnv.env_method``)."""

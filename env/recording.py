@@ -34,13 +34,13 @@ import gymnasium as gym
 import numpy as np
 
 from env.dynamics import VEHICLE1, center_pose
+from env.reward import REWARD_TERMS
 from generate.paths import pid_alive
 from generate.scenario import scenario_set_hash
 
 FORMAT = "sumo-junction-rl/episode"
 VERSION = 2  # 2: the header holds ``scenario_set_hash``
 PARTIAL = ".partial-"  # temporaries: .partial-PID-SCENARIO-XXXX.npz.tmp, renamed when complete
-REWARD_TERMS = ("advance_long", "advance_lat", "terminal", "dropout_bonus")
 
 #: name -> (dtype kind, shape in symbols, doc). Symbols: T steps, n targets, N look-ahead, A action size.
 FIELDS: dict[str, tuple[str, tuple[str, ...], str]] = {

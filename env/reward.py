@@ -1,4 +1,9 @@
-"""The paper's reward (section IV-A): advancement each step plus one terminal term."""
+"""The paper's reward (section IV-A): advancement each step plus one terminal term, plus the
+curriculum's dropout bonus. This module owns the term names and the total.
+
+The helpers take Python floats or numpy arrays alike, so the one-env float path of
+``env/core.py`` and its batched path call the same code.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,12 @@ import numpy as np
 from env.config import RewardConfig
 from env.termination import OUTCOMES
 
+#: The terms :class:`env.core.JunctionCore` computes, in this order.
 TERMS = ("advance_long", "advance_lat", "terminal")
+#: The curriculum's term (curriculum 2's psi; zero otherwise).
+BONUS = "dropout_bonus"
+#: Every term of a step's reward: the keys of the info dicts and the columns of a recording.
+REWARD_TERMS = (*TERMS, BONUS)
 
 
 def terminal_table(cfg: RewardConfig) -> np.ndarray:
@@ -17,7 +27,32 @@ def terminal_table(cfg: RewardConfig) -> np.ndarray:
     return np.array([values[o] for o in OUTCOMES])
 
 
+def terms(cfg: RewardConfig, table: np.ndarray, d_long, d_lat, code) -> tuple:
+    """The values of :data:`TERMS`, one float or (E,) array each: rho1 * d_long, rho2 * d_lat and
+    the terminal term of the outcome."""
+    return cfg.rho_long * d_long, cfg.rho_lat * d_lat, table[code]
+
+
 def reward_terms(cfg: RewardConfig, table: np.ndarray, d_long: np.ndarray, d_lat: np.ndarray,
                  code: np.ndarray) -> np.ndarray:
-    """(E, 3): rho1 * d_long, rho2 * d_lat, and the terminal term of the outcome."""
-    return np.stack([cfg.rho_long * d_long, cfg.rho_lat * d_lat, table[code]], axis=-1)
+    """(E, 3): :func:`terms` as columns."""
+    return np.stack(terms(cfg, table, d_long, d_lat, code), axis=-1)
+
+
+def total(values, bonus):
+    """The reward: the :data:`TERMS` values (one float or (E,) array each, in that order) summed
+    left to right, then the bonus. That is numpy's order for ``terms.sum(axis=-1) + bonus``."""
+    acc = values[0]
+    for v in values[1:]:
+        acc = acc + v
+    return acc + bonus
+
+
+def as_float32(reward: np.ndarray) -> np.ndarray:
+    """The rewards a vector env returns (SB3 stores them as float32): the only cast of the total."""
+    return np.asarray(reward, dtype=np.float32)
+
+
+def info(values, bonus: float) -> dict[str, float]:
+    """The reward part of a step's info dict: every term of :data:`REWARD_TERMS` by name."""
+    return dict(zip(REWARD_TERMS, (*values, bonus), strict=True))

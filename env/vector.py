@@ -25,7 +25,7 @@ from env.config import EnvConfig
 from env.core import JunctionCore
 from env.curriculum import Curriculum, resolve_curriculum
 from env.observation import LAYOUT
-from env.reward import TERMS
+from env import reward
 from env.road import scenario_road
 from env.termination import OUTCOMES
 from env.trajectories import TrajectoryBank
@@ -70,7 +70,7 @@ class BatchedJunctionVecEnv(VecEnv):
 
     def _first_obs(self, idx: np.ndarray) -> np.ndarray:
         states, present = self.bank.windows(self.scenario[idx], self.step_index[idx])
-        obs, _, _ = self.core.observe(states, present, self.bank.sizes[self.scenario[idx]], first=True, idx=idx)
+        obs = self.core.observe(states, present, self.bank.sizes[self.scenario[idx]], first=True, idx=idx).obs
         drop, _ = self.curriculum.drop(None)
         return LAYOUT.drop_future(obs, drop)
 
@@ -98,14 +98,13 @@ class BatchedJunctionVecEnv(VecEnv):
         core.apply(act)
         self.step_index += 1
         states, present = self.bank.windows(self.scenario, self.step_index)
-        obs, code, terms = core.observe(states, present, self.bank.sizes[self.scenario])
         drop, bonus = self.curriculum.drop(act)
-        obs = LAYOUT.drop_future(obs, drop)
-        rewards = (terms.sum(axis=1) + bonus).astype(np.float32)
+        res = core.observe(states, present, self.bank.sizes[self.scenario], bonus=bonus)
+        code = res.code
+        obs = LAYOUT.drop_future(res.obs, drop)
+        rewards = reward.as_float32(res.total)
         dones = code != 0
-        infos = [dict(zip(TERMS, row, strict=True)) for row in terms.tolist()]
-        for e, b in enumerate(bonus.tolist()):
-            infos[e]["dropout_bonus"] = b
+        infos = [reward.info(row, b) for row, b in zip(res.terms.tolist(), bonus.tolist(), strict=True)]
         if self.curriculum.action_dim == 3:
             for e, p in enumerate(np.clip(act[:, 2], -1, 1).tolist()):
                 infos[e]["pred"] = p

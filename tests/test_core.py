@@ -88,12 +88,13 @@ def test_one_env_observe_equals_the_batched_path_bit_for_bit(fourway_set):
             if not first:  # one step on: windowed projection, nonzero advancement
                 batched.apply(actions)
                 single.apply(actions)
-            obs, code, terms = batched.observe(*scene, first=first)
+            obs, code, terms, tot = batched.observe(*scene, first=first)
             for e in range(n):
-                o, c, t = single.observe(*(a[e:e + 1] for a in scene), first=first, idx=np.array([e]))
+                o, c, t, r = single.observe(*(a[e:e + 1] for a in scene), first=first, idx=np.array([e]))
                 np.testing.assert_array_equal(o[0], obs[e], err_msg=f"seed {seed} env {e} first={first}")
                 assert c[0] == code[e], (seed, e, first)
                 np.testing.assert_array_equal(t[0], terms[e])
+                assert r[0] == tot[e], (seed, e, first)
             seen |= set(code.tolist())
     assert seen == {0, 1, 2, 3, 4, 5}, seen  # running and every outcome were compared
 

@@ -29,9 +29,9 @@ from env.coordinates import (
     wrap_angle_float,
 )
 from env.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
-from env.reward import TERMS, reward_terms, terminal_table
+from env.reward import BONUS, REWARD_TERMS, TERMS, info, reward_terms, terminal_table, total
 from env.road import PathBatch, RoadGeometry
-from env.termination import CODE, OUTCOMES, goal_reached, outcome
+from env.termination import CODE, OUTCOMES, dynamics_violated, goal_reached, outcome, outcome_one, timed_out
 
 # ---------------------------------------------------------------- layout
 
@@ -172,6 +172,7 @@ def test_outcome_priority_all_combinations():
         expected = next((i + 1 for i, f in enumerate(flags) if f), 0)
         assert c == expected, (flags, c)
     assert OUTCOMES[outcome(*[np.array([True])] * 5)[0]] == "collision"
+    assert [outcome_one(*flags) for flags in combos.tolist()] == code.tolist()  # the one-env form agrees
     assert CODE == {"none": 0, "collision": 1, "off_road": 2, "dynamics": 3, "goal": 4, "time_out": 5}
 
 
@@ -180,8 +181,33 @@ def test_goal_reached_boundaries():
     lat = np.array([0.0, 0.0, 0.0, 0.0, 1.75, 1.76, 0.0, 0.0])
     herr = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.2, 0.21])
     goal = np.tile([10.0, 30.0], (8, 1))
-    got = goal_reached(s, lat, herr, goal, np.full(8, 1.75), np.full(8, 0.2))
+    got = goal_reached(s, lat, herr, goal[:, 0], goal[:, 1], np.full(8, 1.75), np.full(8, 0.2))
     np.testing.assert_array_equal(got, [True, True, False, False, True, False, True, False])
+    one = [goal_reached(*v, 10.0, 30.0, 1.75, 0.2) for v in zip(s.tolist(), lat.tolist(), herr.tolist(), strict=True)]
+    assert one == got.tolist()  # on Python floats: the same answers, plain bools
+
+
+def test_timed_out_fires_at_the_limit_and_never_at_reset():
+    t = np.array([14.8, 15.0 - 1e-10, 15.0, 15.1])
+    np.testing.assert_array_equal(timed_out(t, 15.0, first=False), [False, True, True, True])
+    np.testing.assert_array_equal(timed_out(t, 15.0, first=True), [False] * 4)
+    assert [timed_out(v, 15.0, False) for v in t.tolist()] == [False, True, True, True]
+    assert timed_out(15.0, 15.0, True) is False
+
+
+def test_dynamics_violated_is_the_friction_circle():
+    """a_max 11.5 m/s^2 (VEHICLE1): 121 + 0 < 132.25, but 121 + 17.6 (10 m/s, 0.1 rad) and 134.6 exceed it."""
+    from env.dynamics import VEHICLE1, friction_violation
+
+    accel = np.array([11.0, 11.0, -11.6, 0.0])
+    v = np.array([0.0, 10.0, 0.0, 10.0])
+    steer = np.array([0.5, 0.1, 0.0, 0.0])
+    got = dynamics_violated(accel, v, steer, VEHICLE1)
+    np.testing.assert_array_equal(got, [False, True, True, False])
+    x = np.zeros((4, 5))
+    x[:, 2], x[:, 3] = steer, v
+    np.testing.assert_array_equal(got, friction_violation(x, accel, VEHICLE1))
+    assert [bool(dynamics_violated(*a, VEHICLE1)) for a in zip(accel, v, steer, strict=True)] == got.tolist()
 
 
 def test_reward_terms_and_terminal_table():
@@ -193,6 +219,19 @@ def test_reward_terms_and_terminal_table():
     terms = reward_terms(cfg, table, np.array([0.5, 1.0]), np.array([-0.1, 0.2]), np.array([0, CODE["goal"]]))
     assert TERMS == ("advance_long", "advance_lat", "terminal")
     np.testing.assert_allclose(terms, [[2.5, -0.5, 0.0], [5.0, 1.0, 2000.0]])
+    assert (*TERMS, BONUS) == REWARD_TERMS == ("advance_long", "advance_lat", "terminal", "dropout_bonus")
+    assert info([2.5, -0.5, 0.0], 0.25) == {"advance_long": 2.5, "advance_lat": -0.5, "terminal": 0.0,
+                                            "dropout_bonus": 0.25}
+
+
+def test_total_sums_the_terms_in_numpys_order():
+    """total() on term columns and on one env's floats equals terms.sum(axis=1) + bonus bit for bit."""
+    rng = np.random.default_rng(0)
+    terms = rng.normal(size=(500, 3)) * rng.choice([1e-3, 1.0, 1e3], size=(500, 3))
+    bonus = rng.choice([0.0, 0.1, 0.3], size=500)
+    want = terms.sum(axis=1) + bonus
+    np.testing.assert_array_equal(total(tuple(terms.T), bonus), want)
+    assert [total(row, b) for row, b in zip(terms.tolist(), bonus.tolist(), strict=True)] == want.tolist()
 
 
 # ---------------------------------------------------------------- target blocks
