@@ -125,6 +125,7 @@ class JunctionCore:
         self._offsets = tuple(self.offsets.tolist())
         self._ego_diag = np.hypot(self.size[0], self.size[1])
         self.table = terminal_table(config.reward)
+        self._table = tuple(self.table.tolist())  # the one-env path's: Python floats
         # a footprint corner is at most this far from the centre; with the path-sample spacing and a
         # margin for the projection, envs farther from the road boundary skip the polygon test
         self.offroad_safe = 0.5 * np.hypot(params.length, params.width) + config.path_resolution / 2 + 0.1
@@ -186,13 +187,13 @@ class JunctionCore:
             sizes: (E', M, 2) target [length, width].
             bonus: (E',) the curriculum's dropout bonus, added to the total (default: zero).
         """
-        if bonus is None:
-            bonus = np.zeros(self.n if idx is None else len(idx))
-        if idx is None and self.n == 1:
-            return self._observe_one(0, states[0], present[0], sizes[0], first, float(bonus[0]))
-        if idx is not None and len(idx) == 1:
-            return self._observe_one(int(idx[0]), states[0], present[0], sizes[0], first, float(bonus[0]))
+        if (idx is None and self.n == 1) or (idx is not None and len(idx) == 1):
+            k = 0 if idx is None else int(idx[0])
+            b = 0.0 if bonus is None else float(bonus[0])
+            return self._observe_one(k, states[0], present[0], sizes[0], first, b)
         e = np.arange(self.n) if idx is None else idx
+        if bonus is None:
+            bonus = np.zeros(len(e))
         x = self.x[e]
         p = project(self.paths, x, e, self.offsets, self.params)
         if first:
@@ -273,5 +274,5 @@ class JunctionCore:
                             float(self.tolerance[k]))
         code = outcome_one(collision, off_road, dynamics_violated(accel, v, steer, p), goal,
                            timed_out(t, cfg.time_out, first))
-        values = reward_values(cfg.reward, self.table, d_long, d_lat, code)
+        values = reward_values(cfg.reward, self._table, d_long, d_lat, code)
         return StepResult(obs, np.array([code]), np.array([values]), np.array([total(values, bonus)]))
