@@ -49,7 +49,7 @@ FIELDS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "ego_pose": ("f", ("T+1", 3), "ego centre pose [x, y, yaw] (centre of gravity, see env.dynamics.center_pose)"),
     "action": ("f", ("T", "A"), "the action passed to step k+1, as given (the env clips it to [-1, 1])"),
     "reward": ("f", ("T",), "reward of step k+1"),
-    "reward_terms": ("f", ("T", 4), "reward terms of step k+1, columns header['reward_terms']"),
+    "reward_terms": ("f", ("T", len(REWARD_TERMS)), "reward terms of step k+1, columns header['reward_terms']"),
     "dropped": ("b", ("T+1", "N"), "future state i+1 was dropped from the observation at row k"),
     "target_ids": ("U", ("n",), "target ids of the scenario (slot order)"),
     "target_length": ("f", ("n",), "target lengths [m]"),
