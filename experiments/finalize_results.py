@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from summarise import markdown, summarise  # noqa: E402
+from summarise import markdown, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 BEGIN, END = "<!-- RESULTS BEGIN -->", "<!-- RESULTS END -->"
