@@ -6,10 +6,8 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -20,12 +18,9 @@ from generate.sampling import default_settings
 from generate.scenario import MANIFEST, ScenarioError, load_scenario_set, scenario_set_hash
 from generate.writer import generate_set
 from train.plot import _bar_label, bar_groups, load_report
+from cli_helpers import junction
 
 
-def junction(*args, cwd: Path | None = None, timeout: float = 180.0) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    return subprocess.run([sys.executable, "-m", "train.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=timeout, env=env, check=False)
 
 
 def refused(proc: subprocess.CompletedProcess, *needles: str) -> None:

@@ -6,8 +6,6 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -15,10 +13,9 @@ import numpy as np
 import pytest
 
 from train.export import AGENT_FILES, AgentError, ExportedPolicy, export_agent
+from cli_helpers import junction
 
 
-def junction(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "train.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 @pytest.fixture(scope="module")

@@ -20,6 +20,7 @@ from train.callbacks import CSV_FIELDS
 from train.config import TrainConfig
 from train.reproduce_tasks import is_locked, scenario_set_hash
 from train.table import convergence
+from cli_helpers import junction
 
 TINY_SET = ["--set", "ppo.n_envs=2", "--set", "ppo.n_steps=32", "--set", "ppo.batch_size=64"]
 RUNS = ("four-way_none_seed0", "four-way_none_seed1", "four-way_c2_seed0", "four-way_c2_seed1")
@@ -27,8 +28,6 @@ RUNS = ("four-way_none_seed0", "four-way_none_seed1", "four-way_c2_seed0", "four
 STABLE = tuple(f for f in CSV_FIELDS if f not in ("rollout_s", "update_s"))
 
 
-def junction(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "train.cli", *args], capture_output=True, text=True, timeout=timeout)
 
 
 def reproduce_args(scenarios: Path, out: Path, *extra: str) -> list[str]:

@@ -3,7 +3,6 @@ after SIGTERM, the curriculum-1 schedule, and the TTC driver against random acti
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -15,18 +14,14 @@ from pathlib import Path
 import pytest
 
 from train.config import TrainConfig, c1_phase
+from cli_helpers import junction
+from cli_helpers import progress_rows as rows
 
 TINY = ["--envs", "2", "--n-steps", "32", "--batch-size", "32", "--no-progress"]
 
 
-def junction(*args: str, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "train.cli", *args], capture_output=True, text=True,
-                          timeout=timeout, **kw)
 
 
-def rows(run: Path) -> list[dict]:
-    with (run / "progress.csv").open(newline="") as f:
-        return list(csv.DictReader(f))
 
 
 @pytest.fixture(scope="module")

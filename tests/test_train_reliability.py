@@ -4,29 +4,23 @@ the torch thread switch between rollout and update (real SUMO, tiny budgets)."""
 
 from __future__ import annotations
 
-import csv
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from train.config import ConfigError, TrainConfig, c1_phase
+from cli_helpers import junction
+from cli_helpers import progress_rows as rows
 
 TINY = ["--envs", "2", "--n-steps", "16", "--batch-size", "32"]
 SPI = 32  # samples per iteration of TINY
 
 
-def junction(*args: str, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "train.cli", *args], capture_output=True, text=True,
-                          timeout=timeout, **kw)
 
 
-def rows(run: Path) -> list[dict]:
-    with (run / "progress.csv").open(newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def tb_steps(run: Path, tag: str = "progress/update_s") -> list[int]:
