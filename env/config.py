@@ -29,10 +29,11 @@ class EnvConfig:
     # stood still until the time-out (0.0 % train success after 1.6 M steps, mean episode 1,369 steps)
     # where 15 s gave PPO 20.9 % (experiments/ablate_task.sh, docs/results.md)
     time_out: float = 15.0
-    # [m] along the path from the ego's projection, clamped to the path's ends: CommonRoad-RL's default
-    # ``distances_route_reference_path``. -1000 is the path's start and 100 (beyond the goal lane's
-    # end) its last point, so the goal direction is visible from the first step.
-    waypoint_offsets: tuple[float, ...] = (-1000.0, 0.0, 5.0, 15.0, 100.0)
+    # [m] along the path from the ego's projection, clamped to the path's ends. Not CommonRoad-RL's default
+    # ``distances_route_reference_path`` (-1000, 0, 5, 15, 100): on the val split its agent lost left turns
+    # (val 57.5 %, left 0.0 %) where these near points kept all three (87.1 %, left 95.4 %; curriculum 1,
+    # minibatch 2048, 15 s, seed 0, 1.6 M steps: experiments/ablate_task.txt, docs/results.md)
+    waypoint_offsets: tuple[float, ...] = (2.0, 5.0, 10.0, 15.0, 25.0)
     path_resolution: float = 0.25  # [m] spacing of the resampled reference path
     max_targets: int = 5  # observed targets (nearest first)
     reward: RewardConfig = field(default_factory=RewardConfig)

@@ -158,10 +158,9 @@ def test_reset_observation_matches_hand_computation(fourway_set, closing):
 
     np.testing.assert_allclose(obs[S["ego"]], [0.0, 0.0, 0.0, 0.0], atol=1e-6)  # heading from the start lane
     # the waypoints sit CFG.waypoint_offsets along the (straight) path from the ego's projection,
-    # clamped to the path's ends: -1000 m is the path's start, sc.ego.s behind the ego
+    # clamped to the path's ends (e.g. -1000 m would be the path's start, sc.ego.s behind the ego)
     path_len = scenario_road(sset.net_file, sc, CFG.path_resolution).length
     along = np.clip(CFG.waypoint_offsets, -sc.ego.s, path_len - sc.ego.s)
-    assert along[0] == -sc.ego.s and CFG.waypoint_offsets[0] == -1000.0
     expected_path = np.column_stack([along, np.zeros(5), np.zeros(5)]).ravel()
     np.testing.assert_allclose(obs[S["path"]], expected_path, atol=1e-5)
     np.testing.assert_allclose(obs[S["goal"]], [0.0, 0.0, 0.0, CFG.time_out], atol=1e-6)
@@ -290,8 +289,11 @@ def pursuit(v_target: float, look: int) -> Callable[[np.ndarray, int], np.ndarra
     return policy
 
 
-@pytest.mark.parametrize(("direction", "v_target", "look"), [("straight", 6.0, 2), ("left", 6.0, 2),
-                                                              ("right", 3.0, 2)])  # look 2: the 5 m waypoint
+LOOK_5M = CFG.waypoint_offsets.index(5.0)  # pure pursuit on the 5 m waypoint
+
+
+@pytest.mark.parametrize(("direction", "v_target", "look"), [("straight", 6.0, LOOK_5M), ("left", 6.0, LOOK_5M),
+                                                              ("right", 3.0, LOOK_5M)])
 def test_scripted_drive_reaches_the_goal(fw_env, direction, v_target, look):
     sc, trace = search(fw_env, pursuit(v_target, look), "goal", direction=direction)
     info = check_final(trace, "goal", 2000.0)

@@ -54,6 +54,9 @@ def _replace(obj, path: list[str], text: str, full: str):
         return dataclasses.replace(obj, **{name: _replace(current, path[1:], text, full)})
     if dataclasses.is_dataclass(current):
         raise ValueError(f"--set {full}: {name!r} is a group; set one of its fields ({name}.FIELD=VALUE)")
+    optional = "None" in str(next(f.type for f in dataclasses.fields(obj) if f.name == name))
+    if optional and text.strip().lower() in ("none", "null"):
+        return dataclasses.replace(obj, **{name: None})
     return dataclasses.replace(obj, **{name: _parse(full, text, current)})
 
 

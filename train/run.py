@@ -60,7 +60,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--envs", type=pos, help="parallel envs (default 32)")
     p.add_argument("--n-steps", type=pos, help="steps per env and iteration (default 512)")
     p.add_argument("--batch-size", type=_whole(2),
-                   help="SB3 minibatch, dividing envs x n-steps (default: the whole batch)")
+                   help="SB3 minibatch, dividing envs x n-steps (default 2048; >= envs x n-steps: the whole batch)")
     p.add_argument("--checkpoint-every", type=pos, help="iterations between checkpoints (default 10)")
     p.add_argument("--vec", choices=VEC_KINDS,
                    help="batched: all envs in this process (default, fastest); workers: batched envs split over "
