@@ -75,8 +75,9 @@ def test_overrides_parse_by_field_type_and_refuse_unknown_keys():
     assert cfg.env.time_out == 30.0 and cfg.ppo.batch_size == 2048 and cfg.ppo.mask_unobserved is False
     assert cfg.env.waypoint_offsets == (2.0, 5.0, 10.0, 15.0, 25.0) and cfg.env.reward.goal == 1000.0
     assert cfg.split == "fit" and TrainConfig().env == EnvConfig()
-    whole = apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=none"]))
-    assert whole.ppo.batch_size is None and whole.ppo.minibatch == whole.ppo.samples_per_iteration == 16384
+    whole = apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=16384"]))
+    assert whole.ppo.minibatch == whole.ppo.samples_per_iteration == 16384
+    assert apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=99999"])).ppo.minibatch == 16384
     for bad, msg in [("env.time_ot=3", "unknown key 'time_ot'"), ("ppo.batch_size=x", "not a valid int"),
                      ("env=3", "is a group"), ("env.waypoint_offsets=1,2", "waypoint_offsets"),
                      ("novalue", "expected KEY=VALUE"), ("ppo.norm_obs=maybe", "true or false"),

@@ -18,7 +18,8 @@ import pytest
 
 from train.callbacks import CSV_FIELDS
 from train.config import TrainConfig
-from train.reproduce_tasks import is_locked, scenario_set_hash
+from generate.scenario import scenario_set_hash
+from train.reproduce_tasks import is_locked
 from train.table import convergence
 from cli_helpers import junction
 

@@ -83,17 +83,27 @@ def read_state(run_dir: Path) -> dict:
     return state
 
 
-def load_normalizer(run_dir: Path, venv):
-    """``VecNormalize.load`` of the checkpoint around ``venv``; a bad file raises CheckpointError."""
-    from stable_baselines3.common.vec_env import VecNormalize
+def read_normalizer(run_dir: Path):
+    """The checkpoint's pickled ``VecNormalize`` (not attached to an env); a bad file raises CheckpointError."""
+    import pickle
 
     path = checkpoint_dir(run_dir) / NORMALIZER
     if not path.is_file():
         raise CheckpointError(f"{path} is missing from the checkpoint")
     try:
-        return VecNormalize.load(str(path), venv)
+        with path.open("rb") as f:
+            normalizer = pickle.load(f)
+        normalizer.norm_obs  # noqa: B018 (anything else unpickled is not a normaliser)
     except Exception as exc:  # a pickle can fail in any way: name the file, whatever the error
         raise CheckpointError(f"{path}: truncated or corrupt normaliser ({type(exc).__name__}: {exc})") from None
+    return normalizer
+
+
+def load_normalizer(run_dir: Path, venv):
+    """:func:`read_normalizer` wrapped around ``venv`` (what ``VecNormalize.load`` does)."""
+    normalizer = read_normalizer(run_dir)
+    normalizer.set_venv(venv)
+    return normalizer
 
 
 def load_model(run_dir: Path, venv):

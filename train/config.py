@@ -26,11 +26,11 @@ class PPOConfig:
 
     n_envs: int = 32  # parallel environments
     n_steps: int = 512  # time horizon per env and iteration
-    # SB3 minibatch; None: the whole batch in one minibatch, as CommonRoad-RL's ppo2.yml (``nminibatches: 1``;
-    # the paper's "batch size 16384" is n_envs x n_steps). 2048 (80 gradient steps an iteration, not 10): with
-    # the whole batch curriculum 1 had 3.4 % train success after 1.6 M steps, with 2048 58.3 % (15 s, seed 0,
-    # fit split: experiments/ablate_task.txt, docs/results.md)
-    batch_size: int | None = 2048
+    # SB3 minibatch; n_envs x n_steps or more: the whole batch in one minibatch, as CommonRoad-RL's ppo2.yml
+    # (``nminibatches: 1``; the paper's "batch size 16384" is n_envs x n_steps). 2048 (80 gradient steps an
+    # iteration, not 10): with the whole batch curriculum 1 had 3.4 % train success after 1.6 M steps, with
+    # 2048 58.3 % (15 s, seed 0, fit split: experiments/ablate_task.txt, docs/results.md)
+    batch_size: int = 2048
     n_epochs: int = 10  # CommonRoad-RL's ppo2.yml ``noptepochs: 10`` (the paper is silent)
     gamma: float = 0.99
     gae_lambda: float = 0.95
@@ -63,12 +63,9 @@ class PPOConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"ppo.{name} must be a whole number >= 1, got {value!r}")
         n = self.samples_per_iteration
-        if self.batch_size is None:
-            pass
-        elif isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 2:
-            raise ValueError(f"ppo.batch_size must be a whole number >= 2 or None (the whole batch), "
-                             f"got {self.batch_size!r}")
-        elif self.batch_size < n and n % self.batch_size:  # a batch_size >= n is the whole batch
+        if isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 2:
+            raise ValueError(f"ppo.batch_size must be a whole number >= 2, got {self.batch_size!r}")
+        if self.batch_size < n and n % self.batch_size:  # a batch_size >= n is the whole batch
             raise ValueError(f"ppo.batch_size {self.batch_size} must divide the {n} samples of an iteration "
                              f"(n_envs {self.n_envs} x n_steps {self.n_steps})")
         if self.activation not in ("tanh", "relu"):
@@ -80,9 +77,8 @@ class PPOConfig:
 
     @property
     def minibatch(self) -> int:
-        """SB3's ``batch_size``: :attr:`batch_size`, or the whole batch when it is None or larger."""
-        n = self.samples_per_iteration
-        return n if self.batch_size is None else min(self.batch_size, n)
+        """SB3's ``batch_size``: :attr:`batch_size`, at most the whole batch."""
+        return min(self.batch_size, self.samples_per_iteration)
 
 
 @dataclass(frozen=True)

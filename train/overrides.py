@@ -14,10 +14,6 @@ from typing import Any
 
 
 def _parse(key: str, text: str, current: Any) -> Any:
-    if current is None:  # an optional field (e.g. ppo.batch_size): a whole number, or none
-        if text.strip().lower() in ("none", "null"):
-            return None
-        current = 0
     try:
         if isinstance(current, bool):
             low = text.strip().lower()
@@ -54,9 +50,6 @@ def _replace(obj, path: list[str], text: str, full: str):
         return dataclasses.replace(obj, **{name: _replace(current, path[1:], text, full)})
     if dataclasses.is_dataclass(current):
         raise ValueError(f"--set {full}: {name!r} is a group; set one of its fields ({name}.FIELD=VALUE)")
-    optional = "None" in str(next(f.type for f in dataclasses.fields(obj) if f.name == name))
-    if optional and text.strip().lower() in ("none", "null"):
-        return dataclasses.replace(obj, **{name: None})
     return dataclasses.replace(obj, **{name: _parse(full, text, current)})
 
 

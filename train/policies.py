@@ -15,9 +15,7 @@ class RunPolicy:
     """A trained run's checkpoint: PPO model plus its frozen VecNormalize observation statistics."""
 
     def __init__(self, run_dir: Path):
-        import pickle
-
-        from train.checkpoint import CheckpointError, load_model, read_state
+        from train.checkpoint import load_model, read_normalizer, read_state
 
         ck = checkpoint_dir(Path(run_dir))
         if not (ck / "model.zip").exists():
@@ -30,14 +28,8 @@ class RunPolicy:
         if self.config.ppo.norm_obs and not norm.exists():
             raise FileNotFoundError(f"{norm} is missing: the model was trained on normalised observations")
         if norm.exists():
-            try:
-                with norm.open("rb") as f:
-                    vn = pickle.load(f)
-                norm_obs = vn.norm_obs
-            except Exception as exc:  # a pickle can fail in any way: name the file
-                why = f"{type(exc).__name__}: {exc}"
-                raise CheckpointError(f"{norm}: truncated or corrupt normaliser ({why})") from None
-            if norm_obs:
+            vn = read_normalizer(Path(run_dir))
+            if vn.norm_obs:
                 self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
 
     @property

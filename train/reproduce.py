@@ -99,7 +99,7 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
     from generate.sampling import default_settings
     from generate.scenario import MANIFEST, load_scenario_set
     from generate.writer import generate_set
-    from train.reproduce_tasks import scenario_set_hash
+    from generate.scenario import scenario_set_hash
 
     given = {}
     for text in args.scenarios:

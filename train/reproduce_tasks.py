@@ -13,7 +13,6 @@ reuses what is done, because the state lives in the run directory, never in the 
 from __future__ import annotations
 
 import fcntl
-import hashlib
 import io
 import json
 import os
@@ -23,21 +22,9 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from generate.scenario import MANIFEST, NET_FILE
+from generate.scenario import MANIFEST, scenario_set_hash
 
 EVAL_FILE = "eval-test.json"
-
-
-def scenario_set_hash(root: Path) -> str:
-    """sha256 over a scenario set's manifest, net and route files (names and bytes, sorted)."""
-    root = Path(root)
-    files = [root / MANIFEST, root / NET_FILE, *sorted((root / "routes").rglob("*"))]
-    h = hashlib.sha256()
-    for f in files:
-        if f.is_file():
-            h.update(str(f.relative_to(root)).encode() + b"\0")
-            h.update(hashlib.sha256(f.read_bytes()).digest())
-    return h.hexdigest()
 
 
 def pack_set(root: Path) -> bytes:
