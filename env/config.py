@@ -24,11 +24,11 @@ class EnvConfig:
 
     step_length: float = 0.1  # [s] ego and SUMO step
     lookahead: int = 4  # N future states of each target [steps]
-    # [s]: the paper's "150 sec" read as 150 CommonRoad steps of 0.1 s. CommonRoad's own scenarios give the
-    # goal 146-147 steps (ZAM_Tjunction-1_42_T-1), and with 150 s no agent learned at all: PPO and curriculum 1
-    # stood still until the time-out (0.0 % train success after 1.6 M steps, mean episode 1,369 steps)
-    # where 15 s gave PPO 20.9 % (experiments/ablate_task.sh, docs/results.md)
-    time_out: float = 15.0
+    # [s] the paper's "a time-out of 150 sec". Release 0.1 read it as 150 steps (15 s); with this release's
+    # learner (minibatch 2048, masked normalisation, waypoints 2-25 m) 15 s left curriculum 1 seed 1 at 0.0 %
+    # train success after 1.6 M steps (it drove too slowly to find the goal), where 150 s learned (round 6 of
+    # experiments/ablate_task.txt, docs/results.md)
+    time_out: float = 150.0
     # [m] along the path from the ego's projection, clamped to the path's ends. Not CommonRoad-RL's default
     # ``distances_route_reference_path`` (-1000, 0, 5, 15, 100): on the val split its agent lost left turns
     # (val 57.5 %, left 0.0 %) where these near points kept all three (87.1 %, left 95.4 %; curriculum 1,

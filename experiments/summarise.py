@@ -25,6 +25,22 @@ def phase_dips(rows: list[dict]) -> list[float]:
     return dips
 
 
+def pooled_dips(rows: list[dict], window: int = 10) -> list[float]:
+    """Train success (percentage points) lost after each phase change, pooled over episodes: the
+    success rate of every episode finished in the ``window`` iterations before the change minus
+    that of the ``window`` after. A single iteration's rate rests on 30-150 episodes, so the
+    least of 10 such rates (:func:`phase_dips`) sits several points below their mean even where
+    nothing changed; pooling compares like with like."""
+    def rate(part):
+        n = sum(int(r["episodes"]) for r in part)
+        return sum(int(r["episodes"]) * float(r["success_rate"]) for r in part) / n if n else float("nan")
+    dips = []
+    for i in range(1, len(rows)):
+        if rows[i]["phase"] != rows[i - 1]["phase"]:
+            dips.append(100 * (rate(rows[max(0, i - window):i]) - rate(rows[i:i + window])))
+    return dips
+
+
 def summarise(out: Path) -> list[dict]:
     table = []
     for run in sorted(p for p in out.iterdir() if (p / "progress.csv").exists()):
@@ -36,6 +52,7 @@ def summarise(out: Path) -> list[dict]:
             "run": run.name, "iterations": len(rows), "steps_M": int(rows[-1]["timesteps"]) / 1e6,
             "train_success_last10": 100 * sum(float(r["success_rate"]) for r in last) / len(last),
             "dips": phase_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
+            "pooled_dips": pooled_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
         }
         if rep:
             entry["val"] = 100 * rep["success_rate"]
@@ -48,16 +65,17 @@ def summarise(out: Path) -> list[dict]:
 
 def markdown(table: list[dict]) -> str:
     lines = ["| run | iterations | val success % | left | straight | right | weakest | time-outs | "
-             "train success (last 10 it.) % | c1 dips after phase changes (points) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "train success (last 10 it.) % | c1 dips after phase changes (points) | pooled dips (points) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for e in table:
         g = e.get("by_goal", {})
         weakest = min(g.values()) if g else float("nan")
         dips = ", ".join(f"{d:.1f}" for d in e["dips"]) or "-"
+        pooled = ", ".join(f"{d:.1f}" for d in e.get("pooled_dips", [])) or "-"
         lines.append(f"| {e['run']} | {e['iterations']} | {e.get('val', float('nan')):.1f} | "
                      f"{g.get('left', float('nan')):.1f} | {g.get('straight', float('nan')):.1f} | "
                      f"{g.get('right', float('nan')):.1f} | {weakest:.1f} | {e.get('time_outs', '-')} | "
-                     f"{e['train_success_last10']:.1f} | {dips} |")
+                     f"{e['train_success_last10']:.1f} | {dips} | {pooled} |")
     return "\n".join(lines) + "\n"
 
 

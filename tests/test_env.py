@@ -260,11 +260,11 @@ def test_full_throttle_straight_is_not_a_dynamics_violation(fw_env):
         assert info.get("outcome") != "dynamics"
 
 
-def test_time_out_after_150_steps_at_rest(fw_env):
-    """The paper's "time-out of 150 sec", read as 150 steps of 0.1 s (see EnvConfig.time_out)."""
+def test_time_out_after_1500_steps_at_rest(fw_env):
+    """The paper's "time-out of 150 sec": 1,500 steps of 0.1 s (see EnvConfig.time_out)."""
     sc = fw_env.scenario_set.scenarios[2]
     trace = run(fw_env, sc.id, lambda o, k: ZERO, max_steps=2000)
-    assert len(trace) - 1 == round(CFG.time_out / CFG.step_length) == 150
+    assert len(trace) - 1 == round(CFG.time_out / CFG.step_length) == 1500
     info = check_final(trace, "time_out", -100.0)
     assert trace[-1][1] == pytest.approx(-100.0)
     assert info["advance_long"] == 0.0 and info["advance_lat"] == 0.0

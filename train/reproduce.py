@@ -142,10 +142,12 @@ def plan(args) -> tuple[list[Run], dict, TrainConfig]:
             raise ValueError(f"--set {key}: set by {RESERVED[key]}, not --set")
     base = apply_overrides(TrainConfig(), given)
     runs = []
-    for layout in layouts:
-        iterations = args.iterations or PAPER_ITERATIONS[layout]
-        for method in methods:
-            for seed in seeds:
+    # seed-major: Ray starts tasks in this order, so a table cut short holds every method and layout
+    # for the first seeds rather than every seed of the first method
+    for seed in seeds:
+        for layout in layouts:
+            iterations = args.iterations or PAPER_ITERATIONS[layout]
+            for method in methods:
                 cfg = dataclasses.replace(base, curriculum=method, seed=seed, iterations=iterations)
                 runs.append(Run(layout, method, seed, cfg, args.out / "runs" / f"{layout}_{method}_seed{seed}"))
     return runs, {"layouts": layouts, "methods": methods, "seeds": seeds}, base
