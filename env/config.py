@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
+
+from sumo_net.config_io import from_dict
 
 
 @dataclass(frozen=True)
@@ -50,19 +52,6 @@ class EnvConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict, prefix: str = "") -> EnvConfig:
-        """Build from a plain dict; unknown keys raise with their dotted path."""
-        data = dict(data)
-        reward = data.pop("reward", {})
-        _check_keys(cls, data, prefix)
-        _check_keys(RewardConfig, reward, f"{prefix}reward.")
-        if "waypoint_offsets" in data:
-            data["waypoint_offsets"] = tuple(data["waypoint_offsets"])
-        return cls(**data, reward=RewardConfig(**reward))
-
-
-def _check_keys(cls, data: dict, prefix: str) -> None:
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f"unknown config key(s): {', '.join(prefix + k for k in unknown)}")
+    def from_dict(cls, data: dict, prefix: str = "", where: str = "") -> EnvConfig:
+        """Build from a plain dict; unknown keys raise ValueError with their dotted path."""
+        return from_dict(cls, data, where=where, prefix=prefix)

@@ -12,6 +12,9 @@ import numbers
 from dataclasses import asdict, dataclass
 from typing import Literal
 
+from sumo_net.config_io import from_dict
+from sumo_net.errors import JunctionError
+
 Kind = Literal["four-way", "t-junction"]
 JunctionType = Literal["priority", "right_before_left", "allway_stop"]
 
@@ -28,7 +31,7 @@ _JUNCTION_TYPES = ("priority", "right_before_left", "allway_stop")
 BUILDER_VERSION = 2  # bump when the XML or the netconvert options of a build change
 
 
-class LayoutError(ValueError):
+class LayoutError(JunctionError, ValueError):
     """A layout parameter is out of range or not supported."""
 
 
@@ -102,10 +105,7 @@ class Layout:
 
     @classmethod
     def from_dict(cls, data: dict) -> Layout:
-        unknown = set(data) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise LayoutError(f"unknown layout field(s): {sorted(unknown)}")
-        return cls(**data)
+        return from_dict(cls, data, kind="layout field", error=LayoutError)
 
 
 FOUR_WAY = Layout("four-way")

@@ -78,7 +78,7 @@ def test_overrides_parse_by_field_type_and_refuse_unknown_keys():
     whole = apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=16384"]))
     assert whole.ppo.minibatch == whole.ppo.samples_per_iteration == 16384
     assert apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=99999"])).ppo.minibatch == 16384
-    for bad, msg in [("env.time_ot=3", "unknown key 'time_ot'"), ("ppo.batch_size=x", "not a valid int"),
+    for bad, msg in [("env.time_ot=3", "unknown key 'env.time_ot'"), ("ppo.batch_size=x", "not a valid int"),
                      ("env=3", "is a group"), ("env.waypoint_offsets=1,2", "waypoint_offsets"),
                      ("novalue", "expected KEY=VALUE"), ("ppo.norm_obs=maybe", "true or false"),
                      ("env.time_out=nan", "not a valid float")]:

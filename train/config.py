@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from env.config import EnvConfig
 from env.curriculum import C2Config
 from sumo_net.atomic import atomic_write
+from sumo_net.config_io import from_dict
+from sumo_net.errors import JunctionError
 
 
-class ConfigError(ValueError):
+class ConfigError(JunctionError, ValueError):
     """A ``config.json`` that cannot be read, or holds unknown keys or bad values (names the file)."""
 
 #: Paper Table II: iterations per layout.
@@ -140,28 +142,7 @@ class TrainConfig:
 
     @classmethod
     def _from_dict(cls, data: dict, path: Path) -> TrainConfig:
-        data = dict(data)
-        for name in ("ppo", "env", "c2"):
-            if not isinstance(data.get(name, {}), dict):
-                raise ConfigError(f"{path}: {name} must be a JSON object")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"{path}: unknown config key(s): {unknown}")
-        ppo = data.pop("ppo", {})
-        bad = sorted(set(ppo) - {f.name for f in fields(PPOConfig)})
-        if bad:
-            raise ConfigError(f"{path}: unknown config key(s): {['ppo.' + k for k in bad]}")
-        env = EnvConfig.from_dict(data.pop("env", {}), prefix="env.")
-        c2 = data.pop("c2", {})
-        bad = sorted(set(c2) - {f.name for f in fields(C2Config)})
-        if bad:
-            raise ConfigError(f"{path}: unknown config key(s): {['c2.' + k for k in bad]}")
-        c2 = C2Config(**{k: tuple(v) for k, v in c2.items()})
-        if "c1_phase_shares" in data:
-            data["c1_phase_shares"] = tuple(data["c1_phase_shares"])
-        return cls(**data, ppo=PPOConfig(**ppo), env=env, c2=c2)
-
+        return from_dict(cls, data, where=str(path), error=ConfigError)
 
 def c1_phase(iteration: int, iterations: int, shares: tuple[float, ...], floor: int = 0) -> int:
     """Curriculum-1 phase at a (0-based) iteration: phases 0..N take consecutive shares of the budget.

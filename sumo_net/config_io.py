@@ -1,0 +1,65 @@
+"""One reader of frozen dataclasses from plain dicts (JSON objects), with the unknown-key check.
+
+``from_dict(TrainConfig, data, where="runs/x/config.json")`` builds nested dataclass fields from
+nested dicts and JSON lists into tuple fields, and refuses a key that no field has, with a one-line
+error that names the dotted key, where it was read, and the known keys. Values are checked by the
+dataclasses' own ``__post_init__``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    try:
+        return typing.get_type_hints(cls)
+    except (NameError, TypeError):  # a hint that cannot be resolved: use the fields' raw types
+        return {f.name: f.type for f in dataclasses.fields(cls)}
+
+
+def check_keys(cls: type, keys, *, where: str = "", prefix: str = "", kind: str = "config key",
+               error: type[Exception] = ValueError) -> None:
+    """Refuse ``keys`` that are not init fields of the dataclass ``cls``: one line naming the dotted
+    key(s), ``where`` they were read and the known keys."""
+    known = [f.name for f in dataclasses.fields(cls) if f.init]
+    unknown = [k for k in keys if k not in known]
+    if unknown:
+        head = f"{where}: " if where else ""
+        names = ", ".join(repr(prefix + str(k)) for k in unknown)
+        raise error(f"{head}unknown {kind}{'s' if len(unknown) > 1 else ''} {names}; known {kind}s"
+                    f"{' of ' + prefix[:-1] if prefix else ''}: {', '.join(known)}")
+
+
+def from_dict(cls: type[T], data: object, *, where: str = "", prefix: str = "", kind: str = "config key",
+              error: type[Exception] = ValueError) -> T:
+    """Build the dataclass ``cls`` from ``data``.
+
+    Args:
+        where: the file (or section) read, first in every message.
+        prefix: dotted path of ``data`` inside the whole document (``"ppo."``), for nested fields.
+        kind: what a key is called in the unknown-key message (``"config key"``, ``"layout field"``).
+        error: the exception raised for a non-dict or an unknown key (e.g. the caller's ConfigError).
+
+    Raises:
+        error: ``data`` (or a nested group) is not a dict, or holds a key no field has.
+    """
+    head = f"{where}: " if where else ""
+    if not isinstance(data, dict):
+        name = prefix[:-1] if prefix else cls.__name__
+        raise error(f"{head}{name} must be a JSON object, got {type(data).__name__}")
+    check_keys(cls, data, where=where, prefix=prefix, kind=kind, error=error)
+    hints = _hints(cls)
+    kwargs = {}
+    for name, value in data.items():
+        hint = hints.get(name)
+        if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+            value = from_dict(hint, value, where=where, prefix=f"{prefix}{name}.", kind=kind, error=error)
+        elif typing.get_origin(hint) is tuple and isinstance(value, list):
+            value = tuple(value)
+        kwargs[name] = value
+    return cls(**kwargs)

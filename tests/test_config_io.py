@@ -1,0 +1,44 @@
+"""The one reader of frozen config dataclasses (sumo_net/config_io.py): pure unit tests."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from env.config import EnvConfig
+from sumo_net.config_io import from_dict
+from train.config import ConfigError, TrainConfig
+
+
+def test_round_trip_through_json_rebuilds_nested_groups_and_tuples():
+    cfg = TrainConfig()
+    back = from_dict(TrainConfig, json.loads(json.dumps(cfg.to_dict())))
+    assert back == cfg
+    assert isinstance(back.env.waypoint_offsets, tuple) and isinstance(back.c2.kappa, tuple)
+    assert from_dict(EnvConfig, {"reward": {"goal": 5.0}}).reward.goal == 5.0
+
+
+@pytest.mark.parametrize(("data", "key", "group"), [
+    ({"bogus": 1}, "'bogus'", "known config keys: curriculum"),
+    ({"ppo": {"n_env": 1}}, "'ppo.n_env'", "known config keys of ppo: n_envs"),
+    ({"env": {"reward": {"gol": 1}}}, "'env.reward.gol'", "known config keys of env.reward: rho_long"),
+])
+def test_unknown_key_is_one_line_naming_the_file_the_dotted_key_and_the_known_keys(data, key, group):
+    with pytest.raises(ConfigError) as info:
+        from_dict(TrainConfig, data, where="runs/x/config.json", error=ConfigError)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith("runs/x/config.json: unknown config key ")
+    assert key in msg and group in msg
+
+
+def test_a_group_that_is_not_an_object_is_named():
+    with pytest.raises(ValueError, match=r"f\.json: env must be a JSON object, got list"):
+        from_dict(TrainConfig, {"env": [1]}, where="f.json")
+    with pytest.raises(ValueError, match="EnvConfig must be a JSON object, got str"):
+        from_dict(EnvConfig, "x")
+
+
+def test_values_are_still_checked_by_the_dataclass():
+    with pytest.raises(ValueError, match="waypoint_offsets needs 5 values"):
+        from_dict(EnvConfig, {"waypoint_offsets": [1.0, 2.0]})
