@@ -37,6 +37,7 @@ from env.dynamics import VEHICLE1, center_pose
 from env.reward import REWARD_TERMS
 from generate.paths import pid_alive
 from generate.scenario import scenario_set_hash
+from sumo_net.errors import JunctionError
 
 FORMAT = "sumo-junction-rl/episode"
 VERSION = 2  # 2: the header holds ``scenario_set_hash``
@@ -61,7 +62,7 @@ FIELDS: dict[str, tuple[str, tuple[str, ...], str]] = {
 }
 
 
-class EpisodeFormatError(ValueError):
+class EpisodeFormatError(JunctionError, ValueError):
     """A file is not a readable episode of this format and version."""
 
 

@@ -30,6 +30,7 @@ import numpy as np
 from env.coordinates import centre_to_front, heading_to_sumo_angle
 from env.recording import Episode, check_episode_set
 from sumo_net.atomic import atomic_path
+from sumo_net.errors import JunctionError
 
 EGO_ID = "ego"
 EGO_TYPE = "replay_ego"
@@ -40,7 +41,7 @@ PATH_RGBA = (245, 190, 40, 255)
 VIEW = "View #0"
 
 
-class ReplayError(RuntimeError):
+class ReplayError(JunctionError, RuntimeError):
     """A replay cannot run (no sumo-gui, no display, no Xvfb, unknown video format...)."""
 
 

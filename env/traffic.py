@@ -14,12 +14,13 @@ import numpy as np
 
 from env.coordinates import sumo_to_centre
 from generate.scenario import Scenario
+from sumo_net.errors import JunctionError
 
 #: The libsumo simulation of this process, if one is running (libsumo holds one per process).
 _ACTIVE_LIBSUMO: SumoTraffic | None = None
 
 
-class SimulationAlreadyRunning(RuntimeError):
+class SimulationAlreadyRunning(JunctionError, RuntimeError):
     """A second libsumo simulation was started in one process."""
 
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import collections
-import sys
 from pathlib import Path
 
 from generate.sampling import PAPER_COUNTS, default_settings
-from generate.scenario import ScenarioError, load_scenario_set
-from generate.writer import OutputExistsError, generate_set
+from generate.scenario import load_scenario_set
+from generate.writer import generate_set
+from sumo_net.errors import UsageError
 
 
 def _targets(text: str) -> tuple[int, int]:
@@ -47,27 +47,17 @@ def run_generate(args: argparse.Namespace) -> int:
         settings = default_settings(
             args.layout, count=args.count, seed=args.seed, test_fraction=args.test_fraction, targets=args.targets
         )
-    except ValueError as exc:
-        print(f"junction generate: error: {exc}", file=sys.stderr)
-        return 2
+    except ValueError as exc:  # the sampler's checks of --count, --seed, --test-fraction, --targets
+        raise UsageError(str(exc)) from None
     out = args.out or Path("scenarios") / args.layout
-    try:
-        generate_set(settings, out, force=args.force,
-                     progress=lambda it: tqdm(it, desc=f"{args.layout}", unit="scenario"))
-    except OutputExistsError as exc:
-        print(f"junction generate: error: {exc}", file=sys.stderr)
-        return 2
+    generate_set(settings, out, force=args.force, progress=lambda it: tqdm(it, desc=f"{args.layout}", unit="scenario"))
     n_train = settings.count - settings.n_test
     print(f"wrote {settings.count} scenarios ({n_train} train / {settings.n_test} test) to {out}")
     return 0
 
 
 def run_info(args: argparse.Namespace) -> int:
-    try:
-        sset = load_scenario_set(args.dir)
-    except ScenarioError as exc:
-        print(f"junction info: error: {exc}", file=sys.stderr)
-        return 2
+    sset = load_scenario_set(args.dir)
     print(f"{args.dir}: {sset.layout.kind}, {len(sset.scenarios)} scenarios, seed {sset.settings.get('seed')}")
     for split in ("train", "test"):
         scs = sset.split(split)

@@ -16,8 +16,10 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
+from sumo_net.errors import JunctionError
 
-class OutputPathError(ValueError):
+
+class OutputPathError(JunctionError, ValueError):
     """An output path cannot be written; the message names the path and the reason."""
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from lxml import etree
 
 from sumo_net.layout import Layout, LayoutError
+from sumo_net.errors import JunctionError
 
 SCHEMA = "sumo-junction-rl/scenario-set"
 SCHEMA_VERSION = 1
@@ -33,7 +34,7 @@ VAL_EVERY = 5  # every 5th train scenario is in ``val``
 DIRECTIONS = ("left", "straight", "right")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(JunctionError, ValueError):
     """A scenario file is missing, malformed or inconsistent with its net."""
 
 

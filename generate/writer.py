@@ -16,9 +16,10 @@ from generate.sampling import GeneratorSettings, Sampler
 from generate.scenario import MANIFEST, NET_FILE, SCHEMA, Scenario, manifest_dict, write_routes
 from sumo_net.build import build_net
 from sumo_net.layout import LAYOUTS
+from sumo_net.errors import JunctionError
 
 
-class OutputExistsError(FileExistsError):
+class OutputExistsError(JunctionError, FileExistsError):
     """The output path cannot be used: a file, a directory that is not a scenario set, a
     non-empty set without ``force``, or the current directory."""
 

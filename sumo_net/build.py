@@ -19,11 +19,12 @@ from lxml import etree
 
 from sumo_net.atomic import atomic_path
 from sumo_net.layout import ARM_DIRECTIONS, Layout
+from sumo_net.errors import JunctionError
 
 SUMO_VERSION = "1.28.0"
 
 
-class NetBuildError(RuntimeError):
+class NetBuildError(JunctionError, RuntimeError):
     """netconvert failed or warned while building a layout."""
 
 

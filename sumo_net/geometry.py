@@ -19,8 +19,10 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.ops import unary_union
 
+from sumo_net.errors import JunctionError
 
-class GeometryError(ValueError):
+
+class GeometryError(JunctionError, ValueError):
     """A route or lane does not exist in the net."""
 
 

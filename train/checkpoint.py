@@ -14,12 +14,13 @@ import json
 from pathlib import Path
 
 from sumo_net.atomic import atomic_dir, complete_dir
+from sumo_net.errors import JunctionError
 
 CHECKPOINT = "checkpoint"  # directory holding model.zip, vecnormalize.pkl, state.json
 MODEL, NORMALIZER, STATE = "model.zip", "vecnormalize.pkl", "state.json"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(JunctionError, ValueError):
     """A checkpoint file that is missing, truncated, corrupt or inconsistent (names the file)."""
 
 

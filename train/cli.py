@@ -1,4 +1,10 @@
-"""The ``junction`` command: a dispatcher; each subcommand lives in its own package."""
+"""The ``junction`` command: a dispatcher; each subcommand lives in its own package.
+
+Errors are handled here, once: a :class:`sumo_net.errors.JunctionError` (bad input the project
+recognised: a damaged file, a refused flag value, an output path in the way) prints one line,
+``junction CMD: error: MESSAGE``, and exits 2, as argparse does for its usage errors. Any other
+exception is a bug and keeps its traceback (exit 1), even a ``ValueError`` hours into a run.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +12,7 @@ import argparse
 import os
 import sys
 
+from sumo_net.errors import EXIT_USAGE, JunctionError
 
 #: Modules whose ``add_parsers`` registers their subcommands, in help order. Each is light to
 #: import: torch, SUMO and friends are imported only when a command runs.
@@ -30,6 +37,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except JunctionError as exc:
+        print(f"junction {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -19,6 +19,7 @@ import numpy as np
 
 from env.termination import OUTCOMES
 from sumo_net.atomic import atomic_write
+from sumo_net.errors import UsageError
 
 REPORT_OUTCOMES = OUTCOMES[1:]
 
@@ -110,11 +111,11 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     from generate.paths import check_output_dir, check_output_file
 
     if args.limit is not None and args.limit < 1:
-        raise ValueError(f"--limit must be >= 1, got {args.limit}")
+        raise UsageError(f"--limit must be >= 1, got {args.limit}")
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if not split:
-        raise ValueError(f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with "
+        raise UsageError(f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with "
                          "--test-fraction 0 or 1?)")
     name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
     out = args.out or (args.run_dir / name if args.run_dir else Path(name))
@@ -125,11 +126,10 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from generate.scenario import ScenarioError, load_scenario_set
+    from generate.scenario import load_scenario_set
 
     if (args.run_dir is None) == (args.policy is None):
-        print("junction eval: error: give either RUN_DIR or --policy ttc|random", file=sys.stderr)
-        return 2
+        raise UsageError("give either RUN_DIR or --policy ttc|random")
     spec = args.policy or str(args.run_dir)
     snapshot = None
     try:
@@ -145,15 +145,16 @@ def run_eval(args: argparse.Namespace) -> int:
             info_file = args.run_dir / "run.json"
             trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
             if trained and trained != sset.layout.kind:
-                raise ValueError(f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is "
+                raise UsageError(f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is "
                                  f"{sset.layout.kind}")
         split = [s.id for s in sset.split(args.split)]
         out = _check_request(args, split)
-    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+    except BaseException as exc:
         if snapshot is not None:
             snapshot.cleanup()
-        print(f"junction eval: error: {exc}", file=sys.stderr)
-        return 2
+        if isinstance(exc, FileNotFoundError):  # train.policies: a run directory without its model files
+            raise UsageError(str(exc)) from None
+        raise
     ids = split[: args.limit]
     workers = max(1, min(args.workers, len(ids)))
     chunks = [ids[i::workers] for i in range(workers)]

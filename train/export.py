@@ -26,13 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from train.config import TrainConfig
+from sumo_net.errors import JunctionError
 
 FORMAT = "sumo-junction-rl/agent"
 VERSION = 1
 AGENT_FILES = ("agent.json", "config.json", "run.json", "weights.npz")
 
 
-class AgentError(ValueError):
+class AgentError(JunctionError, ValueError):
     """An exported agent directory that is incomplete, tampered with or foreign."""
 
 

@@ -13,10 +13,10 @@ import csv
 import json
 import math
 import shlex
-import sys
 from pathlib import Path
 
 from sumo_net.atomic import atomic_path
+from sumo_net.errors import JunctionError, UsageError
 
 LABELS = {"none": "PPO", "c1": "Curriculum 1", "c2": "Curriculum 2", "ttc": "TTC", "random": "Random"}
 COLORS = {"none": "tab:blue", "c1": "tab:orange", "c2": "tab:green", "ttc": "tab:purple", "random": "tab:gray"}
@@ -25,7 +25,7 @@ STYLES = ("-", "--", "-.", ":")
 IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".svgz", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
 
 
-class PlotInputError(ValueError):
+class PlotInputError(JunctionError, ValueError):
     """A run directory or an eval report cannot be plotted; the message names the file."""
 
 
@@ -182,18 +182,13 @@ def _draw_bars(ax, reports) -> None:
 
 
 def run_plot(args: argparse.Namespace) -> int:
-    from generate.paths import OutputPathError, check_output_file
+    from generate.paths import check_output_file
 
     if not args.runs and not args.eval:
-        print("junction plot: error: give run directories and/or --eval reports", file=sys.stderr)
-        return 2
-    try:
-        check_output_file(args.out, IMAGE_SUFFIXES, what="--out")
-        curves = [(run, *read_progress(run)) for run in args.runs]
-        reports = [load_report(p) for p in args.eval]
-    except (PlotInputError, OutputPathError) as exc:
-        print(f"junction plot: error: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError("give run directories and/or --eval reports")
+    check_output_file(args.out, IMAGE_SUFFIXES, what="--out")  # errors: one line, by the dispatcher
+    curves = [(run, *read_progress(run)) for run in args.runs]
+    reports = [load_report(p) for p in args.eval]
     import matplotlib
 
     matplotlib.use("Agg")

@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 
 from sumo_net.atomic import atomic_dir, atomic_write
+from sumo_net.errors import JunctionError
 
 #: Columns of ``progress.csv``; the ``TRAIN_FIELDS`` are SB3's ``train/*`` values of the update.
 TRAIN_FIELDS = ("loss", "policy_gradient_loss", "value_loss", "entropy_loss", "approx_kl", "clip_fraction",
@@ -26,7 +27,7 @@ CSV_FIELDS = (
 TB_DIR = "tb"
 
 
-class ProgressError(ValueError):
+class ProgressError(JunctionError, ValueError):
     """A ``progress.csv`` that does not hold the rows of the checkpoint's iterations (names the file)."""
 
 

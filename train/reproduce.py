@@ -26,10 +26,17 @@ import shlex
 import sys
 from pathlib import Path
 
+from sumo_net.errors import JunctionError, UsageError
 from train.config import PAPER_ITERATIONS, TrainConfig
 from train.table import METHODS
 
 RECORD = "reproduce.json"
+
+
+class ReproduceError(JunctionError, ValueError):
+    """An output directory made by another command (other scenario sets, another config) or a damaged
+    file in it; names the file."""
+
 #: Run-config keys that reproduce sets from its own flags, not from ``--set``.
 RESERVED = {"curriculum": "--methods", "seed": "--seeds", "iterations": "--iterations"}
 
@@ -82,9 +89,9 @@ def read_json(path: Path) -> dict:
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc}); remove it to recompute") from None
+        raise ReproduceError(f"{path}: not valid JSON ({exc}); remove it to recompute") from None
     if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a JSON object")
+        raise ReproduceError(f"{path}: expected a JSON object")
     return data
 
 
@@ -105,7 +112,7 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
     for text in args.scenarios:
         layout, sep, path = text.partition("=")
         if not sep or layout not in PAPER_ITERATIONS:
-            raise ValueError(f"--scenarios expects LAYOUT=DIR with LAYOUT one of {sorted(PAPER_ITERATIONS)}, "
+            raise UsageError(f"--scenarios expects LAYOUT=DIR with LAYOUT one of {sorted(PAPER_ITERATIONS)}, "
                              f"got {text!r}")
         given[layout] = Path(path)
     sets = {}
@@ -116,7 +123,7 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
             generate_set(default_settings(layout), root, force=True)
         kind = load_scenario_set(root).layout.kind
         if kind != layout:
-            raise ValueError(f"{root} is a {kind} scenario set, not {layout}")
+            raise UsageError(f"{root} is a {kind} scenario set, not {layout}")
         sets[layout] = (root.resolve(), scenario_set_hash(root))
     return sets
 
@@ -129,17 +136,17 @@ def plan(args) -> tuple[list[Run], dict, TrainConfig]:
     for name, values, allowed in (("layout", layouts, PAPER_ITERATIONS), ("method", methods, METHODS)):
         bad = [v for v in values if v not in allowed]
         if bad or not values:
-            raise ValueError(f"unknown {name}(s) {bad or values}; choose from {', '.join(allowed)}")
+            raise UsageError(f"unknown {name}(s) {bad or values}; choose from {', '.join(allowed)}")
     if not seeds:
-        raise ValueError("--seeds is empty")
+        raise UsageError("--seeds is empty")
     if args.iterations is not None and args.iterations < 1:
-        raise ValueError(f"--iterations must be >= 1, got {args.iterations}")
+        raise UsageError(f"--iterations must be >= 1, got {args.iterations}")
     if args.cpus_per_run < 1:
-        raise ValueError(f"--cpus-per-run must be >= 1, got {args.cpus_per_run}")
+        raise UsageError(f"--cpus-per-run must be >= 1, got {args.cpus_per_run}")
     given = parse_overrides(args.overrides)
     for key in given:
         if key in RESERVED:
-            raise ValueError(f"--set {key}: set by {RESERVED[key]}, not --set")
+            raise UsageError(f"--set {key}: set by {RESERVED[key]}, not --set")
     base = apply_overrides(TrainConfig(), given)
     runs = []
     for layout in layouts:
@@ -157,11 +164,11 @@ def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig
     record = read_json(path) if path.exists() else {"scenario_hashes": {}}
     if "config_hash" in record and record["config_hash"] != config_hash(base):
         was = " ".join(f"--set {k}={v}" for k, v in record.get("overrides", {}).items()) or "no --set"
-        raise ValueError(f"{path}: this directory was made with another run config ({was}); use another --out")
+        raise ReproduceError(f"{path}: this directory was made with another run config ({was}); use another --out")
     for layout, (root, digest) in sets.items():
         old = record["scenario_hashes"].get(layout)
         if old is not None and old != digest:
-            raise ValueError(f"{path}: its {layout} runs trained on scenario set sha256 {old[:12]}, {root} is "
+            raise ReproduceError(f"{path}: its {layout} runs trained on scenario set sha256 {old[:12]}, {root} is "
                              f"{digest[:12]}; use another --out")
     record["scenario_hashes"].update({k: d for k, (_, d) in sets.items()})
     record.update(config_hash=config_hash(base), overrides=overrides, config=base.to_dict())
@@ -176,10 +183,10 @@ def prepare_run(run: Run, root: Path, digest: str) -> None:
     cfg_file, info_file = run.run_dir / "config.json", run.run_dir / "run.json"
     if cfg_file.exists():
         if TrainConfig.load(cfg_file) != run.config:
-            raise ValueError(f"{cfg_file}: differs from this command's config for the run; use another --out")
+            raise ReproduceError(f"{cfg_file}: differs from this command's config for the run; use another --out")
         info = read_json(info_file)
         if info.get("scenario_hash") != digest:
-            raise ValueError(f"{info_file}: trained on another scenario set; use another --out")
+            raise ReproduceError(f"{info_file}: trained on another scenario set; use another --out")
         return
     _write_json(info_file, {"scenarios": str(root), "layout": run.layout, "scenario_hash": digest,
                             "config_hash": config_hash(run.config)})
@@ -221,28 +228,23 @@ def missing_work(args, runs: list[Run], sets: dict) -> dict:
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
-    from generate.scenario import ScenarioError
     from train.overrides import parse_overrides
 
+    runs, grid, base = plan(args)
     try:
-        runs, grid, base = plan(args)
         sets = resolve_sets(args, grid["layouts"])
         check_record(args.out, sets, base, parse_overrides(args.overrides))
         for run in runs:
             prepare_run(run, *sets[run.layout])
         work = missing_work(args, runs, sets)  # a damaged report or checkpoint state fails here, by name
-    except (ValueError, ScenarioError, FileNotFoundError, OSError) as exc:
-        print(f"junction reproduce: error: {exc}", file=sys.stderr)
-        return 2
+    except OSError as exc:  # the output directory cannot be made or written, a file in it cannot be read
+        raise JunctionError(f"cannot set up {args.out}: {exc}") from None
     with (args.out / "command.txt").open("a") as f:
         f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
-    from train.reproduce_ray import ClusterError, execute
+    from train.reproduce_ray import execute
 
     try:
-        reports, failures = execute(args, runs, sets, work)
-    except ClusterError as exc:
-        print(f"junction reproduce: error: {exc}", file=sys.stderr)
-        return 2
+        reports, failures = execute(args, runs, sets, work)  # a ClusterError: one line, by the dispatcher
     except KeyboardInterrupt:
         print(f"junction reproduce: interrupted; rerun the same command to continue (runs resume from their "
               f"checkpoints in {args.out / 'runs'})", file=sys.stderr)

@@ -13,9 +13,10 @@ import sys
 import time
 
 from train.reproduce_tasks import EVAL_FILE, evaluate, train_run
+from sumo_net.errors import JunctionError
 
 
-class ClusterError(RuntimeError):
+class ClusterError(JunctionError, RuntimeError):
     """``--address`` names no reachable Ray cluster."""
 
 

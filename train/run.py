@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from train.config import CURRICULA, PAPER_ITERATIONS, VEC_KINDS, ConfigError, PPOConfig, TrainConfig
+from sumo_net.errors import JunctionError, UsageError
 from train.overrides import apply_overrides, parse_overrides
 
 RESUME_HELP = (
@@ -89,15 +90,19 @@ def _ppo_from_args(args) -> PPOConfig:
 
 
 def _config_from_args(args, layout: str) -> TrainConfig:
-    ppo = _ppo_from_args(args)
-    if args.timesteps is not None:
-        iterations = max(1, -(-args.timesteps // ppo.samples_per_iteration))
-    else:
-        iterations = args.iterations or PAPER_ITERATIONS[layout]
-    kw = {k: v for k, v in (("checkpoint_every", args.checkpoint_every), ("vec", args.vec),
-                            ("workers", args.workers), ("split", args.split)) if v is not None}
-    cfg = TrainConfig(curriculum=args.curriculum or "c1", iterations=iterations,
-                      seed=0 if args.seed is None else args.seed, ppo=ppo, **kw)
+    """The run's config from the flags; a combination the config refuses is a :class:`UsageError`."""
+    try:
+        ppo = _ppo_from_args(args)
+        if args.timesteps is not None:
+            iterations = max(1, -(-args.timesteps // ppo.samples_per_iteration))
+        else:
+            iterations = args.iterations or PAPER_ITERATIONS[layout]
+        kw = {k: v for k, v in (("checkpoint_every", args.checkpoint_every), ("vec", args.vec),
+                                ("workers", args.workers), ("split", args.split)) if v is not None}
+        cfg = TrainConfig(curriculum=args.curriculum or "c1", iterations=iterations,
+                          seed=0 if args.seed is None else args.seed, ppo=ppo, **kw)
+    except ValueError as exc:  # the dataclasses' own checks of the flags' values
+        raise UsageError(str(exc)) from None
     return apply_overrides(cfg, parse_overrides(args.overrides))
 
 
@@ -107,14 +112,14 @@ def _check_out(out: Path) -> None:
     while not p.exists() and p != p.parent:
         p = p.parent
     if not p.is_dir():
-        raise ValueError(f"--out {out}: {p} is a file, not a directory")
+        raise UsageError(f"--out {out}: {p} is a file, not a directory")
     if not os.access(p, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {out}: {p} is not writable")
+        raise UsageError(f"--out {out}: {p} is not writable")
 
 
 def _check_name(name: str) -> None:
     if not name or name in (".", "..") or "/" in name or (os.sep != "/" and os.sep in name):
-        raise ValueError(f"--name {name!r}: a run name is one directory name (no '/', not '.' or '..')")
+        raise UsageError(f"--name {name!r}: a run name is one directory name (no '/', not '.' or '..')")
 
 
 def default_scenarios(layout: str) -> Path:
@@ -128,7 +133,7 @@ def default_scenarios(layout: str) -> Path:
         try:
             generate_set(default_settings(layout), root, force=True)
         except OutputExistsError as exc:  # scenarios/LAYOUT holds something that is not a scenario set
-            raise ValueError(f"cannot write the default scenario set: {exc}; pass --scenarios DIR") from None
+            raise UsageError(f"cannot write the default scenario set: {exc}; pass --scenarios DIR") from None
     return root
 
 
@@ -158,9 +163,9 @@ def _new_run(args) -> tuple[Path, TrainConfig, Path]:
     name = args.name or f"{layout}_{cfg.curriculum}_seed{cfg.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir = out / name
     if run_dir.exists() and not run_dir.is_dir():
-        raise ValueError(f"{run_dir} is a file, not a run directory")
+        raise UsageError(f"{run_dir} is a file, not a run directory")
     if (run_dir / "progress.csv").exists() or (run_dir / "checkpoint").exists():
-        raise ValueError(f"{run_dir} holds a run; pick another --name or use --resume")
+        raise UsageError(f"{run_dir} holds a run; pick another --name or use --resume")
     run_dir.mkdir(parents=True, exist_ok=True)  # a directory left by a run stopped before its
     cfg.save(run_dir / "config.json")  # first iteration is simply reused
     run_info = {"scenarios": str(Path(scenarios).resolve()), "layout": layout}
@@ -169,14 +174,15 @@ def _new_run(args) -> tuple[Path, TrainConfig, Path]:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from generate.scenario import ScenarioError
-
+    """Set the run up, then train. Errors of the setup (bad flags, a damaged run directory or scenario set,
+    an output in the way) are :class:`JunctionError`: one line, exit 2. What fails inside :func:`train`
+    keeps its traceback unless it is a JunctionError too (a corrupt checkpoint, a refused budget)."""
     try:
         if args.resume:
             run_dir = args.resume
             ignored = [f"--{k.replace('_', '-')}" for k in _RUN_FLAGS if getattr(args, k) is not None]
             if ignored:
-                raise ValueError(f"with --resume the run's config.json decides; drop {' '.join(ignored)} "
+                raise UsageError(f"with --resume the run's config.json decides; drop {' '.join(ignored)} "
                                  "(only --iterations, --threads and --no-progress apply)")
             cfg = TrainConfig.load(run_dir / "config.json")
             if args.iterations is not None:  # a new budget: train() saves it once the checkpoint has loaded
@@ -186,11 +192,10 @@ def run_train(args: argparse.Namespace) -> int:
             run_dir, cfg, scenarios = _new_run(args)
         with (run_dir / "command.txt").open("a") as f:
             f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
-        return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress,
-                     threads=args.threads)
-    except (ScenarioError, ValueError, OSError) as exc:
-        print(f"junction train: error: {exc}", file=sys.stderr)
-        return 2
+    except OSError as exc:  # the run directory cannot be made or written (before any training)
+        raise JunctionError(f"cannot set up the run: {exc}") from None
+    return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress,
+                 threads=args.threads)
 
 
 def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
@@ -222,7 +227,7 @@ def _resume_state(run_dir: Path, cfg: TrainConfig) -> dict:
         raise CheckpointError(f"{checkpoint_dir(run_dir) / STATE}: {state['timesteps']} timesteps do not make "
                               f"{done} iterations of {cfg.ppo.samples_per_iteration} samples")
     if cfg.iterations < done:
-        raise ValueError(f"{run_dir} has completed {done} iterations; --iterations {cfg.iterations} is below "
+        raise UsageError(f"{run_dir} has completed {done} iterations; --iterations {cfg.iterations} is below "
                          f"that (pass {done} or more)")
     return state
 
@@ -236,7 +241,7 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
 
     Raises:
         CheckpointError: with ``resume``, a missing, truncated or corrupt checkpoint file.
-        ValueError: with ``resume``, ``cfg.iterations`` below the iterations already run.
+        UsageError: with ``resume``, ``cfg.iterations`` below the iterations already run.
     """
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -250,7 +255,7 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
     run_dir, p = Path(run_dir), cfg.ppo
     threads = 1 if threads is None else int(threads)
     if threads < 1:
-        raise ValueError(f"threads must be >= 1, got {threads}")
+        raise UsageError(f"threads must be >= 1, got {threads}")
     state = _resume_state(run_dir, cfg) if resume else {"iteration": 0, "timesteps": 0, "phase": -1}
     start_iteration = state["iteration"]
     if "torch" not in sys.modules:  # OpenMP reads it once, at load: idle threads sleep instead of spinning
