@@ -1,5 +1,5 @@
 """Write the ablation table into docs/results.md (between the RESULTS markers) and copy each
-finished run's progress.csv and val report into results/ablation/.
+finished run's progress.csv and val report (summary and episode rows) into results/ablation/.
 
 Usage: python experiments/finalize_results.py OUT_DIR
 """
@@ -34,6 +34,9 @@ def main() -> None:
     for e in table:
         shutil.copyfile(out / e["run"] / "progress.csv", dest / f"{e['run']}-progress.csv")
         shutil.copyfile(out / f"{e['run']}-val.json", dest / f"{e['run']}-val.json")
+        rows = f"{e['run']}-val.episodes.jsonl"  # the report's per-episode rows (train/report_io.py)
+        if (out / rows).exists():
+            shutil.copyfile(out / rows, dest / rows)
         shutil.copyfile(out / e["run"] / "config.json", dest / f"{e['run']}-config.json")
     (dest / "summary.json").write_text(json.dumps(table, indent=1) + "\n")
     print(f"{len(table)} runs -> {doc} and {dest}")

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from train.export import AGENT_FILES, AgentError, ExportedPolicy, export_agent
+from train.report_io import read_report
 from cli_helpers import junction
 
 
@@ -46,7 +47,7 @@ def test_exported_agent_evaluates_episode_for_episode_like_the_run(run_and_agent
     for spec in (run, agent):
         r = junction("eval", str(spec), "--scenarios", str(fourway_set), "--out", str(tmp_path / f"{spec.name}.json"))
         assert r.returncode == 0, r.stderr
-        reports.append(json.loads((tmp_path / f"{spec.name}.json").read_text()))
+        reports.append(read_report(tmp_path / f"{spec.name}.json"))
     assert reports[0]["episodes"] > 0 and reports[0]["results"] == reports[1]["results"]
     assert reports[1]["curriculum"] == "c2" and reports[1]["iteration"] == 2
 

@@ -22,6 +22,7 @@ import pytest
 
 from env.recording import PARTIAL, load_episode
 from generate.scenario import MANIFEST, load_scenario_set
+from train.report_io import read_report
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -132,7 +133,7 @@ def test_kill_eval_keeps_the_previous_report_and_whole_episodes(tmp_path, small_
                            and len({p.name for p in record.glob("*.npz")} - b) >= k)
         now = report.read_bytes()
         if now != previous:  # the new report, complete
-            rep = json.loads(now)
+            rep = read_report(report)  # the summary and its rows, checked against each other
             assert rep["episodes"] == n and rep["complete"] is False and len(rep["results"]) == n
             previous = now
         for p in record.glob("*.npz"):  # every episode file that looks complete is

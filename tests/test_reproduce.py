@@ -20,6 +20,7 @@ from train.callbacks import CSV_FIELDS
 from train.config import TrainConfig
 from generate.scenario import scenario_set_hash
 from train.reproduce_tasks import is_locked
+from train.report_io import read_report
 from train.table import convergence
 from cli_helpers import junction
 
@@ -96,11 +97,11 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
     r = junction("eval", str(out / "runs" / name), "--scenarios", str(reproduced["scenarios"]),
                  "--out", str(tmp_path / "e.json"))
     assert r.returncode == 0, r.stderr
-    report = json.loads((tmp_path / "e.json").read_text())
+    report = read_report(tmp_path / "e.json")
     seed = next(s for s in rows["c2"]["seeds"] if s["run"] == name)
     assert seed["success_rate"] == report["success_rate"]
     assert seed["by_goal"] == {g: v["success_rate"] for g, v in report["by_goal"].items()}
-    own = json.loads((out / "runs" / name / "eval-test.json").read_text())
+    own = read_report(out / "runs" / name / "eval-test.json")
     assert own["results"] == report["results"]  # episode for episode
     assert rows["c2"]["pred"]["mean"] == pytest.approx(
         sum(json.loads((out / "runs" / n / "eval-test.json").read_text())["pred"]["mean"]

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from train.config import TrainConfig, c1_phase
+from train.report_io import read_report, rows_path
 from cli_helpers import junction
 from cli_helpers import progress_rows as rows
 
@@ -110,7 +111,8 @@ def test_eval_run_ttc_random_and_plot(tmp_path, c2_run, fourway_set):
                      "--out", str(out), *workers)
         assert r.returncode == 0, r.stderr
         assert "success" in r.stdout
-        reports[name] = json.loads(out.read_text())
+        assert "results" not in json.loads(out.read_text()) and rows_path(out).is_file()  # summary + rows
+        reports[name] = read_report(out)
     for rep in reports.values():
         assert rep["episodes"] == 6 and sum(rep["outcomes"].values()) == 6
         assert rep["success_rate"] == rep["outcomes"]["goal"] / 6

@@ -1,7 +1,8 @@
 """``junction eval``: every scenario of a split once, deterministic policy, no future states.
 
-Writes a JSON report with the success rate, the breakdown by outcome and, for curriculum 2,
-statistics of ``pred`` (the agent's confidence score).
+Writes a small JSON report with the success rate, the breakdown by outcome and, for curriculum 2,
+statistics of ``pred`` (the agent's confidence score), and the per-episode rows as JSONL beside it
+(``X.json`` and ``X.episodes.jsonl``: :mod:`train.report_io`).
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from env.termination import OUTCOMES
-from sumo_net.atomic import atomic_write
 from sumo_net.errors import UsageError
+from train.report_io import rows_path, write_report
 
 REPORT_OUTCOMES = OUTCOMES[1:]
 
@@ -35,7 +36,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                                              "complete: false)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
     p.add_argument("--seed", type=int, default=0, help="seed of the random policy")
-    p.add_argument("--out", type=Path, help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json)")
+    p.add_argument("--out", type=Path, help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json); "
+                                         "the per-episode rows go beside it, in X.episodes.jsonl")
     p.add_argument("--record", type=Path, help="save every episode to this directory")
     p.set_defaults(func=run_eval)
 
@@ -120,6 +122,7 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
     out = args.out or (args.run_dir / name if args.run_dir else Path(name))
     check_output_file(out, what="--out")
+    check_output_file(rows_path(out), what="--out's episode rows")
     if args.record:
         check_output_dir(args.record, what="--record")
     return out
@@ -185,7 +188,7 @@ def run_eval(args: argparse.Namespace) -> int:
     else:
         report["curriculum"] = args.policy
     out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(out, json.dumps(report, indent=1) + "\n")
+    write_report(out, report)  # the summary and X.episodes.jsonl
     o = report["outcomes"]
     print(f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
           f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}")

@@ -197,6 +197,7 @@ def _eval_done(out: Path, digest: str, iteration: int | None) -> dict | None:
     if not out.exists():
         return None
     report = read_json(out)
+    report.pop("results", None)  # an old single-file report: the table reads the summary only
     return report if report.get("scenario_hash") == digest and report.get("iteration") == iteration else None
 
 

@@ -124,15 +124,17 @@ def _policy_iteration(spec: str) -> int | None:
 
 def evaluate(spec: str, set_path: str, digest: str, blob: bytes | None, out: str, _after=None) -> dict:
     """Evaluate ``spec`` (a run directory, ``ttc`` or ``random``) on the test split, once per
-    scenario; write the report (the shape of ``junction eval``'s) to ``out`` atomically and return it.
+    scenario; write the report (the shape of ``junction eval``'s: a summary and its rows) to ``out``
+    and return the summary.
     A report at ``out`` for the same policy iteration and scenario set is reused."""
     from generate.scenario import load_scenario_set
     from train.evaluate import evaluate_chunk, summarize
+    from train.report_io import read_summary, write_report
 
     out_path = Path(out)
     iteration = None if spec in ("ttc", "random") else _policy_iteration(spec)
     if out_path.exists():
-        old = json.loads(out_path.read_text())
+        old = read_summary(out_path)
         if old.get("scenario_hash") == digest and old.get("iteration") == iteration:
             return old
     scenarios = materialise_set(set_path, digest, blob)
@@ -150,7 +152,5 @@ def evaluate(spec: str, set_path: str, digest: str, blob: bytes | None, out: str
               "scenario_hash": digest, **summarize(results), "results": results,
               "curriculum": curriculum, "iteration": iteration}
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_path.with_suffix(out_path.suffix + ".tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
-    tmp.replace(out_path)
-    return report
+    write_report(out_path, report)  # the summary and its .episodes.jsonl
+    return read_summary(out_path)
