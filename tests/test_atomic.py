@@ -56,6 +56,7 @@ def _version_of(directory: Path) -> str:
     return versions.pop()
 
 
+@pytest.mark.slow
 def test_atomic_dir_survives_a_kill_at_every_call(tmp_path):
     kills = 0
     for k in range(1, 200):
@@ -78,6 +79,7 @@ def test_atomic_dir_survives_a_kill_at_every_call(tmp_path):
     assert kills >= 10  # the write was really interrupted at many points
 
 
+@pytest.mark.slow
 def test_atomic_write_survives_a_kill_at_every_call(tmp_path):
     path = tmp_path / "report.json"
     for k in range(1, 100):

@@ -15,6 +15,8 @@ import pytest
 
 from generate.scenario import MANIFEST, load_scenario_set
 
+pytestmark = pytest.mark.slow  # end to end: subprocess commands, training, kills
+
 JUNCTION = Path(sys.executable).parent / "junction"  # the console script of this environment
 
 

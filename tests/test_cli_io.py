@@ -44,6 +44,7 @@ def two_sets(tmp_path_factory) -> tuple[Path, Path]:
 # ---------------------------------------------------------------- generate
 
 
+@pytest.mark.slow
 def test_generate_out_rules(tmp_path, two_sets):
     a_file = tmp_path / "f.txt"
     a_file.write_text("keep")
@@ -95,6 +96,7 @@ def test_scenario_set_hash_follows_content_not_place(tmp_path, two_sets):
 # ---------------------------------------------------------------- eval
 
 
+@pytest.mark.slow
 def test_eval_refuses_bad_values_and_paths_before_any_episode(tmp_path, two_sets):
     a, _ = two_sets
     for limit in (0, -15):
@@ -111,6 +113,7 @@ def test_eval_refuses_bad_values_and_paths_before_any_episode(tmp_path, two_sets
     assert not (tmp_path / "r.json").exists()
 
 
+@pytest.mark.slow
 def test_partial_eval_is_recorded_as_partial(tmp_path, two_sets):
     a, _ = two_sets
     n_test = len(load_scenario_set(a).split("test"))
@@ -131,6 +134,7 @@ def _report(path: Path, method: str, rate: float, episodes: int = 10, layout: st
     return path
 
 
+@pytest.mark.slow
 def test_plot_aggregates_seeds_and_labels_partial_reports(tmp_path):
     reps = [load_report(_report(tmp_path / f"c1-{i}.json", "c1", r)) for i, r in enumerate((0.5, 0.9, 0.7))]
     reps.append(load_report(_report(tmp_path / "ttc.json", "ttc", 0.8, 5, complete=False)))
@@ -149,6 +153,7 @@ def test_plot_aggregates_seeds_and_labels_partial_reports(tmp_path):
     assert png.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_plot_refuses_bad_inputs_by_name(tmp_path, two_sets):
     good = _report(tmp_path / "good.json", "ttc", 0.5)
     bad = tmp_path / "bad.json"
@@ -183,6 +188,7 @@ def episode_a(two_sets, tmp_path_factory) -> Path:
     return env.last_path
 
 
+@pytest.mark.slow
 def test_replay_refuses_another_scenario_set_with_the_same_ids(tmp_path, two_sets, episode_a):
     a, b = two_sets
     refused(junction("replay", episode_a, "--scenarios", b, "--no-gui", "--fcd", tmp_path / "b.xml"),
@@ -193,6 +199,7 @@ def test_replay_refuses_another_scenario_set_with_the_same_ids(tmp_path, two_set
     assert (tmp_path / "a.xml").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_replay_checks_every_output_path_first(tmp_path, episode_a):
     a_file = tmp_path / "file"
     a_file.write_text("")
@@ -203,6 +210,7 @@ def test_replay_checks_every_output_path_first(tmp_path, episode_a):
     assert not (tmp_path / "ok.xml").exists()  # nothing written before the last path was checked
 
 
+@pytest.mark.slow
 def test_old_episode_without_a_set_hash_is_refused_with_the_way_out(tmp_path, episode_a):
     old = tmp_path / "old.npz"
     with zipfile.ZipFile(episode_a) as zin, zipfile.ZipFile(old, "w") as zout:
@@ -227,6 +235,7 @@ def _run_dir(path: Path, curriculum: str, seed: int) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_plot_tells_seeds_of_one_method_apart(tmp_path):
     import matplotlib
 

@@ -363,6 +363,7 @@ def _episode_in_process(env, seed: int, steps: int = 60):
     return env.scenario.id, np.stack(out), np.array(rewards)
 
 
+@pytest.mark.slow
 def test_same_seed_same_actions_bit_identical_in_and_across_processes(fourway_set, tmp_path, closing):
     seed = 7
     script = tmp_path / "episode.py"

@@ -16,6 +16,8 @@ from train.export import AGENT_FILES, AgentError, ExportedPolicy, export_agent
 from train.report_io import read_report
 from cli_helpers import junction
 
+pytestmark = pytest.mark.slow  # end to end: subprocess commands, training, kills
+
 
 
 

@@ -24,6 +24,8 @@ from env.recording import PARTIAL, load_episode
 from generate.scenario import MANIFEST, load_scenario_set
 from train.report_io import read_report
 
+pytestmark = pytest.mark.slow  # end to end: subprocess commands, training, kills
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

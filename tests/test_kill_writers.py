@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # end to end: subprocess commands, training, kills
+
 TINY = ["--envs", "2", "--n-steps", "16", "--batch-size", "32", "--no-progress"]
 ITERATIONS, EXTENDED, KILLS = 14, 18, 4  # a kill cycle advances at most 3 iterations
 

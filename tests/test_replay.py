@@ -30,8 +30,9 @@ SCENARIO = "fw-00001"
 STEPS = 40
 SHOT_ROW = 30
 
-pytestmark = pytest.mark.skipif(shutil.which("Xvfb") is None and not os.environ.get("DISPLAY"),
-                                reason="needs Xvfb (apt-get install xvfb, see .ci/apt-packages.txt)")
+pytestmark = [pytest.mark.slow,  # sumo-gui under Xvfb, screenshots, a recorded episode
+              pytest.mark.skipif(shutil.which("Xvfb") is None and not os.environ.get("DISPLAY"),
+                                 reason="needs Xvfb (apt-get install xvfb, see .ci/apt-packages.txt)")]
 
 
 @pytest.fixture(scope="module")

@@ -69,6 +69,7 @@ def reproduced(tmp_path_factory, fourway_set) -> dict:
     return {"out": out, "finished": finished, "mtimes": mtimes, "rerun": rerun, "scenarios": fourway_set}
 
 
+@pytest.mark.slow
 def test_rerun_after_sigkill_trains_only_what_is_missing(reproduced):
     out = reproduced["out"]
     assert reproduced["finished"]
@@ -84,6 +85,7 @@ def test_rerun_after_sigkill_trains_only_what_is_missing(reproduced):
     assert "nothing to do" in again.stdout
 
 
+@pytest.mark.slow
 def test_table_equals_junction_eval(reproduced, tmp_path):
     out = reproduced["out"]
     table = json.loads((out / "table.json").read_text())
@@ -112,6 +114,7 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
     assert (cfg.ppo.n_envs, cfg.ppo.n_steps, cfg.ppo.batch_size, cfg.curriculum, cfg.seed) == (2, 32, 64, "c2", 1)
 
 
+@pytest.mark.slow
 def test_a_reproduce_run_equals_junction_train_with_the_same_seed(reproduced, tmp_path):
     """Training is deterministic for a seed and thread count (reproduce uses --cpus-per-run 1)."""
     r = junction("train", "--scenarios", str(reproduced["scenarios"]), "--curriculum", "none", "--seed", "1",
@@ -121,6 +124,7 @@ def test_a_reproduce_run_equals_junction_train_with_the_same_seed(reproduced, tm
     assert stable_rows(tmp_path / "plain") == stable_rows(reproduced["out"] / "runs" / "four-way_none_seed1")
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_run_is_retried_and_resumes_from_its_checkpoint(reproduced, tmp_path):
     """The retry resumes: rows up to the checkpoint equal the uninterrupted run's (rows after it differ,
     see the README: the checkpoint holds no running episodes, and SB3's load reseeds the RNGs from the
@@ -147,6 +151,7 @@ def test_a_worker_killed_mid_run_is_retried_and_resumes_from_its_checkpoint(repr
     assert rows[:min(checkpoint, 2)] == plain[:checkpoint]
 
 
+@pytest.mark.slow
 def test_refuses_another_scenario_set_or_config_in_the_same_dir(reproduced, tmp_path):
     other = tmp_path / "set"
     shutil.copytree(reproduced["scenarios"], other)
@@ -230,6 +235,7 @@ def test_a_shipped_set_is_unpacked_once_per_node_and_checked(fourway_set, tmp_pa
         materialise_set(elsewhere, "1" * 64, None)
 
 
+@pytest.mark.slow
 def test_an_address_where_no_cluster_listens_is_one_line(fourway_set, tmp_path):
     import socket
 

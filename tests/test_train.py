@@ -42,6 +42,7 @@ def test_c1_schedule_equal_shares():
     assert phases == sorted(phases)
 
 
+@pytest.mark.slow
 def test_train_writes_a_complete_run_directory(c2_run: Path):
     for name in ("config.json", "command.txt", "progress.csv", "COMPLETE", "checkpoint/model.zip",
                  "checkpoint/vecnormalize.pkl", "checkpoint/state.json"):
@@ -57,6 +58,7 @@ def test_train_writes_a_complete_run_directory(c2_run: Path):
     assert float(table[0]["rollout_s"]) > 0 and float(table[0]["update_s"]) > 0
 
 
+@pytest.mark.slow
 def test_resume_after_sigterm_continues_without_gaps(tmp_path, fourway_set):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     args = [sys.executable, "-m", "train.cli", "train", "--scenarios", str(fourway_set), "--curriculum", "c1",
@@ -93,6 +95,7 @@ def test_resume_after_sigterm_continues_without_gaps(tmp_path, fourway_set):
     assert (run / "COMPLETE").exists()
 
 
+@pytest.mark.slow
 def test_train_refuses_bad_input(tmp_path, fourway_set):
     r = junction("train", "--scenarios", str(tmp_path / "nope"), "--iterations", "1", *TINY)
     assert r.returncode == 2 and "manifest.json" in r.stderr
@@ -102,6 +105,7 @@ def test_train_refuses_bad_input(tmp_path, fourway_set):
     assert r.returncode == 2 and "config.json" in r.stderr
 
 
+@pytest.mark.slow
 def test_eval_run_ttc_random_and_plot(tmp_path, c2_run, fourway_set):
     reports = {}
     for name, spec in (("run", [str(c2_run)]), ("ttc", ["--policy", "ttc"]), ("random", ["--policy", "random"])):
@@ -132,6 +136,7 @@ def test_eval_run_ttc_random_and_plot(tmp_path, c2_run, fourway_set):
     assert r.returncode == 2 and "RUN_DIR or --policy" in r.stderr
 
 
+@pytest.mark.slow
 def test_ttc_beats_random(fourway_set):
     """On a fixed set of test scenarios the TTC driver succeeds far more often than random actions."""
     from train.evaluate import evaluate_chunk, summarize

@@ -101,12 +101,14 @@ def test_out_in_the_way_is_refused_before_any_work(tmp_path, monkeypatch, capsys
     assert not (tmp_path / "scenarios").exists()
 
 
+@pytest.mark.slow
 def test_progress_bar_counts_whole_iterations(done_run):
     err = done_run[1].stderr
     assert "4/4 [" in err and ("it/s" in err or "s/it" in err)  # one tick per rollout + update
     assert "step/s" not in err
 
 
+@pytest.mark.slow
 def test_run_logs_agree(done_run):
     run = done_run[0]
     assert_tb_matches_csv(run)
@@ -118,6 +120,7 @@ def test_run_logs_agree(done_run):
     assert set(state["files"]) == {"model.zip", "vecnormalize.pkl"}
 
 
+@pytest.mark.slow
 def test_resume_below_the_completed_count_is_refused_and_changes_nothing(done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
     before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.name != "command.txt"}
@@ -134,6 +137,7 @@ def test_resume_below_the_completed_count_is_refused_and_changes_nothing(done_ru
     ("flip model.zip", "model.zip"),
     ("delete model.zip", "model.zip"),
 ])
+@pytest.mark.slow
 def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
     action, name = damage.split()
@@ -154,6 +158,7 @@ def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_ru
     assert (run / "config.json").read_bytes() == config and (run / "COMPLETE").exists()
 
 
+@pytest.mark.slow
 def test_corrupt_files_without_recorded_hashes_are_named(done_run, tmp_path):
     """Checkpoints written before the hashes existed: the loaders themselves name the file."""
     from train.checkpoint import CheckpointError, load_model, load_normalizer
@@ -166,6 +171,7 @@ def test_corrupt_files_without_recorded_hashes_are_named(done_run, tmp_path):
             load(run, None)
 
 
+@pytest.mark.slow
 def test_extension_keeps_the_phase_and_drops_complete(done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
     last_phase = int(rows(run)[-1]["phase"])
