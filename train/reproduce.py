@@ -37,6 +37,7 @@ class ReproduceError(JunctionError, ValueError):
     """An output directory made by another command (other scenario sets, another config) or a damaged
     file in it; names the file."""
 
+
 #: Run-config keys that reproduce sets from its own flags, not from ``--set``.
 RESERVED = {"curriculum": "--methods", "seed": "--seeds", "iterations": "--iterations"}
 
