@@ -25,6 +25,8 @@ from generate.scenario import MANIFEST, ScenarioError, load_scenario_set
 from generate.writer import generate_set
 from train.plot import PlotInputError, load_report
 
+pytestmark = pytest.mark.slow  # hundreds of derandomized examples per loader
+
 FUZZ = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 

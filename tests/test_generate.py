@@ -77,6 +77,7 @@ def paper_sets(fourway_net, tjunction_net):
     }
 
 
+@pytest.mark.slow
 def test_default_split_sizes(paper_sets):
     for layout, (count, n_test) in PAPER_COUNTS.items():
         scenarios = paper_sets[layout]
@@ -89,6 +90,7 @@ def test_default_split_sizes(paper_sets):
 
 
 @pytest.mark.parametrize("layout", ["four-way", "t-junction"])
+@pytest.mark.slow
 def test_sampled_scenarios_follow_the_paper(layout, paper_sets, fourway_net, tjunction_net):
     """Ego at rest on lane 1 (S_in) 5..45 m before the stop line, goal left/straight/right on
     the matching exit; one target per other arm, 15..70 m before the stop line at 5..10 m/s,
@@ -121,6 +123,7 @@ def test_sampled_scenarios_follow_the_paper(layout, paper_sets, fourway_net, tju
 
 
 @pytest.mark.parametrize("layout", ["four-way", "t-junction"])
+@pytest.mark.slow
 def test_no_two_vehicles_overlap_at_the_start(layout, paper_sets, fourway_net, tjunction_net):
     net = read_net(str(fourway_net if layout == "four-way" else tjunction_net))
     ego_size = default_settings(layout).ego_size
@@ -130,6 +133,7 @@ def test_no_two_vehicles_overlap_at_the_start(layout, paper_sets, fourway_net, t
 
 
 @pytest.mark.parametrize(("layout", "targets"), [("four-way", (0, 5)), ("t-junction", (5, 5)), ("t-junction", (1, 4))])
+@pytest.mark.slow
 def test_more_targets_per_lane_keep_their_spacing(layout, targets, fourway_net, tjunction_net):
     """Up to five targets: several share a lane, fronts at least ``target_spacing`` apart.
     (Five on the T puts three in one lane, which used to fail now and then.)"""
@@ -150,6 +154,7 @@ def test_more_targets_per_lane_keep_their_spacing(layout, targets, fourway_net, 
 
 
 @pytest.mark.parametrize("layout", [Layout("four-way", lanes=2), Layout("t-junction", lanes=2)], ids=["fw", "tj"])
+@pytest.mark.slow
 def test_sampler_on_a_multi_lane_layout_uses_connected_lanes(layout):
     """With two lanes per direction only some lanes have a given turn (left from the left
     lane): ego goals and target routes are always connections."""
@@ -271,6 +276,7 @@ def test_interrupted_generation_leaves_nothing(tmp_path):
 # ---------------------------------------------------------------- SUMO runs the scenarios
 
 
+@pytest.mark.slow
 def test_scenarios_run_in_sumo_without_collisions(fourway_set, tjunction_set, sumo):
     """Every scenario of both fixture sets, 30 s at 0.1 s with junction collision checks:
     each target is inserted at t = 0 where the file says, crosses the junction (internal lane,
