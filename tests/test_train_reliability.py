@@ -72,6 +72,7 @@ def copy_run(done_run, tmp_path: Path) -> Path:
     (["--envs", "x"], "expected a whole number, got 'x'"),
     (["--envs", "2", "--n-steps", "16", "--batch-size", "24"], "batch_size 24 must divide the 32 samples"),
     (["--vec", "workers", "--workers", "3", "--envs", "4"], "4 envs do not split evenly over 3 workers"),
+    (["--vec", "dummy", "--envs", "2"], "so n_envs must be 1"),
     (["--name", "a/b"], "a run name is one directory name"),
 ])
 def test_bad_values_get_one_line_before_any_work(flags, message, tmp_path, monkeypatch, capsys):
@@ -101,12 +102,14 @@ def test_out_in_the_way_is_refused_before_any_work(tmp_path, monkeypatch, capsys
     assert not (tmp_path / "scenarios").exists()
 
 
+@pytest.mark.slow
 def test_progress_bar_counts_whole_iterations(done_run):
     err = done_run[1].stderr
     assert "4/4 [" in err and ("it/s" in err or "s/it" in err)  # one tick per rollout + update
     assert "step/s" not in err
 
 
+@pytest.mark.slow
 def test_run_logs_agree(done_run):
     run = done_run[0]
     assert_tb_matches_csv(run)
@@ -118,6 +121,7 @@ def test_run_logs_agree(done_run):
     assert set(state["files"]) == {"model.zip", "vecnormalize.pkl"}
 
 
+@pytest.mark.slow
 def test_resume_below_the_completed_count_is_refused_and_changes_nothing(done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
     before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.name != "command.txt"}
@@ -134,6 +138,7 @@ def test_resume_below_the_completed_count_is_refused_and_changes_nothing(done_ru
     ("flip model.zip", "model.zip"),
     ("delete model.zip", "model.zip"),
 ])
+@pytest.mark.slow
 def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
     action, name = damage.split()
@@ -154,6 +159,7 @@ def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_ru
     assert (run / "config.json").read_bytes() == config and (run / "COMPLETE").exists()
 
 
+@pytest.mark.slow
 def test_corrupt_files_without_recorded_hashes_are_named(done_run, tmp_path):
     """Checkpoints written before the hashes existed: the loaders themselves name the file."""
     from train.checkpoint import CheckpointError, load_model, load_normalizer
@@ -166,6 +172,7 @@ def test_corrupt_files_without_recorded_hashes_are_named(done_run, tmp_path):
             load(run, None)
 
 
+@pytest.mark.slow
 def test_extension_keeps_the_phase_and_drops_complete(done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
     last_phase = int(rows(run)[-1]["phase"])

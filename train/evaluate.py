@@ -1,7 +1,8 @@
 """``junction eval``: every scenario of a split once, deterministic policy, no future states.
 
-Writes a JSON report with the success rate, the breakdown by outcome and, for curriculum 2,
-statistics of ``pred`` (the agent's confidence score).
+Writes a small JSON report with the success rate, the breakdown by outcome and, for curriculum 2,
+statistics of ``pred`` (the agent's confidence score), and the per-episode rows as JSONL beside it
+(``X.json`` and ``X.episodes.jsonl``: :mod:`train.report_io`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from env.termination import OUTCOMES
-from sumo_net.atomic import atomic_write
+from sumo_net.errors import UsageError
+from train.report_io import rows_path, write_report
 
 REPORT_OUTCOMES = OUTCOMES[1:]
 
@@ -34,7 +36,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                                              "complete: false)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
     p.add_argument("--seed", type=int, default=0, help="seed of the random policy")
-    p.add_argument("--out", type=Path, help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json)")
+    p.add_argument("--out", type=Path, help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json); "
+                                         "the per-episode rows go beside it, in X.episodes.jsonl")
     p.add_argument("--record", type=Path, help="save every episode to this directory")
     p.set_defaults(func=run_eval)
 
@@ -110,26 +113,26 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     from generate.paths import check_output_dir, check_output_file
 
     if args.limit is not None and args.limit < 1:
-        raise ValueError(f"--limit must be >= 1, got {args.limit}")
+        raise UsageError(f"--limit must be >= 1, got {args.limit}")
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if not split:
-        raise ValueError(f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with "
+        raise UsageError(f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with "
                          "--test-fraction 0 or 1?)")
     name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
     out = args.out or (args.run_dir / name if args.run_dir else Path(name))
     check_output_file(out, what="--out")
+    check_output_file(rows_path(out), what="--out's episode rows")
     if args.record:
         check_output_dir(args.record, what="--record")
     return out
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from generate.scenario import ScenarioError, load_scenario_set
+    from generate.scenario import load_scenario_set
 
     if (args.run_dir is None) == (args.policy is None):
-        print("junction eval: error: give either RUN_DIR or --policy ttc|random", file=sys.stderr)
-        return 2
+        raise UsageError("give either RUN_DIR or --policy ttc|random")
     spec = args.policy or str(args.run_dir)
     snapshot = None
     try:
@@ -145,15 +148,16 @@ def run_eval(args: argparse.Namespace) -> int:
             info_file = args.run_dir / "run.json"
             trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
             if trained and trained != sset.layout.kind:
-                raise ValueError(f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is "
+                raise UsageError(f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is "
                                  f"{sset.layout.kind}")
         split = [s.id for s in sset.split(args.split)]
         out = _check_request(args, split)
-    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+    except BaseException as exc:
         if snapshot is not None:
             snapshot.cleanup()
-        print(f"junction eval: error: {exc}", file=sys.stderr)
-        return 2
+        if isinstance(exc, FileNotFoundError):  # train.policies: a run directory without its model files
+            raise UsageError(str(exc)) from None
+        raise
     ids = split[: args.limit]
     workers = max(1, min(args.workers, len(ids)))
     chunks = [ids[i::workers] for i in range(workers)]
@@ -184,7 +188,7 @@ def run_eval(args: argparse.Namespace) -> int:
     else:
         report["curriculum"] = args.policy
     out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(out, json.dumps(report, indent=1) + "\n")
+    write_report(out, report)  # the summary and X.episodes.jsonl
     o = report["outcomes"]
     print(f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
           f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}")
