@@ -24,10 +24,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from env.junction_env import JunctionEnv  # noqa: E402
-from env.observation import LAYOUT  # noqa: E402
-from generate.scenario import load_scenario_set  # noqa: E402
-from train.policies import load_policy  # noqa: E402
+from env.junction_env import JunctionEnv
+from env.observation import LAYOUT
+from generate.scenario import load_scenario_set
+from train.policies import load_policy
 
 S = LAYOUT.slices
 

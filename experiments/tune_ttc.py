@@ -25,10 +25,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from env.config import EnvConfig  # noqa: E402
-from env.junction_env import JunctionEnv  # noqa: E402
-from generate.scenario import load_scenario_set  # noqa: E402
-from train.ttc import TTCConfig, TTCPolicy  # noqa: E402
+from env.config import EnvConfig
+from env.junction_env import JunctionEnv
+from generate.scenario import load_scenario_set
+from train.ttc import TTCConfig, TTCPolicy
 
 GRID = {
     "ttc_threshold": (2.0, 2.5, 3.0, 3.5, 4.0),
@@ -98,8 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         ids = [s.id for s in load_scenario_set(root).split("val")]
         outcomes = run(root, ids, cfg, env_cfg)
         val[root] = sum(o == "goal" for o in outcomes.values()) / len(outcomes)
-    report = {"command": " ".join(sys.argv), "env": env_cfg.to_dict(), "limit": args.limit, "chosen": dataclasses.asdict(cfg),
-              "fit_success": best, "val_success": val, "trials": trials}
+    report = {"command": " ".join(sys.argv), "env": env_cfg.to_dict(), "limit": args.limit,
+              "chosen": dataclasses.asdict(cfg), "fit_success": best, "val_success": val, "trials": trials}
     args.out.write_text(json.dumps(report, indent=1) + "\n")
     print(json.dumps({"chosen": report["chosen"], "fit_success": best, "val_success": val}, indent=1))
     return 0

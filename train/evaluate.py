@@ -42,15 +42,17 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_eval)
 
 
-def evaluate_chunk(spec: str, scenarios: str, ids: list[str], seed: int = 0, record: str | None = None) -> list[dict]:
-    """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each."""
+def evaluate_chunk(spec: str, scenarios: str, ids: list[str], seed: int = 0, record: str | None = None,
+                   env_config=None) -> list[dict]:
+    """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each.
+    ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines."""
     import torch
 
     from env.junction_env import JunctionEnv
     from train.policies import load_policy
 
     torch.set_num_threads(1)
-    policy, curriculum, config = load_policy(spec, seed)
+    policy, curriculum, config = load_policy(spec, seed, env_config)
     env = JunctionEnv(scenarios, split=None, curriculum=curriculum, evaluation=True, config=config)
     recorder = None
     if record:

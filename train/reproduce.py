@@ -196,15 +196,29 @@ def prepare_run(run: Run, root: Path, digest: str) -> None:
     _write_json(cfg_file, run.config.to_dict())
 
 
-def _eval_done(out: Path, digest: str, iteration: int | None) -> dict | None:
+def baseline_settings(name: str, base: TrainConfig) -> tuple[dict, str]:
+    """What a baseline's report depends on besides the scenarios: the runs' task (``base.env``, which
+    the baseline drives on) and its own settings; and their hash, so that a changed TTC or task
+    re-evaluates instead of reusing an old report."""
+    import dataclasses as dc
+
+    from train.ttc import TTCConfig
+
+    own = dc.asdict(TTCConfig()) if name == "ttc" else {"seed": 0}
+    settings = {"env": base.env.to_dict(), name: own}
+    return settings, hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()
+
+
+def _eval_done(out: Path, digest: str, iteration: int | None, policy_hash: str | None = None) -> dict | None:
     if not out.exists():
         return None
     report = read_json(out)
     report.pop("results", None)  # an old single-file report: the table reads the summary only
-    return report if report.get("scenario_hash") == digest and report.get("iteration") == iteration else None
+    same = report.get("scenario_hash") == digest and report.get("iteration") == iteration
+    return report if same and report.get("policy_hash") == policy_hash else None
 
 
-def missing_work(args, runs: list[Run], sets: dict) -> dict:
+def missing_work(args, runs: list[Run], sets: dict, base: TrainConfig) -> dict:
     """What is left: runs to train, runs to evaluate, baselines to evaluate, and the reusable reports."""
     from train.callbacks import checkpoint_dir
     from train.reproduce_tasks import EVAL_FILE
@@ -223,9 +237,10 @@ def missing_work(args, runs: list[Run], sets: dict) -> dict:
     for layout, (_, digest) in sets.items():
         for name in () if args.no_baselines else ("ttc", "random"):
             out = args.out / "baselines" / f"{layout}-{name}-test.json"
-            done = _eval_done(out, digest, None)
+            settings, digest_p = baseline_settings(name, base)
+            done = _eval_done(out, digest, None, digest_p)
             if done is None:
-                work["baselines"].append((layout, name, out))
+                work["baselines"].append((layout, name, out, settings["env"], digest_p))
             else:
                 work["reports"][f"{layout}_{name}"] = done
     return work
@@ -240,7 +255,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         check_record(args.out, sets, base, parse_overrides(args.overrides))
         for run in runs:
             prepare_run(run, *sets[run.layout])
-        work = missing_work(args, runs, sets)  # a damaged report or checkpoint state fails here, by name
+        work = missing_work(args, runs, sets, base)  # a damaged report or checkpoint state fails here, by name
     except OSError as exc:  # the output directory cannot be made or written, a file in it cannot be read
         raise JunctionError(f"cannot set up {args.out}: {exc}") from None
     with (args.out / "command.txt").open("a") as f:

@@ -80,9 +80,10 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
             ref = eval_task.remote(str(run.run_dir), str(root), digest, blobs[run.layout],
                                    str(run.run_dir / EVAL_FILE), trained.get(run.name))
             pending[ref] = ("eval", run.name)
-        for layout, name, out in baselines:
+        for layout, name, out, env_config, policy_hash in baselines:
             root, digest = sets[layout]
-            pending[eval_task.remote(name, str(root), digest, blobs[layout], str(out))] = ("eval", f"{layout}_{name}")
+            ref = eval_task.remote(name, str(root), digest, blobs[layout], str(out), None, env_config, policy_hash)
+            pending[ref] = ("eval", f"{layout}_{name}")
         slots = max(1, int(ray.cluster_resources().get("CPU", 1) // k))
         _wait_all(ray, pending, reports, failures, runs, slots, args.progress_every)
     finally:

@@ -6,8 +6,10 @@ never used) and acts in the same normalised action space, so it runs wherever a 
 
 - Lateral: pure pursuit on the observed reference-path waypoints, look-ahead distance
   ``clip(lookahead_time * v, lookahead_min, lookahead_max)``.
-Defaults were tuned on the first 120 scenarios of the four-way *train* split (78 % success
-there); the test split was never used for tuning.
+Defaults were re-tuned for this release's task (150 s time-out) on the *train* split only:
+``experiments/tune_ttc.py`` (a coordinate search over threshold, speeds, collision radius and
+acceleration, on the first 100 ``fit`` scenarios of each layout; 98.5 % there, 96.07 % four-way and
+98.68 % T-junction ``val``; results/ttc/tuning.json). The test split was never used for tuning.
 
 - Longitudinal: drive at ``cruise_speed`` (``turn_speed`` when the path ahead turns by more than
   ``turn_heading``), and brake with ``brake`` when the time to collision with any target falls
@@ -32,13 +34,13 @@ class TTCConfig:
     cruise_speed: float = 10.0  # [m/s]
     turn_speed: float = 6.0  # [m/s] when the path ahead turns
     turn_heading: float = 0.6  # [rad] heading change of the farthest waypoint that counts as a turn
-    ttc_threshold: float = 3.0  # [s]
+    ttc_threshold: float = 4.0  # [s]
     horizon: float = 5.0  # [s] TTC search horizon
     time_step: float = 0.1  # [s] TTC search resolution
-    collision_radius: float = 3.5  # [m] centre distance that counts as a collision
+    collision_radius: float = 4.5  # [m] centre distance that counts as a collision
     min_plan_speed: float = 4.0  # [m/s] the ego speed assumed when extrapolating from rest
     accel_gain: float = 1.0  # [1/s] speed-tracking gain
-    max_accel: float = 2.5  # [m/s^2]
+    max_accel: float = 2.0  # [m/s^2]
     brake: float = -6.0  # [m/s^2]
     lookahead_time: float = 0.8  # [s]
     lookahead_min: float = 3.5  # [m]
