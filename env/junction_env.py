@@ -1,4 +1,4 @@
-"""The Gymnasium adapter: wires traffic, dynamics, observation, reward and termination."""
+"""The Gymnasium env: the E = 1 adapter of the engine (:mod:`env.adapter`)."""
 
 from __future__ import annotations
 
@@ -8,20 +8,15 @@ import gymnasium as gym
 import numpy as np
 
 from env.actions import check_actions
+from env.adapter import Engine, check_reset_args
 from env.config import EnvConfig
-from env.core import JunctionCore
 from env.curriculum import Curriculum, resolve_curriculum
-from env.observation import LAYOUT
-from env import reward
-from env.road import scenario_road
-from env.termination import OUTCOMES
-from env.traffic import SumoTraffic
+from env.targets import LiveSource, make_source
 from generate.scenario import ScenarioError, load_scenario_set
-from sumo_net.geometry import GeometryError, drivable_area
 
 
 class JunctionEnv(gym.Env):
-    """One ego at one unsignalized junction; targets are SUMO vehicles (libsumo).
+    """One ego at one unsignalized junction; targets are SUMO vehicles.
 
     Args:
         scenarios: a scenario directory made by ``junction generate``.
@@ -30,24 +25,28 @@ class JunctionEnv(gym.Env):
         curriculum: ``none`` | ``c1`` | ``c2`` (see :mod:`env.curriculum`), or an instance.
         evaluation: no future state is ever observed.
         config: :class:`EnvConfig`.
+        sumo_api: ``libsumo`` or ``traci`` (what runs SUMO: live, or to fill the bank).
         render_mode: None or ``"rgb_array"`` (a top-down frame, see :mod:`env.render`).
+        targets: ``"bank"`` (default: the set's trajectory bank, see :mod:`env.targets`; any number
+            of envs per process) or ``"live"`` (a running SUMO simulation; libsumo allows one per
+            process).
 
     ``reset(options={"scenario": id})`` starts scenario ``id`` of this env's split (another
     split's id is refused unless ``options["any_split"]`` is true). ``step`` accepts what
     :mod:`env.actions` documents: a real array of shape ``(A,)``. After ``close()``, ``step``
-    is refused and ``reset`` starts SUMO again.
+    is refused and ``reset`` starts again.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012
 
     def __init__(self, scenarios: str | Path, split: str | None = "train", layout: str | None = None,
                  curriculum: str | Curriculum = "none", evaluation: bool = False,
-                 config: EnvConfig | None = None, sumo_api: str = "libsumo", render_mode: str | None = None):
+                 config: EnvConfig | None = None, sumo_api: str = "libsumo", render_mode: str | None = None,
+                 targets: str = "bank"):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
         self._renderer = None
-        self._dropped = None
         self.config = config or EnvConfig()
         self.scenario_set = load_scenario_set(scenarios)
         if layout is not None and self.scenario_set.layout.kind != layout:
@@ -59,74 +58,39 @@ class JunctionEnv(gym.Env):
         if not self.pool:
             raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")
         self.curriculum = resolve_curriculum(curriculum, evaluation)
-        a = self.curriculum.action_dim
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (a,), np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (LAYOUT.size,), np.float32)
-        self._net = self.scenario_set.net_file
-        self._core: JunctionCore | None = None
-        self.traffic = SumoTraffic(self._net, self.config.max_targets, self.config.lookahead,
-                                   self.config.step_length, api=sumo_api)
+        #: where target states come from (:class:`env.targets.BankSource` or :class:`env.targets.LiveSource`)
+        self.targets = make_source(targets, self.scenario_set, self.config, api=sumo_api)
+        self._engine = Engine(self.scenario_set, self.pool, split, 1, self.curriculum, self.config, self.targets)
+        self.observation_space, self.action_space = self._engine.observation_space, self._engine.action_space
         self.scenario = None
-        self._sizes = np.zeros((1, self.config.max_targets, 2))
+        self._started = False
         self._done = True
         self._closed = False
 
     # ------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0):
-            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"options must be a dict or None, got {options!r}")
+        options = check_reset_args(seed, options)
         super().reset(seed=seed)
-        options = options or {}
-        if "scenario" in options:
-            self.scenario = self._chosen(options["scenario"], bool(options.get("any_split", False)))
-        else:
-            self.scenario = self.pool[int(self.np_random.integers(len(self.pool)))]
-        try:
-            road = scenario_road(self._net, self.scenario, self.config.path_resolution)
-        except GeometryError as exc:
-            raise ScenarioError(
-                f"{self.scenario_set.root / 'manifest.json'}: scenario {self.scenario.id!r} field 'goal.lane' = "
-                f"{self.scenario.goal.lane!r}: {exc}"
-            ) from None
-        if self._core is None:
-            self._core = JunctionCore(1, self.config, drivable_area(self._net))
-        self.traffic.load(self.scenario)
-        sc = self.scenario
-        self._core.reset(0, road, sc.ego.s, sc.ego.speed, sc.goal.heading_tolerance)
-        lengths, widths = self.traffic.sizes
-        self._sizes[0, :, 0], self._sizes[0, :, 1] = lengths, widths
-        obs = self._observe(first=True).obs
-        drop, _ = self.curriculum.drop(None)
-        self._dropped = drop[0].copy()
+        eng = self._engine
+        i = eng.choose(options, self.np_random)
+        self.scenario = self.scenario_set.scenarios[i]
+        eng.start(0, i)
+        obs = eng.first_obs(np.array([0]))
+        self._started = True
         self._done = False
         self._closed = False
-        return LAYOUT.drop_future(obs, drop)[0], {"scenario": sc.id}
+        return obs[0], {"scenario": self.scenario.id}
 
     def step(self, action):
         if self._closed:
-            raise RuntimeError("step() called on a closed env; call reset() to start SUMO again")
+            raise RuntimeError("step() called on a closed env; call reset() to start again")
         if self._done:
             raise RuntimeError("step() called on a finished episode; call reset() first")
         act = check_actions(action, self.action_space.shape)[None]
-        self._core.apply(act)
-        self.traffic.advance()
-        drop, bonus = self.curriculum.drop(act)
-        res = self._observe(first=False, bonus=bonus)
-        self._dropped = drop[0].copy()
-        c = int(res.code[0])
-        terminated = c != 0
+        obs, total, code, infos = self._engine.step(act)
+        terminated = bool(code[0] != 0)
         self._done = terminated
-        info = reward.info(res.terms[0].tolist(), float(bonus[0]))
-        info["dropped"] = drop[0].copy()
-        if self.curriculum.action_dim == 3:
-            info["pred"] = float(np.clip(act[0, 2], -1, 1))
-        if terminated:
-            info["outcome"] = OUTCOMES[c]
-            info["is_success"] = OUTCOMES[c] == "goal"
-            info["scenario"] = self.scenario.id
-        return LAYOUT.drop_future(res.obs, drop)[0], float(res.total[0]), terminated, False, info
+        return obs[0], float(total[0]), terminated, False, infos[0]
 
     def render(self):
         """A top-down RGB frame (H, W, 3) uint8 with ``render_mode="rgb_array"``, else None."""
@@ -143,33 +107,53 @@ class JunctionEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-        self.traffic.close()
+        self.targets.close()
         self._done = self._closed = True
+        self._started = False
         super().close()
 
-    # ------------------------------------------------------------ helpers
-    def _chosen(self, scenario_id, any_split: bool):
-        """``reset(options={"scenario": id})``: a scenario of this env's split; one of another
-        split only with ``options["any_split"] = True``."""
-        sc = self.scenario_set.by_id(scenario_id)
-        if not any_split and sc not in self.pool:
-            raise ScenarioError(
-                f"{self.scenario_set.root / 'manifest.json'}: scenario {sc.id!r} is in split {sc.split!r}, this env "
-                f"draws from split {self.split!r}; pass options={{'scenario': ..., 'any_split': True}} "
-                "to use it anyway"
-            )
-        return sc
-
-    def _observe(self, first: bool, bonus: np.ndarray | None = None):
-        states, present = self.traffic.window()
-        return self._core.observe(states[None], present[None], self._sizes, first=first, bonus=bonus)
-
+    # ------------------------------------------------------------ curriculum hooks
     def set_phase(self, phase: int) -> None:
         """Curriculum 1's phase (for ``VecEnv.env_method``)."""
-        self.curriculum.set_phase(phase)
+        self._engine.set_phase(phase)
+
+    # ------------------------------------------------------------ the state, for recording and rendering
+    @property
+    def started(self) -> bool:
+        """An episode has been started and the env not closed since."""
+        return self._started
+
+    @property
+    def live(self) -> bool:
+        """Targets come from a running SUMO simulation (``targets="live"``)."""
+        return isinstance(self.targets, LiveSource)
 
     @property
     def ego_state(self) -> np.ndarray:
         """KS state [x, y, steer, v, yaw] at the rear axle (a copy)."""
-        return self._core.x[0].copy()
+        return self._engine.core.x[0].copy()
 
+    @property
+    def episode_time(self) -> float:
+        """[s] since the episode began (0 before the first reset)."""
+        return float(self._engine.core.t[0]) if self._started else 0.0
+
+    @property
+    def dropped(self) -> np.ndarray | None:
+        """(N,) bools: the future states the last observation dropped (None before the first reset)."""
+        return self._engine.dropped[0].copy() if self._started else None
+
+    def target_window(self) -> tuple[np.ndarray, np.ndarray]:
+        """The targets now and in the look-ahead: states (N+1, M, 4) [x, y, v, heading] and
+        presence (N+1, M) (copies). Only during an episode."""
+        if not self._started:
+            raise RuntimeError("target_window() before reset(); call reset() first")
+        eng = self._engine
+        states, present = self.targets.windows(eng.scenario, eng.step_index)
+        return states[0].copy(), present[0].copy()
+
+    def target_sizes(self) -> np.ndarray:
+        """(M, 2) target [length, width] [m] of the episode's slots (0 for empty slots; a copy)."""
+        if not self._started:
+            raise RuntimeError("target_sizes() before reset(); call reset() first")
+        return self.targets.sizes(self._engine.scenario)[0].copy()

@@ -172,7 +172,7 @@ class EpisodeRecorder(gym.Wrapper):
     def _snapshot(self, info: dict | None) -> None:
         base = self.env.unwrapped
         n = len(base.scenario.targets)
-        states, present = base.traffic.window()
+        states, present = base.target_window()
         rows = self._rows
         rows["time"].append(len(rows["time"]) * base.config.step_length)
         rows["ego_state"].append(base.ego_state)
@@ -181,9 +181,7 @@ class EpisodeRecorder(gym.Wrapper):
         if info is not None and "dropped" in info:
             rows["dropped"].append(np.asarray(info["dropped"], dtype=bool).copy())
         else:
-            dropped = getattr(base, "_dropped", None)
-            lookahead = base.config.lookahead
-            rows["dropped"].append(np.ones(lookahead, bool) if dropped is None else np.asarray(dropped, bool).copy())
+            rows["dropped"].append(base.dropped)
 
     def _flush(self, outcome: str, force: bool = False) -> None:
         rows, self._rows = self._rows, None
@@ -191,8 +189,8 @@ class EpisodeRecorder(gym.Wrapper):
             return
         base = self.env.unwrapped
         n = len(base.scenario.targets)
-        states, present = base.traffic.window()
-        lengths, widths = base.traffic.sizes
+        states, present = base.target_window()
+        lengths, widths = base.target_sizes().T
         ego_state = np.asarray(rows["ego_state"], dtype=np.float64).reshape(-1, 5)
         cx, cy, yaw = center_pose(ego_state, VEHICLE1)
         n_act = base.action_space.shape[0]

@@ -200,23 +200,19 @@ class EnvRenderer:
         env = self.env
         r = self.renderer
         sc = env.scenario
-        if sc is None or not env.traffic.running:  # before the first reset: the road only
+        if sc is None or not env.started:  # before the first reset, or after close: the road only
             r.set_scenario(None, None, None)
             return r.draw()
         r.set_scenario(sc.id, *scenario_geometry(env.scenario_set.net_file, sc, env.config.path_resolution))
         n = len(sc.targets)
-        states, present = env.traffic.window()
-        lengths, widths = env.traffic.sizes
-        sizes = np.column_stack([lengths[:n], widths[:n]])
-        dropped = env._dropped if env._dropped is not None else np.ones(len(states) - 1, bool)
-        keep = np.flatnonzero(~np.asarray(dropped, bool))
+        states, present = env.target_window()
+        sizes = env.target_sizes()[:n]
+        keep = np.flatnonzero(~env.dropped)
         futures = fut_present = None
         if keep.size:
             futures, fut_present = states[1:][keep][:, :n], present[1:][keep][:, :n]
-        core = getattr(env, "_core", None)
-        t = float(core.t[0]) if core is not None else 0.0
         return r.draw(np.asarray(center_pose(env.ego_state)), states[0, :n], present[0, :n], sizes, futures,
-                      fut_present, text=f"{sc.id}  t={t:5.1f} s")
+                      fut_present, text=f"{sc.id}  t={env.episode_time:5.1f} s")
 
     def close(self) -> None:
         self.renderer.close()

@@ -77,6 +77,7 @@ class SumoTraffic:
         self._widths = np.zeros(max_targets)
         self._known_types: set[str] = set()
         self._known_routes: set[str] = set()
+        self._atexit = False
 
     # ------------------------------------------------------------ lifecycle
     @property
@@ -110,7 +111,9 @@ class SumoTraffic:
         self._sumo = sumo
         if self.api_name == "libsumo":
             _ACTIVE_LIBSUMO = self
-            atexit.register(self.close)
+            if not self._atexit:  # once per object: a bank's filler starts and stops many times
+                atexit.register(self.close)
+                self._atexit = True
 
     def close(self) -> None:
         """Stop SUMO; safe to call twice."""

@@ -1,0 +1,158 @@
+"""The engine every env runs, and what its adapters share.
+
+:class:`Engine` steps E environments of one scenario set: the batched
+:class:`env.core.JunctionCore`, a target source (:mod:`env.targets`) and the curriculum's
+dropout. :class:`env.junction_env.JunctionEnv` is its E = 1 adapter (Gymnasium),
+:class:`env.vector.BatchedJunctionVecEnv` its E-env adapter (stable-baselines3). Written once,
+here: the spaces, the info dicts, the curriculum hooks and
+the reset arguments (seed, ``options={"scenario": id, "any_split": bool}``).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from env import reward
+from env.config import EnvConfig
+from env.core import JunctionCore
+from env.curriculum import N, Curriculum
+from env.observation import LAYOUT
+from env.road import scenario_road
+from env.termination import OUTCOMES
+from generate.scenario import Scenario, ScenarioError, ScenarioSet
+from sumo_net.geometry import GeometryError, drivable_area
+
+
+def make_spaces(curriculum: Curriculum) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """(observation space, action space) of one env: 129 float32 values; 2 or 3 in [-1, 1]."""
+    return (gym.spaces.Box(-np.inf, np.inf, (LAYOUT.size,), np.float32),
+            gym.spaces.Box(-1.0, 1.0, (curriculum.action_dim,), np.float32))
+
+
+def check_reset_args(seed, options) -> dict:
+    """``reset``'s seed (None or an int >= 0) and options (None or a dict), checked; the options."""
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0):
+        raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+    if options is not None and not isinstance(options, dict):
+        raise ValueError(f"options must be a dict or None, got {options!r}")
+    return options or {}
+
+
+class Engine:
+    """E environments of one scenario set, stepped together.
+
+    Args:
+        scenario_set: the set; ``pool`` the scenarios an episode draws from (a split), ``split``
+            its name (for messages).
+        n_envs: E.
+        curriculum: the dropout curriculum (shared by the E envs).
+        config: the env's config.
+        source: where target states come from (:mod:`env.targets`).
+    """
+
+    def __init__(self, scenario_set: ScenarioSet, pool: tuple[Scenario, ...], split: str | None, n_envs: int,
+                 curriculum: Curriculum, config: EnvConfig, source):
+        self.scenario_set, self.pool, self.split = scenario_set, pool, split
+        self.n, self.curriculum, self.config, self.source = n_envs, curriculum, config, source
+        self.observation_space, self.action_space = make_spaces(curriculum)
+        self.index = {sc.id: i for i, sc in enumerate(scenario_set.scenarios)}
+        self.pool_index = np.array([self.index[sc.id] for sc in pool], dtype=np.int64)
+        self.scenario = np.zeros(n_envs, dtype=np.int64)  # index into scenario_set.scenarios
+        self.step_index = np.zeros(n_envs, dtype=np.int64)  # ego steps since the episode began
+        self.dropped = np.ones((n_envs, N), dtype=bool)  # future states the last observation dropped
+        self._core: JunctionCore | None = None
+        self._roads: dict[int, object] = {}
+        self._pred = curriculum.action_dim == 3
+
+    # ------------------------------------------------------------ parts
+    @property
+    def core(self) -> JunctionCore:
+        """The batched core (made on first use: the drivable area is read from the net)."""
+        if self._core is None:
+            self._core = JunctionCore(self.n, self.config, drivable_area(self.scenario_set.net_file))
+        return self._core
+
+    def road(self, i: int):
+        """The reference path of scenario ``i`` (computed once)."""
+        road = self._roads.get(i)
+        if road is None:
+            sc = self.scenario_set.scenarios[i]
+            try:
+                road = scenario_road(self.scenario_set.net_file, sc, self.config.path_resolution)
+            except GeometryError as exc:
+                raise ScenarioError(
+                    f"{self.scenario_set.root / 'manifest.json'}: scenario {sc.id!r} field 'goal.lane' = "
+                    f"{sc.goal.lane!r}: {exc}"
+                ) from None
+            self._roads[i] = road
+        return road
+
+    def scenario_of(self, e: int) -> Scenario:
+        return self.scenario_set.scenarios[int(self.scenario[e])]
+
+    # ------------------------------------------------------------ episodes
+    def choose(self, options: dict, rng: np.random.Generator) -> int:
+        """The scenario (set index) of a new episode: ``options["scenario"]`` (of the pool; of another
+        split only with ``options["any_split"]``), else one drawn from the pool with ``rng``."""
+        if "scenario" not in options:
+            return int(self.pool_index[int(rng.integers(len(self.pool)))])
+        sc = self.scenario_set.by_id(options["scenario"])
+        if not options.get("any_split", False) and sc not in self.pool:
+            raise ScenarioError(
+                f"{self.scenario_set.root / 'manifest.json'}: scenario {sc.id!r} is in split {sc.split!r}, this env "
+                f"draws from split {self.split!r}; pass options={{'scenario': ..., 'any_split': True}} "
+                "to use it anyway"
+            )
+        return self.index[sc.id]
+
+    def start(self, e: int, i: int) -> None:
+        """Env ``e`` begins an episode of scenario ``i`` (set index)."""
+        sc = self.scenario_set.scenarios[i]
+        road = self.road(i)
+        self.source.start(np.array([i]))
+        self.core.reset(e, road, sc.ego.s, sc.ego.speed, sc.goal.heading_tolerance)
+        self.scenario[e] = i
+        self.step_index[e] = 0
+
+    def first_obs(self, idx: np.ndarray) -> np.ndarray:
+        """(E', 129) observations of the envs ``idx`` at the start of their episodes."""
+        s = self.scenario[idx]
+        states, present = self.source.windows(s, self.step_index[idx])
+        obs = self.core.observe(states, present, self.source.sizes(s), first=True, idx=idx).obs
+        drop, _ = self.curriculum.drop(None)
+        self.dropped[idx] = drop
+        return LAYOUT.drop_future(obs, drop)
+
+    # ------------------------------------------------------------ stepping
+    def step(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        """Every env one step with checked actions (E, A): observations (E, 129) float32, rewards
+        (E,) float64, outcome codes (E,) and info dicts (the terminal keys where an episode ended;
+        no env is restarted here)."""
+        core = self.core
+        core.apply(act)
+        self.step_index += 1
+        s = self.scenario
+        states, present = self.source.windows(s, self.step_index)
+        drop, bonus = self.curriculum.drop(act)
+        res = core.observe(states, present, self.source.sizes(s), bonus=bonus)
+        self.dropped[:] = drop
+        obs = LAYOUT.drop_future(res.obs, drop)
+        infos = [reward.info(row, b) for row, b in zip(res.terms.tolist(), bonus.tolist(), strict=True)]
+        for e, info in enumerate(infos):
+            info["dropped"] = self.dropped[e].copy()
+        if self._pred:
+            for e, p in enumerate(np.clip(act[:, 2], -1, 1).tolist()):
+                infos[e]["pred"] = p
+        code = res.code
+        for e in np.flatnonzero(code).tolist():
+            info = infos[e]
+            info["outcome"] = OUTCOMES[code[e]]
+            info["is_success"] = info["outcome"] == "goal"
+            info["scenario"] = self.scenario_of(e).id
+        return obs, res.total, code, infos
+
+    # ------------------------------------------------------------ curriculum hooks
+    def set_phase(self, phase: int) -> None:
+        """Curriculum 1's phase (shared by the E envs)."""
+        self.curriculum.set_phase(phase)
