@@ -120,7 +120,7 @@ def test_gym_ids_and_spaces(fourway_set, tjunction_set, closing):
         assert env.action_space.shape == (2,)
         np.testing.assert_array_equal(env.action_space.low, -1.0)
         np.testing.assert_array_equal(env.action_space.high, 1.0)
-        assert not env.unwrapped.traffic.running  # nothing starts before reset
+        assert not env.unwrapped.started  # nothing starts before reset
         obs, _ = env.reset(seed=0)
         assert env.observation_space.contains(obs)
         assert env.unwrapped.scenario.split == "train"
@@ -146,7 +146,7 @@ def test_reset_observation_matches_hand_computation(fourway_set, closing):
     net = read_net(str(sset.net_file))
     lane_len = net.getLane("S_in_0").getLength()
     sc = next(s for s in sset.scenarios if s.goal.direction == "straight" and s.ego.s < lane_len - 20)
-    env = closing(JunctionEnv(fourway_set, split=None, curriculum="c1"))
+    env = closing(JunctionEnv(fourway_set, split=None, curriculum="c1", targets="live"))  # SUMO is asked below
     env.set_phase(0)  # keep every future state
     obs, _ = env.reset(options={"scenario": sc.id})
     assert obs.dtype == np.float32 and obs.shape == (129,)
@@ -183,9 +183,10 @@ def test_reset_observation_matches_hand_computation(fourway_set, closing):
     np.testing.assert_allclose(obs[S["targets_now"]].reshape(5, 4), expected_now, atol=1e-4)
 
     # future state 4 is what SUMO reports right now (it runs N steps ahead of the ego)
-    sumo = env.traffic.sumo
+    traffic = env.targets.traffic
+    sumo = traffic.sumo
     fut = {}
-    for vid in env.traffic.target_ids:
+    for vid in traffic.target_ids:
         fx, fy = sumo.vehicle.getPosition(vid)
         h = math.pi / 2 - math.radians(sumo.vehicle.getAngle(vid))
         half_len = 0.5 * sumo.vehicle.getLength(vid)
@@ -193,10 +194,10 @@ def test_reset_observation_matches_hand_computation(fourway_set, closing):
         rx, ry = to_frame(tx - ex, ty - ey, eh)
         fut[vid] = [rx, ry, sumo.vehicle.getSpeed(vid), wrap_angle(h - eh)]
     # same slot order as now (nearest now first)
-    states, _ = env.traffic.window()
+    states, _ = env.target_window()
     dist_now = np.hypot(states[0, : len(sc.targets), 0] - ex, states[0, : len(sc.targets), 1] - ey)
     expected_fut = np.zeros((5, 4))
-    expected_fut[: len(sc.targets)] = [fut[env.traffic.target_ids[j]] for j in np.argsort(dist_now, kind="stable")]
+    expected_fut[: len(sc.targets)] = [fut[traffic.target_ids[j]] for j in np.argsort(dist_now, kind="stable")]
     np.testing.assert_allclose(obs[S["targets_future_4"]].reshape(5, 4), expected_fut, atol=1e-4)
     assert not np.allclose(expected_fut[:3], expected_now[:3], atol=0.1)  # 0.4 s later: moved
 
@@ -211,8 +212,8 @@ def test_collision_with_a_crossing_target(fw_env):
     assert trace[-1][1] == pytest.approx(-1000.0 + info["advance_long"] + info["advance_lat"])
     # independent check: the footprints intersect (shapely), in the target's "now" state
     ego = ego_polygon(fw_env)
-    states, present = fw_env.traffic.window()
-    lengths, widths = fw_env.traffic.sizes
+    states, present = fw_env.target_window()
+    lengths, widths = fw_env.target_sizes().T
     hits = [ego.intersects(Polygon(corners(*states[0, j, [0, 1, 3]], lengths[j], widths[j])))
             for j in range(len(sc.targets)) if present[0, j]]
     assert any(hits)

@@ -40,7 +40,7 @@ def test_gymnasium_and_sb3_env_checkers(request, closing, env_id, set_name, curr
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     env = closing(gym.make(env_id, scenarios=request.getfixturevalue(set_name), curriculum=curriculum))
-    gym_check_env(env.unwrapped, skip_render_check=True)  # a second libsumo env cannot start
+    gym_check_env(env.unwrapped)  # the render check makes a second env: fine on the bank
     sb3_check_env(env)
     assert env.action_space.shape == ((3,) if curriculum == "c2" else (2,))
 

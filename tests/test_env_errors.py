@@ -162,7 +162,7 @@ def test_unreachable_goal_lane_is_an_error_naming_the_scenario(set_copy, closing
         env.reset(options={"scenario": sid})
     msg = str(err.value)
     assert "'S_in_0'" in msg and "'S_out_0'" in msg and sid in msg and str(set_copy) in msg
-    assert not env.traffic.running  # failed before SUMO started
+    assert not env.started  # failed before the episode started
     obs, _ = env.reset(options={"scenario": env.scenario_set.scenarios[0].id})  # the others still work
     assert obs.shape == (129,)
 

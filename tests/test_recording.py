@@ -48,7 +48,7 @@ def recorded(small_set, tmp_path_factory):
     seen = {"ego": [], "targets": [], "present": [], "terms": [], "actions": [], "rewards": []}
 
     def snap():
-        states, present = env.traffic.window()
+        states, present = env.target_window()
         seen["ego"].append(env.ego_state)
         seen["targets"].append(states[0].copy())
         seen["present"].append(present[0].copy())
@@ -67,7 +67,7 @@ def recorded(small_set, tmp_path_factory):
             last_window = snap()
             if terminated or truncated:
                 break
-        seen["info"], seen["window"], seen["sizes"] = info, last_window, env.traffic.sizes
+        seen["info"], seen["window"], seen["sizes"] = info, last_window, env.target_sizes().T
         assert rec.paths and len(rec.paths) == 1, "one file per finished episode"
     finally:
         env.close()

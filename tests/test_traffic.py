@@ -150,11 +150,11 @@ def test_absent_targets_are_zero_and_the_ego_is_not_a_sumo_vehicle(fourway_set, 
     scenarios = load_scenario_set(set_dir).scenarios
     sid = scenarios[1].id
     _delay_second_target(set_dir, sid)
-    env = closing(JunctionEnv(set_dir, split=None, curriculum="c1"))
+    env = closing(JunctionEnv(set_dir, split=None, curriculum="c1", targets="live"))
     env.set_phase(0)  # observe every future state
 
     obs, _ = env.reset(options={"scenario": sid})
-    traffic = env.traffic
+    traffic = env.targets.traffic
     sumo = traffic.sumo
     pending_vid = traffic.target_ids[1]
     assert pending_vid in sumo.simulation.getPendingVehicles()
@@ -189,25 +189,26 @@ def test_absent_targets_are_zero_and_the_ego_is_not_a_sumo_vehicle(fourway_set, 
     assert pending_vid not in sumo.vehicle.getIDList()
     env.reset(options={"scenario": scenarios[0].id})
     env.step(np.zeros(2, np.float32))
-    assert set(sumo.vehicle.getIDList()) == set(env.traffic.target_ids)
+    assert set(sumo.vehicle.getIDList()) == set(traffic.target_ids)
 
 
 def test_targets_gone_from_the_network_are_absent(fourway_set, closing):
     """Waiting at rest until the time-out, targets reach the end of their routes and leave: from
     then on their slots are zero, first in the future rows, then now."""
-    env = closing(JunctionEnv(fourway_set, split=None, curriculum="c1"))
+    env = closing(JunctionEnv(fourway_set, split=None, curriculum="c1", targets="live"))
+    traffic = env.targets.traffic
     env.set_phase(0)
     gone_seen = future_first = False
     for scenario in env.scenario_set.scenarios[:4]:
         env.reset(options={"scenario": scenario.id})
-        sumo = env.traffic.sumo
+        sumo = traffic.sumo
         was_present = np.zeros(5, dtype=bool)
         for _ in range(150):
             obs, _, terminated, _, _ = env.step(np.zeros(2, np.float32))
-            states, present = env.traffic.window()
+            states, present = traffic.window()
             alive = set(sumo.vehicle.getIDList())
-            assert alive <= set(env.traffic.target_ids)  # the ego is never a SUMO vehicle
-            for slot, vid in enumerate(env.traffic.target_ids):
+            assert alive <= set(traffic.target_ids)  # the ego is never a SUMO vehicle
+            for slot, vid in enumerate(traffic.target_ids):
                 assert present[-1, slot] == (vid in alive)
             np.testing.assert_array_equal(states[~present], 0.0)
             now = LAYOUT.view(obs, "targets_now").reshape(5, 4)
@@ -242,34 +243,34 @@ def test_sumo_starts_lazily_and_close_is_idempotent(fw, closing):
 
 
 def test_env_does_not_start_sumo_before_reset(fourway_set, closing):
-    env = closing(JunctionEnv(fourway_set))
-    assert not env.traffic.running
+    env = closing(JunctionEnv(fourway_set, targets="live"))
+    assert not env.targets.running
     env.close()
     env.close()
     env.reset(seed=0)
-    assert env.traffic.running
+    assert env.targets.running
     env.close()
-    assert not env.traffic.running
+    assert not env.targets.running
     env.close()
 
 
 def test_second_simulation_in_one_process_is_refused(fourway_set, tjunction_set, closing):
-    first = closing(JunctionEnv(fourway_set))
-    second = closing(JunctionEnv(tjunction_set))  # constructing is fine: nothing starts
+    first = closing(JunctionEnv(fourway_set, targets="live"))
+    second = closing(JunctionEnv(tjunction_set, targets="live"))  # constructing is fine: nothing starts
     first.reset(seed=1)
     with pytest.raises(SimulationAlreadyRunning, match="already running in this process") as err:
         second.reset(seed=1)
     msg = str(err.value)
     assert "one simulation per process" in msg and str(fourway_set) in msg and "SubprocVecEnv" in msg
     assert isinstance(err.value, RuntimeError)
-    assert not second.traffic.running
+    assert not second.targets.running
     first.step(np.zeros(2, np.float32))  # the first simulation is untouched
-    assert first.traffic.running
+    assert first.targets.running
     with pytest.raises(SimulationAlreadyRunning):
-        closing(SumoTraffic(first.traffic.net_file)).start()
+        closing(SumoTraffic(first.targets.traffic.net_file)).start()
     first.close()
     obs, _ = second.reset(seed=1)  # once the first is closed, the second may start
-    assert obs.shape == (129,) and second.traffic.running
+    assert obs.shape == (129,) and second.targets.running
 
 
 def test_missing_net_file(tmp_path):

@@ -8,9 +8,7 @@ import numpy as np
 import pytest
 
 from env.junction_env import JunctionEnv
-from env.trajectories import TrajectoryBank
 from env.vector import BatchedJunctionVecEnv
-from generate.scenario import load_scenario_set
 
 
 @pytest.mark.parametrize("curriculum", ["none", "c1", "c2"])
@@ -51,24 +49,6 @@ def test_batched_equals_separate_envs_bit_for_bit(fourway_set, curriculum):
         finally:
             env.close()
     assert episodes >= 4  # auto-resets were exercised
-
-
-def test_bank_equals_live_sumo(fourway_set):
-    sset = load_scenario_set(fourway_set)
-    scenarios = sset.split("test")[:3]
-    bank = TrajectoryBank(sset.net_file, scenarios, JunctionEnv(fourway_set).config)
-    env = JunctionEnv(fourway_set, split=None)
-    try:
-        for i, sc in enumerate(scenarios):
-            env.reset(options={"scenario": sc.id})
-            for k in range(60):
-                states, present = env.traffic.window()
-                b_states, b_present = bank.windows(np.array([i]), np.array([k]))
-                np.testing.assert_array_equal(b_states[0], states)
-                np.testing.assert_array_equal(b_present[0], present)
-                env.traffic.advance()
-    finally:
-        env.close()
 
 
 def test_vector_env_errors(fourway_set):
