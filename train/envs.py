@@ -54,9 +54,7 @@ def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfi
     fns = [
         _monitored(env_factory(scenarios, split, curriculum, config, c2), Monitor) for _ in range(n_envs)
     ]
-    if vec == "dummy":
-        if n_envs != 1:
-            raise ValueError("vec='dummy' runs envs in this process; libsumo allows one, so n_envs must be 1")
+    if vec == "dummy":  # envs on the trajectory bank: any number of them in this process
         return DummyVecEnv(fns)
     if vec != "subproc":
         raise ValueError(f"unknown vec {vec!r}; choose 'batched', 'workers', 'subproc' or 'dummy'")
