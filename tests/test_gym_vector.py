@@ -38,13 +38,20 @@ def test_make_vec_equals_sync_vector_env_of_junction_envs(fourway_set, curriculu
             a = fast.action_space.sample()
             r1 = fast.step(a)
             r2 = sync.step(a)
+            # as env/vector.py documents: the batched KS1 step sums in another order than the one-env
+            # path (float64 differs by ~1e-15), so rewards agree as float32, float64 terms to 1e-9
             for x, y, name in zip(r1[:4], r2[:4], ("obs", "reward", "terminated", "truncated"), strict=True):
+                if name == "reward":
+                    x, y = x.astype(np.float32), y.astype(np.float32)
                 np.testing.assert_array_equal(x, y, err_msg=f"{name} at step {t}")
             assert sorted(r1[4]) == sorted(r2[4]), t
             for key in r1[4]:
-                np.testing.assert_array_equal(r1[4][key], r2[4][key], err_msg=f"info {key} at step {t}")
+                if r1[4][key].dtype == np.float64:
+                    np.testing.assert_allclose(r1[4][key], r2[4][key], rtol=0, atol=1e-9, err_msg=f"{key} at {t}")
+                else:
+                    np.testing.assert_array_equal(r1[4][key], r2[4][key], err_msg=f"info {key} at step {t}")
             np.testing.assert_array_equal(r1[1][prev_term], 0.0)  # NEXT_STEP: the reset, reward 0
-            assert r1[4]["_scenario"][prev_term].all()
+            assert not prev_term.any() or r1[4]["_scenario"][prev_term].all()
             ends += int(r1[2].sum())
             restarts += int(prev_term.sum())
             prev_term = r1[2]
