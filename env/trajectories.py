@@ -179,17 +179,20 @@ class TrajectoryBank:
                 if key != self.key:
                     return
                 filled, ids = data["filled"], data["ids"].tolist()
-                if ids != self.ids or data["states"].shape != self.states.shape:
-                    raise ValueError(f"holds {len(ids)} scenarios of shape {data['states'].shape}, "
-                                     f"the set {len(self.ids)} of shape {self.states.shape}")
                 take = filled & ~self.filled
-                if take.any():
-                    self.states[take] = data["states"][take]
-                    self.present[take] = data["present"][take]
-                    self.sizes[take] = data["sizes"][take]
-                    self.filled |= take
-                    if not merge:
-                        self._dirty = False
+                if not take.any():
+                    return
+                states, present, sizes = data["states"], data["present"], data["sizes"]  # each read once
+                if ids != self.ids or states.shape != self.states.shape:
+                    raise ValueError(f"holds {len(ids)} scenarios of shape {states.shape}, "
+                                     f"the set {len(self.ids)} of shape {self.states.shape}")
+                if take.all():  # a fresh bank and a complete file: no copies
+                    self.states, self.present, self.sizes = states, present, sizes
+                else:
+                    self.states[take], self.present[take], self.sizes[take] = states[take], present[take], sizes[take]
+                self.filled |= take
+                if not merge:
+                    self._dirty = False
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise BankCacheError(f"{path}: unreadable trajectory-bank cache ({type(exc).__name__}: {exc}); "
                                  "delete it and it is rebuilt") from None
