@@ -163,3 +163,17 @@ def test_an_unwritable_set_keeps_the_bank_in_memory_with_one_warning(set_copy):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         bank.fill([1])  # no second warning
+
+
+def test_generate_force_replaces_a_set_with_its_cache(tmp_path, sumo_cache):
+    from generate.sampling import default_settings
+    from generate.writer import generate_set
+
+    out = generate_set(default_settings("four-way", count=6, seed=1), tmp_path / "set")
+    bank = TrajectoryBank(load_scenario_set(out), EnvConfig())
+    bank.fill([0])
+    assert bank.path.is_file()
+    generate_set(default_settings("four-way", count=6, seed=2), out, force=True)  # the cache does not stop it
+    assert not (out / ".cache").exists()  # replaced as a whole: no stale bank left
+    fresh = TrajectoryBank(load_scenario_set(out), EnvConfig())
+    assert fresh.key != bank.key and not fresh.filled.any()
