@@ -72,7 +72,6 @@ def copy_run(done_run, tmp_path: Path) -> Path:
     (["--envs", "x"], "expected a whole number, got 'x'"),
     (["--envs", "2", "--n-steps", "16", "--batch-size", "24"], "batch_size 24 must divide the 32 samples"),
     (["--vec", "workers", "--workers", "3", "--envs", "4"], "4 envs do not split evenly over 3 workers"),
-    (["--vec", "dummy", "--envs", "2"], "so n_envs must be 1"),
     (["--name", "a/b"], "a run name is one directory name"),
 ])
 def test_bad_values_get_one_line_before_any_work(flags, message, tmp_path, monkeypatch, capsys):

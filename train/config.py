@@ -113,8 +113,6 @@ class TrainConfig:
             raise ValueError(f"vec must be one of {', '.join(VEC_KINDS)}, got {self.vec!r}")
         if self.vec == "workers" and self.ppo.n_envs % self.workers:
             raise ValueError(f"{self.ppo.n_envs} envs do not split evenly over {self.workers} workers")
-        if self.vec == "dummy" and self.ppo.n_envs != 1:  # checked by make_vec_env too, but only after the setup
-            raise ValueError("vec='dummy' runs envs in this process; libsumo allows one, so n_envs must be 1")
 
     def to_dict(self) -> dict:
         return asdict(self)
