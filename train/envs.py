@@ -29,8 +29,8 @@ def env_factory(scenarios: Path, split: str, curriculum: str, config: EnvConfig,
 def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfig, c2=None, split: str = "train",
                  vec: str = "batched", workers: int = 1):
     """``n_envs`` monitored envs: all batched in this process (``vec="batched"``, the fastest), one
-    live libsumo simulation per subprocess (``vec="subproc"``), or one live env in this process
-    (``vec="dummy"``: libsumo holds one simulation per process)."""
+    live libsumo simulation per subprocess (``vec="subproc"``), or ``n_envs`` single envs on the
+    trajectory bank in this process (``vec="dummy"``, SB3's DummyVecEnv)."""
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
