@@ -1,9 +1,15 @@
-"""Footprints, separating-axis collision and the off-road test, batched over environments."""
+"""Footprints, separating-axis collision and the off-road test, batched over environments.
+
+The overlap test is the kernel :func:`env.kernels.overlap_one`; the off-road test is shapely's
+point-in-polygon against the drivable area.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import shapely
+
+from env import kernels
 
 
 def corners(cx, cy, yaw, length, width) -> np.ndarray:
@@ -20,9 +26,7 @@ def corners(cx, cy, yaw, length, width) -> np.ndarray:
 
 
 def rectangles_overlap(a_pose: np.ndarray, a_size: np.ndarray, b_pose: np.ndarray, b_size: np.ndarray) -> np.ndarray:
-    """Separating-axis test of rectangle a against rectangles b.
-
-    Pairs whose bounding circles are apart are decided without the axis test.
+    """Separating-axis test of rectangle a against rectangles b (:func:`env.kernels.overlap_one`).
 
     Args:
         a_pose: (E, 3) [x, y, yaw]; a_size: (2,) or (E, 2) [length, width].
@@ -31,25 +35,13 @@ def rectangles_overlap(a_pose: np.ndarray, a_size: np.ndarray, b_pose: np.ndarra
     Returns:
         (E, M) bool, True where the rectangles overlap (touching counts).
     """
-    a_size = np.broadcast_to(a_size, (*a_pose.shape[:-1], 2))
-    dx = b_pose[..., 0] - a_pose[:, None, 0]
-    dy = b_pose[..., 1] - a_pose[:, None, 1]
-    reach = 0.5 * (np.hypot(a_size[:, 0], a_size[:, 1])[:, None] + np.hypot(b_size[..., 0], b_size[..., 1]))
-    near = dx * dx + dy * dy <= reach * reach
-    if not near.any():
-        return near
-    ca, sa = np.cos(a_pose[:, None, 2]), np.sin(a_pose[:, None, 2])
-    cb, sb = np.cos(b_pose[..., 2]), np.sin(b_pose[..., 2])
-    la, wa = a_size[:, None, 0] / 2, a_size[:, None, 1] / 2
-    lb, wb = b_size[..., 0] / 2, b_size[..., 1] / 2
-    cab = np.abs(ca * cb + sa * sb)  # |cos(yb - ya)|
-    sab = np.abs(sa * cb - ca * sb)  # |sin(yb - ya)|
-    # on a's axes (u_a, v_a): a's half extents are la, wa; b's are lb*cab + wb*sab, lb*sab + wb*cab
-    sep_ua = np.abs(dx * ca + dy * sa) > la + lb * cab + wb * sab
-    sep_va = np.abs(-dx * sa + dy * ca) > wa + lb * sab + wb * cab
-    sep_ub = np.abs(dx * cb + dy * sb) > lb + la * cab + wa * sab
-    sep_vb = np.abs(-dx * sb + dy * cb) > wb + la * sab + wa * cab
-    return near & ~(sep_ua | sep_va | sep_ub | sep_vb)
+    a_pose = np.ascontiguousarray(a_pose, dtype=np.float64)
+    b_pose = np.ascontiguousarray(b_pose, dtype=np.float64)
+    a_size = np.ascontiguousarray(np.broadcast_to(a_size, (*a_pose.shape[:-1], 2)), dtype=np.float64)
+    b_size = np.ascontiguousarray(np.broadcast_to(b_size, (*b_pose.shape[:-1], 2)), dtype=np.float64)
+    out = np.empty(b_pose.shape[:-1], dtype=bool)
+    kernels.overlap_many(a_pose, a_size, b_pose, b_size, out)
+    return out
 
 
 def outside(area, pts: np.ndarray) -> np.ndarray:

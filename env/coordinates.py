@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from env import kernels
+
 
 def sumo_angle_to_heading(angle_deg: np.ndarray | float) -> np.ndarray | float:
     """Compass degrees (clockwise from north) -> radians CCW from +x, wrapped to (-pi, pi]."""
@@ -20,7 +22,7 @@ def sumo_to_centre(x: float, y: float, angle_deg: float, length: float) -> tuple
     """One vehicle, on Python floats: SUMO's front bumper and compass angle -> centre [m] and
     heading [rad], with the same IEEE operations as :func:`sumo_angle_to_heading` and
     :func:`front_to_centre` (numpy's per-call overhead would dominate for a few vehicles)."""
-    heading = wrap_angle_float(math.pi / 2 - math.radians(angle_deg))
+    heading = kernels.wrap(math.pi / 2 - math.radians(angle_deg))
     half = 0.5 * length
     return x - half * math.cos(heading), y - half * math.sin(heading), heading
 
@@ -41,22 +43,14 @@ def centre_to_front(x, y, heading, length):
 
 
 def wrap_angle(a):
-    """Wrap to (-pi, pi]."""
+    """Wrap to (-pi, pi] (arrays of any shape; the kernels' scalar form is :func:`env.kernels.wrap`)."""
     return np.pi - np.mod(np.pi - a, 2 * np.pi)
-
-
-_TWO_PI = 2.0 * math.pi
-
-
-def wrap_angle_float(a: float) -> float:
-    """:func:`wrap_angle` of one Python float (Python's float % is numpy's mod, bit for bit)."""
-    return math.pi - (math.pi - a) % _TWO_PI
 
 
 #: Lower end of the range target headings relative to the ego are reported in, [-3pi/4, 5pi/4):
 #: the cut of the angle sits away from oncoming (pi) and crossing (+-pi/2) traffic, so that the
 #: most common relative headings never jump by 2 pi between steps.
-RELATIVE_HEADING_MIN = -0.75 * np.pi
+RELATIVE_HEADING_MIN = kernels.RELATIVE_HEADING_MIN
 
 
 def wrap_from(a, lo):

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from env.coordinates import RELATIVE_HEADING_MIN, to_frame, wrap_from
+from env import kernels
 
 
 @dataclass(frozen=True)
@@ -115,7 +115,7 @@ assert LAYOUT.size == 129, LAYOUT.size
 
 
 def target_blocks(ego_xy: np.ndarray, ego_yaw: np.ndarray, states: np.ndarray, present: np.ndarray) -> np.ndarray:
-    """The 100 target values for each env.
+    """The 100 target values for each env (the kernel :func:`env.kernels.target_block_one`).
 
     Args:
         ego_xy: (E, 2) ego centre [m]; ego_yaw: (E,) [rad].
@@ -123,50 +123,12 @@ def target_blocks(ego_xy: np.ndarray, ego_yaw: np.ndarray, states: np.ndarray, p
 
     Returns:
         (E, N+1, 5, 4): per time (now, +1..+N) the 5 nearest (by current distance) targets in the
-        ego frame; absent entries are zero.
+        ego frame, heading in [-3pi/4, 5pi/4); absent entries are zero.
     """
-    e, h, m, _ = states.shape
-    dx = states[..., 0] - ego_xy[:, None, None, 0]
-    dy = states[..., 1] - ego_xy[:, None, None, 1]
-    yaw = ego_yaw[:, None, None]
-    rel = np.empty((e, h, m, TARGET_FIELDS))
-    rel[..., 0], rel[..., 1] = to_frame(dx, dy, yaw)
-    rel[..., 2] = states[..., 2]
-    rel[..., 3] = wrap_from(states[..., 3] - yaw, RELATIVE_HEADING_MIN)
-    rel[~present] = 0.0
-    dist = np.where(present[:, 0], dx[:, 0] ** 2 + dy[:, 0] ** 2, np.inf)  # (E, M)
-    order = np.argsort(dist, axis=1, kind="stable")[:, :N_TARGETS]  # (E, <=5)
-    picked = rel[np.arange(e)[:, None], :, order].transpose(0, 2, 1, 3)  # (E, H, <=5, 4)
-    if picked.shape[2] < N_TARGETS:
-        pad = np.zeros((e, h, N_TARGETS - picked.shape[2], TARGET_FIELDS))
-        picked = np.concatenate([picked, pad], axis=2)
-    return picked
-
-
-def target_blocks_one(cx: float, cy: float, yaw: float, c: float, s: float, states: np.ndarray,
-                      present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`target_blocks` of one env with ``c, s = cos(yaw), sin(yaw)`` given (the same IEEE
-    operations without the environment axis).
-
-    Args:
-        states: (N+1, M, 4); present: (N+1, M).
-
-    Returns:
-        (N+1, 5, 4) blocks, and (M,) squared distances of the targets' centres now (for collision).
-    """
-    states = np.asarray(states, dtype=np.float64)  # a float32 array would compute in float32
-    h, m, _ = states.shape
-    dx = states[..., 0] - cx
-    dy = states[..., 1] - cy
-    rel = np.empty((h, m, TARGET_FIELDS))
-    rel[..., 0] = c * dx + s * dy
-    rel[..., 1] = -s * dx + c * dy
-    rel[..., 2] = states[..., 2]
-    rel[..., 3] = wrap_from(states[..., 3] - yaw, RELATIVE_HEADING_MIN)
-    rel[~present] = 0.0
-    d2 = dx[0] ** 2 + dy[0] ** 2
-    order = np.argsort(np.where(present[0], d2, np.inf), kind="stable")[:N_TARGETS]
-    picked = rel[:, order]
-    if m < N_TARGETS:
-        picked = np.concatenate([picked, np.zeros((h, N_TARGETS - m, TARGET_FIELDS))], axis=1)
-    return picked, d2
+    states = np.ascontiguousarray(states, dtype=np.float64)
+    e, h = states.shape[:2]
+    out = np.empty((e, h, N_TARGETS, TARGET_FIELDS))
+    kernels.target_blocks_many(np.ascontiguousarray(ego_xy, dtype=np.float64),
+                               np.ascontiguousarray(ego_yaw, dtype=np.float64), states,
+                               np.ascontiguousarray(present, dtype=np.bool_), out)
+    return out

@@ -1,8 +1,7 @@
 """The paper's reward (section IV-A): advancement each step plus one terminal term, plus the
 curriculum's dropout bonus. This module owns the term names and the total.
 
-The helpers take Python floats or numpy arrays alike, so the one-env float path of
-``env/core.py`` and its batched path call the same code.
+The helpers take Python floats or numpy arrays alike.
 """
 
 from __future__ import annotations

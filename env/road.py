@@ -4,19 +4,19 @@ A :class:`RoadGeometry` is everything the observation needs of one route (ego la
 lane): centreline samples every ``ds`` metres with heading, curvature, lane half-width and the
 lateral clearance to the road boundary on each side, plus the goal stretch in path arc length.
 :class:`PathBatch` stacks several (padded to one length) so that projection and look-ups run
-over a leading environment axis.
+over a leading environment axis, on the compiled kernels of ``env/kernels.py``.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import shapely
 
+from env import kernels
 from generate.scenario import Scenario
 from sumo_net.geometry import GeometryError, drivable_area, lateral_clearance, route_lanes, route_path
 
@@ -44,11 +44,6 @@ class RoadGeometry:
         """(n, F) samples with the fields :attr:`PathBatch.FIELDS`."""
         return np.column_stack([self.xy, self.heading, self.curvature, self.half_width, self.clear_left,
                                 self.clear_right, self.boundary])
-
-    @functools.cached_property
-    def rows(self) -> list[list[float]]:
-        """:attr:`columns` as Python floats, for the one-env path (made once per route)."""
-        return self.columns.tolist()
 
 
 def _smooth(a: np.ndarray, window: int) -> np.ndarray:
@@ -105,8 +100,8 @@ class PathBatch:
         self.goal_half_width = np.zeros(n_envs)
         self.env_index = np.arange(n_envs)
         self.roads: list[RoadGeometry | None] = [None] * n_envs
-        self._offsets = np.arange(self.WINDOW) - self.WINDOW // 4
-        self._window_lo, self._window_hi = int(self._offsets[0]), int(self._offsets[-1]) + 1
+        # the samples searched: last projection + [window_lo, window_hi), clipped to the path
+        self.window_lo, self.window_hi = -(self.WINDOW // 4), self.WINDOW - self.WINDOW // 4
 
     def set(self, e: int, road: RoadGeometry) -> None:
         n = len(road.xy)
@@ -131,75 +126,17 @@ class PathBatch:
         The nearest sample is searched in a window around the previous projection (the ego
         moves less than 5 m per step); after a reset the whole path is searched.
         """
-        e = self.env_index if idx is None else idx
-        if len(e) == 1:  # one env: the float path, the same arithmetic
-            s, lat = self.project_point(float(xy[0, 0]), float(xy[0, 1]), int(e[0]))
-            return np.array([s]), np.array([lat])
-        rows = np.arange(len(e))
-        last, n = self.last[e], self.n[e]
-        if np.any(last < 0):
-            cand = np.broadcast_to(np.arange(self.data.shape[1]), (len(e), self.data.shape[1]))
-        else:
-            cand = np.clip(last[:, None] + self._offsets, 0, (n - 1)[:, None])
-        pts = self.data[e[:, None], cand]  # (E', K, F)
-        d2 = (pts[..., 0] - xy[:, :1]) ** 2 + (pts[..., 1] - xy[:, 1:2]) ** 2
-        j = np.argmin(d2, axis=1)
-        i = cand[rows, j]
-        self.last[e] = i
-        p = pts[rows, j]
-        dx, dy = xy[:, 0] - p[:, 0], xy[:, 1] - p[:, 1]
-        c, s_ = np.cos(p[:, 2]), np.sin(p[:, 2])
-        s = np.clip(i * self.ds + c * dx + s_ * dy, 0.0, (n - 1) * self.ds)
-        return s, -s_ * dx + c * dy
-
-    def project_point(self, x: float, y: float, k: int) -> tuple[float, float]:
-        """:meth:`project` of one point of env ``k``, on Python floats (the same IEEE operations;
-        at E = 1 numpy's per-call overhead would dominate)."""
-        last, n = int(self.last[k]), int(self.n[k])
-        if last < 0:
-            lo, hi = 0, self.data.shape[1]
-        else:  # the window of project(), clipped to the path
-            lo, hi = max(last + self._window_lo, 0), min(last + self._window_hi, n)
-        pts = self.data[k, lo:hi]
-        d2 = (pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2
-        i = lo + int(d2.argmin())
-        self.last[k] = i
-        px, py, heading = self.data[k, i, :3].tolist()
-        dx, dy = x - px, y - py
-        c, s_ = math.cos(heading), math.sin(heading)
-        s = min(max(i * self.ds + c * dx + s_ * dy, 0.0), (n - 1) * self.ds)
-        return s, -s_ * dx + c * dy
-
-    def sample_point(self, s: float, offsets: tuple[float, ...], k: int) -> list[list[float]]:
-        """:meth:`sample` of env ``k`` at arc lengths ``s + offsets``, as lists of floats (the same
-        IEEE operations as the batched path, on the route's :attr:`RoadGeometry.rows`)."""
-        n = int(self.n[k])
-        top, kmax, ds = float(n - 1), max(n - 2, 0), self.ds
-        road = self.roads[k]
-        if road is None:
-            raise RuntimeError(f"env {k} has no reference path yet; reset it first")
-        rows = road.rows
-        out = []
-        for o in offsets:
-            u = min(max((s + o) / ds, 0.0), top)
-            j = min(int(u), kmax)
-            f = u - j
-            lo, hi = rows[j], rows[min(j + 1, n - 1)]
-            out.append([a + (b - a) * f for a, b in zip(lo, hi, strict=True)])
-        return out
+        e = self.env_index if idx is None else np.asarray(idx, dtype=np.int64)
+        xy = np.ascontiguousarray(xy, dtype=np.float64)
+        s, lat = np.empty(len(e)), np.empty(len(e))
+        kernels.project_many(self.data, self.n, self.last, self.ds, e, xy, s, lat, self.window_lo, self.window_hi)
+        return s, lat
 
     def sample(self, s: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
         """Linear interpolation of every field at arc lengths ``s`` (E', K) of the envs ``idx``
         (default: all) -> (E', K, F). Beyond the end the last sample holds."""
-        e = self.env_index if idx is None else idx
-        n = self.n[e]
-        u = np.clip(s / self.ds, 0.0, (n - 1)[:, None].astype(float))
-        k = np.minimum(u.astype(np.int64), np.maximum(n - 2, 0)[:, None])
-        f = (u - k)[..., None]
-        if len(e) == 1:  # one env: index its rows directly (the same values as the general gather)
-            rows = self.data[int(e[0])]
-            lo = rows[k[0]][None]
-            return lo + (rows[k[0] + 1][None] - lo) * f
-        e = e[:, None]
-        lo = self.data[e, k]
-        return lo + (self.data[e, k + 1] - lo) * f
+        e = self.env_index if idx is None else np.asarray(idx, dtype=np.int64)
+        s = np.ascontiguousarray(s, dtype=np.float64)
+        out = np.empty((*s.shape, self.data.shape[2]))
+        kernels.sample_many(self.data, self.n, self.ds, e, s, out)
+        return out

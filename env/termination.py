@@ -2,8 +2,8 @@
 
 This module owns the outcomes, their order and every test that decides one: the goal test, the
 time-out, the friction check (collision and off-road are geometry, decided by their overlap
-tests). The helpers take Python floats or numpy arrays alike, so the one-env float path of
-``env/core.py`` and its batched path call the same code.
+tests in ``env/kernels.py`` and ``env/collision.py``). The helpers take Python floats or numpy
+arrays alike.
 """
 
 from __future__ import annotations
@@ -26,14 +26,6 @@ def outcome(collision: np.ndarray, off_road: np.ndarray, dynamics: np.ndarray, g
     return np.argmax(flags, axis=-1)
 
 
-def outcome_one(collision: bool, off_road: bool, dynamics: bool, goal: bool, time_out: bool) -> int:
-    """:func:`outcome` of one env, on truth values (the one-env path: no numpy call overhead)."""
-    for code, flag in enumerate((collision, off_road, dynamics, goal, time_out), 1):
-        if flag:
-            return code
-    return 0
-
-
 def goal_reached(s, lat, heading_error, start, end, half_width, tolerance):
     """Inside the goal stretch (path arc length ``start`` .. ``end`` and lateral offset within
     ``half_width``) with the heading error within ``tolerance``; floats or (E,) arrays."""
@@ -49,7 +41,7 @@ def dynamics_violated(accel, v, steer, params):
     """Friction circle: ``accel**2 + (v * yaw_rate)**2 > a_max**2`` with the KS yaw rate
     ``v / wheelbase * tan(steer)`` (as :func:`env.dynamics.friction_violation`); floats or arrays.
 
-    numpy's tan for floats too: with numpy's SIMD loops ``math.tan`` differs in the last bit.
+    numpy's tan for floats too, so that a float and an array give the same answer.
     """
     lateral = v * (v / params.wheelbase * np.tan(steer))
     return accel * accel + lateral * lateral > params.a_max**2

@@ -1,15 +1,17 @@
-"""JunctionCore on real road geometry (sumolib, shapely; no simulation)."""
+"""JunctionCore on real road geometry (sumolib, shapely; no simulation) and on hand-computed
+scenes (pure unit tests: a straight synthetic road, no SUMO)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import shapely
 
 from env.collision import corners, outside
 from env.config import EnvConfig
 from env.core import _BOUND, JunctionCore
-from env.dynamics import center_pose
-from env.road import scenario_road
+from env.observation import LAYOUT
+from env.road import RoadGeometry, scenario_road
 from generate.scenario import load_scenario_set
 from sumo_net.geometry import drivable_area
 
@@ -43,60 +45,95 @@ def test_off_road_shortcut_equals_the_polygon_test(fourway_set):
     assert 0.1 * checked < flagged < 0.9 * checked  # both answers were exercised
 
 
-def _random_scene(core: JunctionCore, sset, rng, cfg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Egos on random roads near their path (some at the goal, some at the time-out) and
-    targets scattered around them, some absent: every outcome shows up in one batch."""
-    n = core.n
-    for e in range(n):
-        sc = sset.scenarios[e % len(sset.scenarios)]
-        road = scenario_road(sset.net_file, sc, cfg.path_resolution)
-        s0 = rng.uniform(0, road.length)
-        core.reset(e, road, s0, rng.uniform(0, 12), sc.goal.heading_tolerance)
-        base = core.paths.sample(np.array([[s0]]), np.array([e]))[0, 0]
-        lat = rng.normal(scale=1.5)
-        yaw = base[2] + rng.normal(scale=0.3 if e % 3 else 0.02)
-        core.x[e] = (base[0] - np.sin(base[2]) * lat - core.params.b * np.cos(yaw),
-                     base[1] + np.cos(base[2]) * lat - core.params.b * np.sin(yaw),
-                     rng.uniform(-0.9, 0.9) if e % 4 == 0 else rng.normal(scale=0.05), core.x[e, 3], yaw)
-        core.t[e] = cfg.time_out if e % 7 == 0 else rng.uniform(0, cfg.time_out - 1)
-    states = np.zeros((n, 5, 5, 4))
-    cx, cy, _ = center_pose(core.x, core.params)
-    states[..., 0] = cx[:, None, None] + rng.normal(scale=6, size=(n, 1, 5)) + rng.normal(scale=0.5, size=(n, 5, 5))
-    states[..., 1] = cy[:, None, None] + rng.normal(scale=6, size=(n, 1, 5)) + rng.normal(scale=0.5, size=(n, 5, 5))
-    states[..., 2] = rng.uniform(0, 14, (n, 5, 5))
-    states[..., 3] = rng.uniform(-4, 4, (n, 5, 5))
-    present = rng.random((n, 5, 5)) < 0.8
-    states[~present] = 0.0
-    sizes = np.where(rng.random((n, 5, 1)) < 0.9, [4.5, 1.8], [12.0, 2.5])
-    return states, present, sizes
+DS = 0.25
 
 
-def test_one_env_observe_equals_the_batched_path_bit_for_bit(fourway_set):
-    """JunctionCore.observe's one-env fast path (Python floats) against the batched numpy path,
-    on scenes where every outcome happens: observation, outcome and float64 reward terms."""
-    sset = load_scenario_set(fourway_set)
-    area = drivable_area(sset.net_file)
+def _straight_road(length: float = 50.0) -> RoadGeometry:
+    """A straight road along +x: lane half-width 1.75 m, 5.25 m to the road edge on the left,
+    1.75 m on the right; goal stretch s in [30, 40]."""
+    s = np.arange(0.0, length + 1e-9, DS)
+    n = len(s)
+    return RoadGeometry(lanes=("a", "b"), ds=DS, xy=np.column_stack([s, np.zeros(n)]), heading=np.zeros(n),
+                        curvature=np.zeros(n), half_width=np.full(n, 1.75), clear_left=np.full(n, 5.25),
+                        clear_right=np.full(n, 1.75), boundary=np.full(n, 1.75), goal_s=(30.0, 40.0),
+                        goal_half_width=1.75)
+
+
+def _hand_scene(n_envs: int):
+    """Pure unit test geometry (no SUMO): ``n_envs`` egos on the straight road, centre at
+    (10 + e, lat_e), heading 0, speed 3 m/s; the drivable area is the road's rectangle."""
     cfg = EnvConfig()
-    n = 120
-    seen = set()
-    for seed in range(3):
-        batched, single = JunctionCore(n, cfg, area), JunctionCore(n, cfg, area)
-        scene = _random_scene(batched, sset, np.random.default_rng(seed), cfg)
-        _random_scene(single, sset, np.random.default_rng(seed), cfg)
-        actions = np.random.default_rng(seed).uniform(-1, 1, (n, 2))
-        for first in (True, False):
-            if not first:  # one step on: windowed projection, nonzero advancement
-                batched.apply(actions)
-                single.apply(actions)
-            obs, code, terms, tot = batched.observe(*scene, first=first)
-            for e in range(n):
-                o, c, t, r = single.observe(*(a[e:e + 1] for a in scene), first=first, idx=np.array([e]))
-                np.testing.assert_array_equal(o[0], obs[e], err_msg=f"seed {seed} env {e} first={first}")
-                assert c[0] == code[e], (seed, e, first)
-                np.testing.assert_array_equal(t[0], terms[e])
-                assert r[0] == tot[e], (seed, e, first)
-            seen |= set(code.tolist())
-    assert seen == {0, 1, 2, 3, 4, 5}, seen  # running and every outcome were compared
+    area = shapely.box(-5.0, -1.75, 55.0, 5.25)
+    core = JunctionCore(n_envs, cfg, area)
+    for e in range(n_envs):
+        core.reset(e, _straight_road(), 10.0 + e, 3.0, 0.5)
+    return core, cfg
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_observe_a_hand_computed_scene(n_envs: int):
+    """A target at a known pose relative to the ego, the waypoints, the road block and the
+    outcome of every env, against values computed by hand (to 1e-6, the observation is float32)."""
+    core, cfg = _hand_scene(n_envs)
+    m = 2
+    states = np.zeros((n_envs, 5, m, 4))
+    present = np.zeros((n_envs, 5, m), dtype=bool)
+    for e in range(n_envs):  # target 0: 10 m ahead, 3 m left, heading north at 5 m/s, now and later
+        cx = 10.0 + e
+        states[e, :, 0] = [[cx + 10.0, 3.0 + 0.5 * h, 5.0, np.pi / 2] for h in range(5)]
+        present[e, :, 0] = True
+    sizes = np.tile([4.5, 1.8], (n_envs, m, 1))
+    res = core.observe(states, present, sizes, first=True)
+    obs = res.obs.astype(np.float64)
+    assert res.code.tolist() == [0] * n_envs
+    for e in range(n_envs):
+        lay = {name: obs[e, sl] for name, sl in LAYOUT.slices.items()}
+        np.testing.assert_allclose(lay["ego"], [3.0, 0.0, 0.0, 0.0], atol=1e-6)
+        wp = lay["path"].reshape(5, 3)
+        np.testing.assert_allclose(wp[:, 0], cfg.waypoint_offsets, atol=1e-5)  # along the road ahead
+        np.testing.assert_allclose(wp[:, 1:], 0.0, atol=1e-6)
+        np.testing.assert_allclose(lay["goal"], [0.0, 0.0, 0.0, cfg.time_out], atol=1e-6)
+        np.testing.assert_allclose(lay["road"], [0.0, 0.0, 5.25, 1.75, 1.75, 1.75], atol=1e-6)
+        for h in range(5):
+            block = lay["targets_now" if h == 0 else f"targets_future_{h}"].reshape(5, 4)
+            np.testing.assert_allclose(block[0], [10.0, 3.0 + 0.5 * h, 5.0, np.pi / 2], atol=1e-6)
+            np.testing.assert_array_equal(block[1:], 0.0)  # the absent slot and the padding
+    np.testing.assert_allclose(res.terms, np.tile([0.0, 0.0, 0.0], (n_envs, 1)), atol=1e-12)
+
+    # one step straight ahead at 3 m/s: 0.3 m of advancement, time-left 0.1 s less
+    core.apply(np.zeros((n_envs, 2)))
+    res = core.observe(states, present, sizes)
+    np.testing.assert_allclose(res.obs[:, LAYOUT.slices["goal"]], np.tile([0.0, 0.3, 0.0, cfg.time_out - 0.1],
+                                                                          (n_envs, 1)), atol=1e-5)
+    np.testing.assert_allclose(res.terms[:, 0], cfg.reward.rho_long * 0.3, atol=1e-9)
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_outcomes_of_hand_computed_scenes(n_envs: int):
+    """A target overlapping the ego collides, one 10 cm beyond touching does not; an ego 1.5 m
+    right of the centre pokes 0.59 m over the right road edge (off-road); at s = 35 with heading
+    error 0 the goal is reached; the last env is left running."""
+    core, _ = _hand_scene(n_envs)
+    half_l, half_w = core.params.length / 2, core.params.width / 2
+    states = np.zeros((n_envs, 5, 1, 4))
+    present = np.ones((n_envs, 5, 1), dtype=bool)
+    sizes = np.tile([4.0, 2.0], (n_envs, 1, 1))
+    cx = 10.0 + np.arange(n_envs)
+    # touching along x would be at cx + half_l + 2.0: env 0 overlaps by 0.1 m, the others are 0.1 m clear
+    gap = np.where(np.arange(n_envs) == 0, -0.1, 0.1)
+    states[:, :, 0, 0] = (cx + half_l + 2.0 + gap)[:, None]
+    assert core.observe(states, present, sizes, first=True).code.tolist() == [1] + [0] * (n_envs - 1)
+    if n_envs == 1:
+        return
+    # env 1 off the road on the right (the footprint's corner at y = -1.5 - half_w), env 2 at the goal
+    b = core.params.b
+    core.x[1, :2] = (11.0 - b, -1.5)
+    core.x[2, :2] = (35.0 - b, 0.0)
+    states[2, :, 0, 0] = 100.0  # far away
+    assert -1.5 - half_w < -1.75
+    assert core.observe(states, present, sizes).code.tolist() == [1, 2, 4]
+    states[0, :, 0, 0] += 0.2  # now clear of env 0 as well
+    assert core.observe(states, present, sizes).code[0] == 0
 
 
 def test_apply_rejects_bad_actions_with_their_values(fourway_set):

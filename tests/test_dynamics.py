@@ -267,15 +267,28 @@ def test_center_pose() -> None:
     assert (cx1, cy1) == (3.0, 2.0)
 
 
-def test_constrain_input_scalar_path_equals_batch_path():
-    """The one-state fast path performs the same IEEE operations as the vectorised one."""
-    from env.dynamics import constrain_input
+@pytest.mark.parametrize("n_envs", [1, 5])
+def test_fused_apply_kernel_matches_reference_over_episode(n_envs: int) -> None:
+    """JunctionCore.apply's kernel (action scaling, constraints, KS step, clock) at E = 1 and
+    E = 5 against CommonRoad's KS model integrated by scipy: the same kernel for every E."""
+    from env import kernels
+    from env.dynamics import TABLES
 
-    rng = np.random.default_rng(5)
-    x = np.zeros((400, 5))
-    x[:, 2] = rng.choice([-0.91, 0.91, 0.0, 0.5], 400) + rng.normal(scale=1e-3, size=400) * (rng.random(400) < 0.5)
-    x[:, 3] = rng.choice([-13.9, 45.8, 4.755, 10.0, 0.0], 400) + rng.normal(size=400) * (rng.random(400) < 0.5)
-    u = np.column_stack([rng.uniform(-0.6, 0.6, 400), rng.uniform(-15, 15, 400)])
-    batch = constrain_input(x, u)
-    single = np.array([constrain_input(xi, ui) for xi, ui in zip(x, u, strict=True)])
-    np.testing.assert_array_equal(single, batch)
+    rng = np.random.default_rng(11 + n_envs)
+    x = np.array(INITIAL_STATES[:n_envs], dtype=float)
+    ref = x.copy()
+    prev_accel, t = np.zeros(n_envs), np.zeros(n_envs)
+    actions = rng.uniform(-1.3, 1.3, (40, n_envs, 2))  # some beyond [-1, 1]: clipped
+    for a in actions:
+        u = np.clip(a, -1, 1) * [P_REF.steering.v_max, P_REF.longitudinal.a_max]
+        want_acc = [acceleration_constraints(r[3], ui[1], P_REF.longitudinal) for r, ui in zip(ref, u, strict=True)]
+        assert kernels.apply_actions(x, prev_accel, t, a, DT, VEHICLE1.vector, *TABLES) == -1
+        ref = np.array([_ref_step(r, ui) for r, ui in zip(ref, u, strict=True)])
+        np.testing.assert_allclose(x, ref, rtol=0, atol=TOL)
+        np.testing.assert_allclose(prev_accel, want_acc, rtol=0, atol=1e-5)  # at states 1e-6 apart
+    np.testing.assert_allclose(t, 40 * DT, atol=1e-12)
+    bad = np.zeros((n_envs, 2))
+    bad[-1, 1] = np.nan
+    before = x.copy()
+    assert kernels.apply_actions(x, prev_accel, t, bad, DT, VEHICLE1.vector, *TABLES) == n_envs - 1
+    np.testing.assert_array_equal(x, before)  # a bad action changes nothing

@@ -26,12 +26,12 @@ from env.coordinates import (
     sumo_to_centre,
     to_frame,
     wrap_angle,
-    wrap_angle_float,
 )
 from env.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
 from env.reward import BONUS, REWARD_TERMS, TERMS, info, reward_terms, terminal_table, total
 from env.road import PathBatch, RoadGeometry
-from env.termination import CODE, OUTCOMES, dynamics_violated, goal_reached, outcome, outcome_one, timed_out
+from env import kernels
+from env.termination import CODE, OUTCOMES, dynamics_violated, goal_reached, outcome, timed_out
 
 # ---------------------------------------------------------------- layout
 
@@ -87,9 +87,9 @@ def test_coordinates_round_trip():
     assert (fx, fy) == (pytest.approx(0.0), pytest.approx(-1.0))
 
 
-def test_float_conversions_equal_the_array_ones_bit_for_bit():
-    """The per-vehicle float paths (live SUMO steps, the one-env observation) perform the array
-    functions' IEEE operations: equal results, not merely close."""
+def test_sumo_float_conversion_equals_the_array_one_bit_for_bit():
+    """The per-vehicle float conversion of live SUMO frames (env/traffic.py's fast path) performs
+    the array functions' IEEE operations: equal results, not merely close."""
     rng = np.random.default_rng(1)
     angle, length = rng.uniform(0, 360, 2000), rng.uniform(1, 15, 2000)
     x, y = rng.uniform(-300, 300, 2000), rng.uniform(-300, 300, 2000)
@@ -98,8 +98,18 @@ def test_float_conversions_equal_the_array_ones_bit_for_bit():
     rows = zip(x.tolist(), y.tolist(), angle.tolist(), length.tolist(), strict=True)
     scalar = np.array([sumo_to_centre(*v) for v in rows])
     np.testing.assert_array_equal(scalar, np.column_stack([cx, cy, h]))
-    a = np.concatenate([rng.uniform(-20, 20, 2000), [np.pi, -np.pi, 0.0, 3 * np.pi, -3 * np.pi]])
-    np.testing.assert_array_equal([wrap_angle_float(v) for v in a.tolist()], wrap_angle(a))
+
+
+@pytest.mark.parametrize("wrap", [wrap_angle, kernels.wrap], ids=["array", "kernel"])
+def test_wrap_angle_hand_values(wrap):
+    """(-pi, pi]: pi stays, -pi becomes pi, whole turns vanish (to 1e-12 of a hand value)."""
+    cases = [(0.0, 0.0), (np.pi, np.pi), (-np.pi, np.pi), (3 * np.pi, np.pi), (-3 * np.pi, np.pi),
+             (0.5, 0.5), (0.5 + 2 * np.pi, 0.5), (-0.5 - 4 * np.pi, -0.5), (7.0, 7.0 - 2 * np.pi),
+             (-4.0, 2 * np.pi - 4.0)]
+    for a, want in cases:
+        got = float(wrap(a))
+        assert -np.pi < got <= np.pi and got == pytest.approx(want, abs=1e-12), (a, got, want)
+    assert kernels.wrap_from(-0.75 * np.pi - 1e-9, -0.75 * np.pi) == pytest.approx(1.25 * np.pi)
 
 
 # ---------------------------------------------------------------- collision
@@ -172,7 +182,6 @@ def test_outcome_priority_all_combinations():
         expected = next((i + 1 for i, f in enumerate(flags) if f), 0)
         assert c == expected, (flags, c)
     assert OUTCOMES[outcome(*[np.array([True])] * 5)[0]] == "collision"
-    assert [outcome_one(*flags) for flags in combos.tolist()] == code.tolist()  # the one-env form agrees
     assert CODE == {"none": 0, "collision": 1, "off_road": 2, "dynamics": 3, "goal": 4, "time_out": 5}
 
 
