@@ -1,8 +1,11 @@
 """Env steps per second and reset cost: one env, one process, random actions, resets included.
 
     python benchmarks/bench_env.py [--scenarios DIR] [--steps N] [--repeats R] [--actions uniform|policy]
+        [--profile]
 
-Prints the median over repeats, with the machine's core count.
+Prints the median over repeats, with the machine's core count. Public interfaces only; where a
+step's time goes: ``--profile`` (cProfile of one repeat). Before/after a change, interleaved:
+benchmarks/bench_compare.py.
 """
 
 from __future__ import annotations
@@ -18,37 +21,6 @@ from pathlib import Path
 import numpy as np
 
 
-def breakdown(env, actions) -> tuple[float, list[tuple[str, float]]]:
-    """Mean microseconds per step of the parts of ``JunctionEnv.step``, timed by calling them one
-    by one as ``step`` does (the timer calls add about 0.1 us each)."""
-    from env.observation import LAYOUT
-
-    core, traffic, pc = env._core, env.traffic, time.perf_counter
-    names = ("KS1 step", "SUMO step + read", "window", "observation + termination", "dropout")
-    spent = [0.0] * len(names)
-    for a in actions:
-        act = np.asarray(a, dtype=np.float64).reshape(1, -1)
-        t0 = pc()
-        core.apply(act)
-        t1 = pc()
-        traffic.advance()
-        t2 = pc()
-        states, present = traffic.window()
-        t3 = pc()
-        res = core.observe(states[None], present[None], env._sizes)
-        obs, code = res.obs, res.code
-        t4 = pc()
-        drop, _ = env.curriculum.drop(act)
-        LAYOUT.drop_future(obs, drop)
-        t5 = pc()
-        for i, dt in enumerate((t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
-            spent[i] += dt
-        if code[0]:
-            env.reset()
-    total = sum(spent)
-    return total, [(n, s / len(actions) * 1e6) for n, s in zip(names, spent, strict=True)]
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", type=Path, help="scenario set (default: a fresh 200-scenario four-way set)")
@@ -57,8 +29,6 @@ def main() -> int:
     ap.add_argument("--actions", choices=("uniform", "policy"), default="uniform",
                     help="uniform in [-1, 1] (default), or N(0, 0.37) clipped, as an untrained policy samples")
     ap.add_argument("--profile", action="store_true", help="print a cProfile of one repeat")
-    ap.add_argument("--breakdown", action="store_true",
-                    help="also time the parts of a step (KS1, SUMO, observation, ...), median over repeats")
     args = ap.parse_args()
 
     from env.junction_env import JunctionEnv
@@ -105,9 +75,6 @@ def main() -> int:
     print(f"cores={os.cpu_count()} steps={args.steps} repeats={args.repeats} actions={args.actions}")
     print(f"env steps/s (resets included): {rate:,.0f}   (repeats from {rates[0]:,.0f} to {rates[-1]:,.0f})")
     print(f"step: {step_us:.1f} us   reset: {reset_ms:.2f} ms   resets per {args.steps} steps: {resets:.0f}")
-    if args.breakdown:
-        parts = statistics.median_low([breakdown(env, actions) for _ in range(args.repeats)])
-        print("per step [us]: " + "   ".join(f"{k} {v:.1f}" for k, v in parts[1]))
     env.close()
     return 0
 

@@ -125,8 +125,8 @@ class JunctionCore:
             bonus = np.zeros(n_e)
         cfg, paths = self.cfg, self.paths
         obs = np.empty((n_e, LAYOUT.size), dtype=np.float32)
-        s, lat, head_err, d_long, d_lat = (np.empty(n_e) for _ in range(5))
-        collision, near_edge = np.empty(n_e, dtype=bool), np.empty(n_e, dtype=bool)
+        s, lat, head_err, d_long, d_lat = np.empty((5, n_e))
+        collision, near_edge = np.empty((2, n_e), dtype=bool)
         corners = np.empty((n_e, 4, 2))
         kernels.observe_geometry(
             e, self.x, self.prev_accel, self.yaw0, self.t, self.prev_s, self.prev_lat, cfg.time_out, paths.data,
