@@ -60,12 +60,6 @@ def wrap_from(a, lo):
     return lo + (a - lo) % TWO_PI
 
 
-@njit(cache=True)
-def wrap_array(a, out):
-    for i in range(a.size):
-        out.flat[i] = math.pi - (math.pi - a.flat[i]) % TWO_PI
-
-
 # ---------------------------------------------------------------- KS1 dynamics
 
 
