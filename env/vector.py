@@ -7,9 +7,9 @@ trajectory bank (:class:`env.targets.BankSource`), filled for the pool at constr
 loaded from its disk cache), which is exact because targets never react to the ego. Each env
 resets on its own when its episode ends (SB3 auto-reset, ``terminal_observation`` in its info).
 
-Given the same seeds and actions it returns exactly what E separate :class:`JunctionEnv` give:
-tests compare the observations, float32 rewards and outcomes bit for bit. (The one-env KS1 step
-sums in another order, so float64 ego states may differ in the last digits, about 1e-14.)
+Given the same seeds and actions it returns exactly what E separate :class:`JunctionEnv` give
+(the same compiled kernels, env/kernels.py, run for every E): tests compare the observations,
+float32 rewards and outcomes bit for bit.
 """
 
 from __future__ import annotations

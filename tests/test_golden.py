@@ -3,11 +3,11 @@ through the live env and the batched vector env, give the stored steps.
 
 Float32 rewards, outcome codes, terminated/truncated/done flags, scenario ids and the vector
 env's observations must be equal exactly; float64 ego states to 1e-12 [m, rad, m/s], reward
-terms to 1e-9 and the live env's observations to 1e-9 absolute. The one-env float path of
-``env/core.py`` and the batched path differ in the last digits of the KS1 state (about 1e-14,
-see ``env/vector.py``). Run through the batched path at E = 1 (the planned single engine), the
-live cases keep every reward and outcome; 614 of 634,938 observation values move, all of them
-the 0 m waypoint's x and y in the ego frame, which are rounding noise below 1e-14.
+terms to 1e-9 and the live env's observations to 1e-9 absolute. The tolerances date from when
+the one-env path was a Python-float copy of the batched one; since issue 13 one compiled
+implementation (env/kernels.py) serves every E, and it sums the KS1 step in another order than
+the old numpy matrix products (ego states differ by at most about 7e-15). The "live" cases run
+``JunctionEnv(targets="live")`` (libsumo every step); the vector cases read the trajectory bank.
 ``tests/golden/README.md`` says when regenerating is legitimate.
 """
 

@@ -155,7 +155,7 @@ def run_live(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.
                     other.close()  # safe twice; a later reset() starts SUMO again
             if key not in envs:
                 envs[key] = JunctionEnv(sets[case.layout], split=None, curriculum=case.curriculum,
-                                        evaluation=case.evaluation, config=_config(case.time_out))
+                                        evaluation=case.evaluation, config=_config(case.time_out), targets="live")
             env = envs[key]
             if case.curriculum == "c1":
                 env.set_phase(case.phase)
