@@ -86,12 +86,14 @@ def fit(es: list[int], seconds: list[float]) -> tuple[float, float]:
 
 
 def worktree(commit: str) -> Path:
-    sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", commit], check=True, capture_output=True,
-                         text=True).stdout.strip()
+    sha = subprocess.run(
+        ["git", "-C", str(REPO), "rev-parse", commit], check=True, capture_output=True, text=True
+    ).stdout.strip()
     path = Path(tempfile.gettempdir()) / f"bench-compare-{sha[:10]}"
     if not path.exists():
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(path), sha], check=True,
-                       capture_output=True)
+        subprocess.run(
+            ["git", "-C", str(REPO), "worktree", "add", "--detach", str(path), sha], check=True, capture_output=True
+        )
     return path
 
 
@@ -122,17 +124,33 @@ def main() -> int:
     runs: dict[str, list[dict]] = {k: [] for k in trees}
     for r in range(args.repeats):
         for name, tree in trees.items():
-            cmd = ["nice", "-n", str(args.nice), sys.executable, str(Path(__file__).resolve()), "--measure", str(root),
-                   "--n-envs", *map(str, args.n_envs), "--env-steps", str(args.env_steps),
-                   "--single-steps", str(args.single_steps)]
+            cmd = [
+                "nice",
+                "-n",
+                str(args.nice),
+                sys.executable,
+                str(Path(__file__).resolve()),
+                "--measure",
+                str(root),
+                "--n-envs",
+                *map(str, args.n_envs),
+                "--env-steps",
+                str(args.env_steps),
+                "--single-steps",
+                str(args.single_steps),
+            ]
             env = {**os.environ, "PYTHONPATH": str(tree)}
             res = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env, cwd=tree)
             runs[name].append(json.loads(res.stdout.strip().splitlines()[-1]))
             print(f"repeat {r + 1}/{args.repeats} {name}: {runs[name][-1]}", file=sys.stderr, flush=True)
-    print(f"cores={os.cpu_count()} load={os.getloadavg()[0]:.1f} repeats={args.repeats} nice={args.nice} "
-          f"before={args.before} after={args.after}")
-    for clock, vec_key, single_key in (("wall", "vec_step_s", "single_steps_per_s"),
-                                       ("cpu", "vec_step_cpu_s", "single_steps_per_cpu_s")):
+    print(
+        f"cores={os.cpu_count()} load={os.getloadavg()[0]:.1f} repeats={args.repeats} nice={args.nice} "
+        f"before={args.before} after={args.after}"
+    )
+    for clock, vec_key, single_key in (
+        ("wall", "vec_step_s", "single_steps_per_s"),
+        ("cpu", "vec_step_cpu_s", "single_steps_per_cpu_s"),
+    ):
         print(f"--- {clock} clock (cpu: the measuring process's own CPU time, robust to outside load)")
         print(f"{'':>26} {'before':>10} {'after':>12} {'after/before':>13}")
         med = {k: {} for k in trees}
@@ -142,8 +160,10 @@ def main() -> int:
             b, a = med["before"][e], med["after"][e]
             print(f"E={e:<4} env steps/s         {e / b:>10,.0f} {e / a:>12,.0f} {b / a:>12.2f}x")
         single = {k: statistics.median(x[single_key] for x in runs[k]) for k in trees}
-        print(f"one env (gym.make) steps/s {single['before']:>10,.0f} {single['after']:>12,.0f} "
-              f"{single['after'] / single['before']:>12.2f}x")
+        print(
+            f"one env (gym.make) steps/s {single['before']:>10,.0f} {single['after']:>12,.0f} "
+            f"{single['after'] / single['before']:>12.2f}x"
+        )
         for k in trees:
             fixed, per = fit(args.n_envs, [med[k][e] for e in args.n_envs])
             print(f"cost model {k:>6}: vector step = {fixed * 1e3:.3f} ms + {per * 1e6:.2f} us x E")

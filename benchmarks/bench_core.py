@@ -25,10 +25,19 @@ from env.road import RoadGeometry
 def straight_road(length: float = 80.0, ds: float = 0.25) -> RoadGeometry:
     s = np.arange(0.0, length + 1e-9, ds)
     n = len(s)
-    return RoadGeometry(lanes=("a", "b"), ds=ds, xy=np.column_stack([s, np.zeros(n)]), heading=np.zeros(n),
-                        curvature=np.zeros(n), half_width=np.full(n, 1.75), clear_left=np.full(n, 5.25),
-                        clear_right=np.full(n, 1.75), boundary=np.full(n, 1.75), goal_s=(70.0, 75.0),
-                        goal_half_width=1.75)
+    return RoadGeometry(
+        lanes=("a", "b"),
+        ds=ds,
+        xy=np.column_stack([s, np.zeros(n)]),
+        heading=np.zeros(n),
+        curvature=np.zeros(n),
+        half_width=np.full(n, 1.75),
+        clear_left=np.full(n, 5.25),
+        clear_right=np.full(n, 1.75),
+        boundary=np.full(n, 1.75),
+        goal_s=(70.0, 75.0),
+        goal_half_width=1.75,
+    )
 
 
 def main() -> int:

@@ -26,8 +26,12 @@ def main() -> int:
     ap.add_argument("--scenarios", type=Path, help="scenario set (default: a fresh 200-scenario four-way set)")
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--actions", choices=("uniform", "policy"), default="uniform",
-                    help="uniform in [-1, 1] (default), or N(0, 0.37) clipped, as an untrained policy samples")
+    ap.add_argument(
+        "--actions",
+        choices=("uniform", "policy"),
+        default="uniform",
+        help="uniform in [-1, 1] (default), or N(0, 0.37) clipped, as an untrained policy samples",
+    )
     ap.add_argument("--profile", action="store_true", help="print a cProfile of one repeat")
     args = ap.parse_args()
 

@@ -70,8 +70,13 @@ def run_case(threads: int, repeats: int, mode: str, passive: bool) -> dict:
     env.pop("OMP_WAIT_POLICY", None)
     if passive:
         env["OMP_WAIT_POLICY"] = "PASSIVE"
-    out = subprocess.run([sys.executable, "-c", _CHILD, str(threads), str(repeats), mode], env=env,
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(threads), str(repeats), mode],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -91,10 +96,36 @@ def train_case(scenarios: Path, out: Path, name: str, threads: int, wait_policy:
     import statistics
 
     env = {**os.environ, "OMP_WAIT_POLICY": wait_policy}
-    subprocess.run([sys.executable, "-m", "train.cli", "train", "--scenarios", str(scenarios), "--curriculum", "none",
-                    "--iterations", str(iterations), "--envs", "32", "--n-steps", "64", "--batch-size", "2048",
-                    "--threads", str(threads), "--out", str(out), "--name", name, "--no-progress"],
-                   env=env, check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "train.cli",
+            "train",
+            "--scenarios",
+            str(scenarios),
+            "--curriculum",
+            "none",
+            "--iterations",
+            str(iterations),
+            "--envs",
+            "32",
+            "--n-steps",
+            "64",
+            "--batch-size",
+            "2048",
+            "--threads",
+            str(threads),
+            "--out",
+            str(out),
+            "--name",
+            name,
+            "--no-progress",
+        ],
+        env=env,
+        check=True,
+        capture_output=True,
+    )
     with (out / name / "progress.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))[1:]  # the first iteration includes warm-up
     med = {k: statistics.median(float(r[k]) for r in rows) for k in ("rollout_s", "update_s")}
@@ -113,8 +144,12 @@ def bench_train(iterations: int) -> None:
     for threads, policy in ((1, "PASSIVE"), (2, ""), (2, "PASSIVE")):
         for hog in (False, True):
             name = f"t{threads}-{policy or 'default'}-{'hog' if hog else 'nohog'}"
-            res = _hogged(lambda name=name, threads=threads, policy=policy: train_case(
-                scenarios, tmp / "runs", name, threads, policy, iterations), hog)
+            res = _hogged(
+                lambda name=name, threads=threads, policy=policy: train_case(
+                    scenarios, tmp / "runs", name, threads, policy, iterations
+                ),
+                hog,
+            )
             label = f"--threads {threads}, OMP_WAIT_POLICY={policy or '(default)'}, {'hog' if hog else 'no hog'}"
             print(f"  {label:<58}{res}", flush=True)
     shutil.rmtree(tmp, ignore_errors=True)
@@ -135,8 +170,10 @@ def main() -> None:
     for mode, label in (("forward", "forward b=32"), ("update", "fwd+bwd b=2048")):
         for passive in (False, True):
             for threads in (1, 2):
-                res = [_hogged(lambda: run_case(threads, args.repeats, mode, passive), hog)  # noqa: B023
-                       for hog in (False, True)]
+                res = [
+                    _hogged(lambda: run_case(threads, args.repeats, mode, passive), hog)  # noqa: B023
+                    for hog in (False, True)
+                ]
                 name = f"{label}, {threads} thr, {'PASSIVE' if passive else 'default'}"
                 print(f"{name:<34}{res[0]['median_ms']:>14.2f}{res[1]['median_ms']:>16.2f}", flush=True)
 

@@ -88,10 +88,16 @@ def bare_sumo(root: Path, tiles: int):
                 if rid not in libsumo.route.getIDList():
                     libsumo.route.add(rid, [p + e for e in t.edges])
                 vid = f"{p}{t.id}.{state['episode']}"
-                libsumo.vehicle.add(vid, rid, departLane=str(t.depart_lane), departPos=str(t.depart_pos),
-                                    departSpeed=str(t.depart_speed))
-                libsumo.vehicle.subscribe(vid, (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_ANGLE,
-                                                libsumo.constants.VAR_SPEED))
+                libsumo.vehicle.add(
+                    vid,
+                    rid,
+                    departLane=str(t.depart_lane),
+                    departPos=str(t.depart_pos),
+                    departSpeed=str(t.depart_speed),
+                )
+                libsumo.vehicle.subscribe(
+                    vid, (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_ANGLE, libsumo.constants.VAR_SPEED)
+                )
 
     def run(steps: int) -> int:
         load()
@@ -185,8 +191,10 @@ def main() -> int:
         report("SB3 SubprocVecEnv, 32 live envs", rate(vec_stepper(v), args.steps, args.repeats), 32)
         v.close()
     rollout, update = ppo_iteration(root, args.repeats)
-    print(f"PPO iteration, paper config (16384 samples), batched env: rollout {rollout:.2f} s + "
-          f"update {update:.2f} s = {rollout + update:.2f} s")
+    print(
+        f"PPO iteration, paper config (16384 samples), batched env: rollout {rollout:.2f} s + "
+        f"update {update:.2f} s = {rollout + update:.2f} s"
+    )
     return 0
 
 

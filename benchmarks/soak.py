@@ -52,9 +52,29 @@ def soak_env(scenarios: Path, steps: int, n_envs: int, samples: int) -> list[tup
 
 def soak_train(scenarios: Path, iterations: int, n_envs: int, n_steps: int) -> list[tuple[int, float]]:
     out = Path(tempfile.mkdtemp(prefix="soak-runs-"))
-    cmd = [sys.executable, "-m", "train.cli", "train", "--scenarios", str(scenarios), "--curriculum", "c1",
-           "--iterations", str(iterations), "--envs", str(n_envs), "--n-steps", str(n_steps),
-           "--batch-size", str(min(2048, n_envs * n_steps)), "--out", str(out), "--name", "soak", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "train.cli",
+        "train",
+        "--scenarios",
+        str(scenarios),
+        "--curriculum",
+        "c1",
+        "--iterations",
+        str(iterations),
+        "--envs",
+        str(n_envs),
+        "--n-steps",
+        str(n_steps),
+        "--batch-size",
+        str(min(2048, n_envs * n_steps)),
+        "--out",
+        str(out),
+        "--name",
+        "soak",
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     csv_path, trace, seen = out / "soak" / "progress.csv", [], -1
     try:
@@ -78,8 +98,10 @@ def soak_train(scenarios: Path, iterations: int, n_envs: int, n_steps: int) -> l
 
 
 def report(name: str, unit: str, trace: list[tuple[int, float]]) -> None:
-    print(f"{name}: RSS start {trace[0][1]:.0f} MB ({unit} {trace[0][0]}), end {trace[-1][1]:.0f} MB "
-          f"({unit} {trace[-1][0]}), max {max(r for _, r in trace):.0f} MB")
+    print(
+        f"{name}: RSS start {trace[0][1]:.0f} MB ({unit} {trace[0][0]}), end {trace[-1][1]:.0f} MB "
+        f"({unit} {trace[-1][0]}), max {max(r for _, r in trace):.0f} MB"
+    )
     print("  samples: " + ", ".join(f"{n}:{r:.0f}" for n, r in trace))
 
 
@@ -100,12 +122,18 @@ def main() -> None:
         tmp = Path(tempfile.mkdtemp(prefix="soak-set-"))
         scenarios = generate_set(default_settings("four-way", count=200, seed=0), tmp / "fw")
     t = time.perf_counter()
-    report(f"env: {args.steps} batched steps, {args.envs} envs", "step", soak_env(scenarios, args.steps, args.envs,
-                                                                                  args.samples))
+    report(
+        f"env: {args.steps} batched steps, {args.envs} envs",
+        "step",
+        soak_env(scenarios, args.steps, args.envs, args.samples),
+    )
     print(f"  {time.perf_counter() - t:.0f} s")
     t = time.perf_counter()
-    report(f"train: {args.iterations} iterations of {args.envs} x {args.n_steps}", "iteration",
-           soak_train(scenarios, args.iterations, args.envs, args.n_steps))
+    report(
+        f"train: {args.iterations} iterations of {args.envs} x {args.n_steps}",
+        "iteration",
+        soak_train(scenarios, args.iterations, args.envs, args.n_steps),
+    )
     print(f"  {time.perf_counter() - t:.0f} s")
     if tmp is not None:
         shutil.rmtree(tmp, ignore_errors=True)

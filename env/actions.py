@@ -28,8 +28,11 @@ def check_actions(action, shape: tuple[int, ...], what: str = "action") -> np.nd
         raise ValueError(f"{what} must hold real numbers (float or int), got dtype {arr.dtype}: {action!r}")
     if arr.shape != tuple(shape):
         n = shape[-1]
-        raise ValueError(f"{what} must have {n} values" + (f" for each of {shape[0]} envs" if len(shape) > 1 else "")
-                         + f" (shape {tuple(shape)}), got shape {arr.shape}: {action!r}")
+        raise ValueError(
+            f"{what} must have {n} values"
+            + (f" for each of {shape[0]} envs" if len(shape) > 1 else "")
+            + f" (shape {tuple(shape)}), got shape {arr.shape}: {action!r}"
+        )
     arr = arr.astype(np.float64)
     if not np.all(np.isfinite(arr)):
         bad = np.flatnonzero(~np.isfinite(arr.reshape(-1, shape[-1])).all(axis=1))

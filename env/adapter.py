@@ -16,7 +16,7 @@ import numpy as np
 from env import reward
 from env.config import EnvConfig
 from env.core import JunctionCore
-from env.curriculum import N, Curriculum
+from env.curriculum import Curriculum, N
 from env.observation import LAYOUT
 from env.road import scenario_road
 from env.termination import OUTCOMES
@@ -26,8 +26,10 @@ from sumo_net.geometry import GeometryError, drivable_area
 
 def make_spaces(curriculum: Curriculum) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     """(observation space, action space) of one env: 129 float32 values; 2 or 3 in [-1, 1]."""
-    return (gym.spaces.Box(-np.inf, np.inf, (LAYOUT.size,), np.float32),
-            gym.spaces.Box(-1.0, 1.0, (curriculum.action_dim,), np.float32))
+    return (
+        gym.spaces.Box(-np.inf, np.inf, (LAYOUT.size,), np.float32),
+        gym.spaces.Box(-1.0, 1.0, (curriculum.action_dim,), np.float32),
+    )
 
 
 def check_reset_args(seed, options) -> dict:
@@ -51,8 +53,16 @@ class Engine:
         source: where target states come from (:mod:`env.targets`).
     """
 
-    def __init__(self, scenario_set: ScenarioSet, pool: tuple[Scenario, ...], split: str | None, n_envs: int,
-                 curriculum: Curriculum, config: EnvConfig, source):
+    def __init__(
+        self,
+        scenario_set: ScenarioSet,
+        pool: tuple[Scenario, ...],
+        split: str | None,
+        n_envs: int,
+        curriculum: Curriculum,
+        config: EnvConfig,
+        source,
+    ):
         self.scenario_set, self.pool, self.split = scenario_set, pool, split
         self.n, self.curriculum, self.config, self.source = n_envs, curriculum, config, source
         self.observation_space, self.action_space = make_spaces(curriculum)

@@ -86,8 +86,9 @@ class JunctionCore:
         if a.ndim != 2 or a.shape[1] < 2 or a.shape[0] != self.n:
             raise ValueError(f"action must have shape (..., 2), got {np.shape(action)}: {action!r}")
         a = np.ascontiguousarray(a[:, :2], dtype=np.float64)
-        bad = kernels.apply_actions(self.x, self.prev_accel, self.t, a, self.cfg.step_length, self.params.vector,
-                                    *TABLES)
+        bad = kernels.apply_actions(
+            self.x, self.prev_accel, self.t, a, self.cfg.step_length, self.params.vector, *TABLES
+        )
         if bad >= 0:
             raise ValueError(f"action contains NaN or inf: {a[bad]!r}")
 
@@ -109,8 +110,15 @@ class JunctionCore:
         return result
 
     # ------------------------------------------------------------ observation
-    def observe(self, states: np.ndarray, present: np.ndarray, sizes: np.ndarray, first: bool = False,
-                idx: np.ndarray | None = None, bonus: np.ndarray | None = None) -> StepResult:
+    def observe(
+        self,
+        states: np.ndarray,
+        present: np.ndarray,
+        sizes: np.ndarray,
+        first: bool = False,
+        idx: np.ndarray | None = None,
+        bonus: np.ndarray | None = None,
+    ) -> StepResult:
         """Observation, outcome and reward of the envs ``idx`` (default: all) after a step, or at
         reset (``first``: advancement is zero and time-out cannot fire).
 
@@ -129,11 +137,37 @@ class JunctionCore:
         collision, near_edge = np.empty((2, n_e), dtype=bool)
         corners = np.empty((n_e, 4, 2))
         kernels.observe_geometry(
-            e, self.x, self.prev_accel, self.yaw0, self.t, self.prev_s, self.prev_lat, cfg.time_out, paths.data,
-            paths.n, paths.last, paths.ds, self.offsets, paths.window_lo, paths.window_hi, self.params.vector,
-            np.ascontiguousarray(states, dtype=np.float64), np.ascontiguousarray(present, dtype=np.bool_),
-            np.ascontiguousarray(sizes, dtype=np.float64), first, self.offroad_safe,
-            obs, s, lat, head_err, d_long, d_lat, collision, near_edge, corners)
+            e,
+            self.x,
+            self.prev_accel,
+            self.yaw0,
+            self.t,
+            self.prev_s,
+            self.prev_lat,
+            cfg.time_out,
+            paths.data,
+            paths.n,
+            paths.last,
+            paths.ds,
+            self.offsets,
+            paths.window_lo,
+            paths.window_hi,
+            self.params.vector,
+            np.ascontiguousarray(states, dtype=np.float64),
+            np.ascontiguousarray(present, dtype=np.bool_),
+            np.ascontiguousarray(sizes, dtype=np.float64),
+            first,
+            self.offroad_safe,
+            obs,
+            s,
+            lat,
+            head_err,
+            d_long,
+            d_lat,
+            collision,
+            near_edge,
+            corners,
+        )
         # termination: the geometry above, the decisions and their order in env/termination.py
         off_road = np.zeros(n_e, dtype=bool)
         if near_edge.any():

@@ -15,10 +15,10 @@ is still reported, as a confidence score.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
-import itertools
 
 N = 4
 
@@ -135,6 +135,8 @@ def resolve_curriculum(curriculum: str | Curriculum, evaluation: bool) -> Curric
     if not isinstance(curriculum, Curriculum):
         return make_curriculum(curriculum, evaluation)
     if curriculum.evaluation != evaluation:
-        raise ValueError(f"curriculum {curriculum.name!r} was made with evaluation={curriculum.evaluation}, "
-                         f"the env with evaluation={evaluation}")
+        raise ValueError(
+            f"curriculum {curriculum.name!r} was made with evaluation={curriculum.evaluation}, "
+            f"the env with evaluation={evaluation}"
+        )
     return curriculum

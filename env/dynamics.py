@@ -111,9 +111,7 @@ def constrain_input(x: np.ndarray, u: np.ndarray, params: VehicleParams = VEHICL
     return out.reshape(*lead, 2)
 
 
-def step_ks(
-    x: np.ndarray, u: np.ndarray, dt: float, params: VehicleParams = VEHICLE1, substeps: int = 1
-) -> np.ndarray:
+def step_ks(x: np.ndarray, u: np.ndarray, dt: float, params: VehicleParams = VEHICLE1, substeps: int = 1) -> np.ndarray:
     """Advance the constrained KS model by ``dt`` with the input held constant.
 
     Args:
@@ -158,9 +156,7 @@ def yaw_rate(x: np.ndarray, params: VehicleParams = VEHICLE1) -> np.ndarray:
     return x[..., 3] / params.wheelbase * np.tan(x[..., 2])
 
 
-def friction_violation(
-    x: np.ndarray, accel: np.ndarray | float, params: VehicleParams = VEHICLE1
-) -> np.ndarray:
+def friction_violation(x: np.ndarray, accel: np.ndarray | float, params: VehicleParams = VEHICLE1) -> np.ndarray:
     """Friction-circle check ``accel**2 + (v * yaw_rate)**2 > a_max**2``.
 
     Args:
@@ -177,9 +173,7 @@ def friction_violation(
     return np.asarray(accel, dtype=np.float64) ** 2 + lateral**2 > params.a_max**2
 
 
-def center_pose(
-    x: np.ndarray, params: VehicleParams = VEHICLE1
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def center_pose(x: np.ndarray, params: VehicleParams = VEHICLE1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pose of the centre of gravity, ``rear axle + b * (cos yaw, sin yaw)``.
 
     Args:

@@ -31,9 +31,17 @@ class JunctionVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}  # noqa: RUF012
 
-    def __init__(self, scenarios: str | Path, num_envs: int, split: str | None = "train", layout: str | None = None,
-                 curriculum: str | Curriculum = "none", evaluation: bool = False, config: EnvConfig | None = None,
-                 progress=None):
+    def __init__(
+        self,
+        scenarios: str | Path,
+        num_envs: int,
+        split: str | None = "train",
+        layout: str | None = None,
+        curriculum: str | Curriculum = "none",
+        evaluation: bool = False,
+        config: EnvConfig | None = None,
+        progress=None,
+    ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.config = config or EnvConfig()
@@ -48,8 +56,9 @@ class JunctionVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.curriculum = resolve_curriculum(curriculum, evaluation)
         self.targets = BankSource(self.scenario_set, self.config)
-        self.engine = Engine(self.scenario_set, self.pool, split, self.num_envs, self.curriculum, self.config,
-                             self.targets)
+        self.engine = Engine(
+            self.scenario_set, self.pool, split, self.num_envs, self.curriculum, self.config, self.targets
+        )
         self.single_observation_space = self.engine.observation_space
         self.single_action_space = self.engine.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

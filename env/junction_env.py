@@ -39,10 +39,18 @@ class JunctionEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012
 
-    def __init__(self, scenarios: str | Path, split: str | None = "train", layout: str | None = None,
-                 curriculum: str | Curriculum = "none", evaluation: bool = False,
-                 config: EnvConfig | None = None, sumo_api: str = "libsumo", render_mode: str | None = None,
-                 targets: str = "bank"):
+    def __init__(
+        self,
+        scenarios: str | Path,
+        split: str | None = "train",
+        layout: str | None = None,
+        curriculum: str | Curriculum = "none",
+        evaluation: bool = False,
+        config: EnvConfig | None = None,
+        sumo_api: str = "libsumo",
+        render_mode: str | None = None,
+        targets: str = "bank",
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode

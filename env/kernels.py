@@ -28,8 +28,26 @@ TWO_PI = 2.0 * math.pi
 RELATIVE_HEADING_MIN = -0.75 * math.pi
 
 # indices of params_vector()
-(P_LENGTH, P_WIDTH, P_A, P_B, P_STEER_MIN, P_STEER_MAX, P_SR_MIN, P_SR_MAX, P_V_MIN, P_V_MAX, P_V_SWITCH,
- P_A_MAX, P_INV_L, P_K, P_POS_LIMIT_NUM, P_VMAX_SQ, P_AMAX_SQ, P_WHEELBASE) = range(18)
+(
+    P_LENGTH,
+    P_WIDTH,
+    P_A,
+    P_B,
+    P_STEER_MIN,
+    P_STEER_MAX,
+    P_SR_MIN,
+    P_SR_MAX,
+    P_V_MIN,
+    P_V_MAX,
+    P_V_SWITCH,
+    P_A_MAX,
+    P_INV_L,
+    P_K,
+    P_POS_LIMIT_NUM,
+    P_VMAX_SQ,
+    P_AMAX_SQ,
+    P_WHEELBASE,
+) = range(18)
 # PathBatch.FIELDS
 F_X, F_Y, F_HEAD, F_CURV, F_HALF, F_CL, F_CR, F_BOUND = range(8)
 N_FIELDS = 8
@@ -40,9 +58,28 @@ TARGET_FIELDS = 4
 def params_vector(p) -> np.ndarray:
     """The float64 vector the kernels read a :class:`env.dynamics.VehicleParams` from (the
     derived constants computed as the numpy code computed them)."""
-    return np.array([p.length, p.width, p.a, p.b, p.steer_min, p.steer_max, p.steer_rate_min, p.steer_rate_max,
-                     p.v_min, p.v_max, p.v_switch, p.a_max, 1.0 / p.wheelbase, 2.0 * p.a_max * p.v_switch,
-                     p.a_max * p.v_switch, p.v_max**2, p.a_max**2, p.wheelbase])
+    return np.array(
+        [
+            p.length,
+            p.width,
+            p.a,
+            p.b,
+            p.steer_min,
+            p.steer_max,
+            p.steer_rate_min,
+            p.steer_rate_max,
+            p.v_min,
+            p.v_max,
+            p.v_switch,
+            p.a_max,
+            1.0 / p.wheelbase,
+            2.0 * p.a_max * p.v_switch,
+            p.a_max * p.v_switch,
+            p.v_max**2,
+            p.a_max**2,
+            p.wheelbase,
+        ]
+    )
 
 
 # ---------------------------------------------------------------- angles
@@ -275,8 +312,9 @@ def project_many(data, n, last, ds, idx, xy, s_out, lat_out, window_lo, window_h
     full = any_reset(last, idx)
     for r in range(idx.size):
         e = idx[r]
-        s_out[r], lat_out[r], last[e] = project_one(data, n, last, ds, e, xy[r, 0], xy[r, 1], window_lo, window_hi,
-                                                           full)
+        s_out[r], lat_out[r], last[e] = project_one(
+            data, n, last, ds, e, xy[r, 0], xy[r, 1], window_lo, window_hi, full
+        )
 
 
 @njit(cache=True)
@@ -354,9 +392,18 @@ def overlap_one(ax, ay, ayaw, al, aw, bx, by, byaw, bl, bw):
 def overlap_many(a_pose, a_size, b_pose, b_size, out):
     for e in range(b_pose.shape[0]):
         for j in range(b_pose.shape[1]):
-            out[e, j] = overlap_one(a_pose[e, 0], a_pose[e, 1], a_pose[e, 2], a_size[e, 0], a_size[e, 1],
-                                    b_pose[e, j, 0], b_pose[e, j, 1], b_pose[e, j, 2], b_size[e, j, 0],
-                                    b_size[e, j, 1])
+            out[e, j] = overlap_one(
+                a_pose[e, 0],
+                a_pose[e, 1],
+                a_pose[e, 2],
+                a_size[e, 0],
+                a_size[e, 1],
+                b_pose[e, j, 0],
+                b_pose[e, j, 1],
+                b_pose[e, j, 2],
+                b_size[e, j, 0],
+                b_size[e, j, 1],
+            )
 
 
 @njit(cache=True)
@@ -374,9 +421,38 @@ def corners_one(cx, cy, yaw, length, width, out):
 
 
 @njit(cache=True)
-def observe_geometry(idx, x, prev_accel, yaw0, t, prev_s, prev_lat, time_out, data, n, last, ds, offsets,
-                     window_lo, window_hi, p, states, present, sizes, first, offroad_safe,
-                     obs, s_out, lat_out, head_err, d_long, d_lat, collision, near_edge, corners):
+def observe_geometry(
+    idx,
+    x,
+    prev_accel,
+    yaw0,
+    t,
+    prev_s,
+    prev_lat,
+    time_out,
+    data,
+    n,
+    last,
+    ds,
+    offsets,
+    window_lo,
+    window_hi,
+    p,
+    states,
+    present,
+    sizes,
+    first,
+    offroad_safe,
+    obs,
+    s_out,
+    lat_out,
+    head_err,
+    d_long,
+    d_lat,
+    collision,
+    near_edge,
+    corners,
+):
     """The geometry of one observation of the envs ``idx``: the centre pose, its projection on
     the path (updates ``last``, ``prev_s``, ``prev_lat``), the 129 observation values into
     ``obs`` (E', 129) float32 in the order of env/observation.py's LAYOUT (ego 0, path 4, goal
@@ -423,8 +499,18 @@ def observe_geometry(idx, x, prev_accel, yaw0, t, prev_s, prev_lat, time_out, da
                     k += 1
         hit = False
         for j in range(states.shape[2]):
-            if present[r, 0, j] and overlap_one(cx, cy, yaw, length, width, states[r, 0, j, 0], states[r, 0, j, 1],
-                                                states[r, 0, j, 3], sizes[r, j, 0], sizes[r, j, 1]):
+            if present[r, 0, j] and overlap_one(
+                cx,
+                cy,
+                yaw,
+                length,
+                width,
+                states[r, 0, j, 0],
+                states[r, 0, j, 1],
+                states[r, 0, j, 3],
+                sizes[r, j, 0],
+                sizes[r, j, 1],
+            ):
                 hit = True
                 break
         collision[r] = hit

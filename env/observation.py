@@ -34,8 +34,11 @@ BLOCKS: tuple[Block, ...] = (
     Block("path", 15, "5 reference-path waypoints (x [m], y [m], heading [rad]) in the ego frame"),
     Block("goal", 4, "heading error to the path [rad], longitudinal and lateral advancement [m], time remaining [s]"),
     Block("road", 6, "curvature [1/m], lane-centre offset [m], distance to left/right road and lane boundary [m]"),
-    Block("targets_now", N_TARGETS * TARGET_FIELDS,
-          "5 nearest targets now: (x, y, v, heading) in the ego frame, heading in [-3pi/4, 5pi/4)"),
+    Block(
+        "targets_now",
+        N_TARGETS * TARGET_FIELDS,
+        "5 nearest targets now: (x, y, v, heading) in the ego frame, heading in [-3pi/4, 5pi/4)",
+    ),
     *(
         Block(f"targets_future_{i}", N_TARGETS * TARGET_FIELDS, f"the same targets {i} step(s) ahead (0.1 s each)")
         for i in range(1, N_FUTURE + 1)
@@ -73,7 +76,7 @@ class ObservationLayout:
         """Zero, in place, future state i of every target where ``drop[e, i-1]`` (obs (E, size),
         drop (E, N) or (1, N) for all envs); returns ``obs``."""
         if drop.all():  # no curriculum, or evaluation: the future blocks end the vector
-            obs[:, self._future_start:] = 0.0
+            obs[:, self._future_start :] = 0.0
             return obs
         for i, sel in enumerate(drop.T):
             if sel.all():
@@ -96,9 +99,11 @@ class ObservationLayout:
 
     def names(self) -> list[str]:
         """One name per entry, e.g. ``targets_future_2[3].v`` (for docs and debugging)."""
-        fields = {"ego": ("v", "prev_accel", "prev_steer", "heading"),
-                  "goal": ("heading_error", "d_long", "d_lat", "time_remaining"),
-                  "road": ("curvature", "lane_offset", "road_left", "road_right", "lane_left", "lane_right")}
+        fields = {
+            "ego": ("v", "prev_accel", "prev_steer", "heading"),
+            "goal": ("heading_error", "d_long", "d_lat", "time_remaining"),
+            "road": ("curvature", "lane_offset", "road_left", "road_right", "lane_left", "lane_right"),
+        }
         out = []
         for b in self.blocks:
             if b.name in fields:
@@ -128,7 +133,11 @@ def target_blocks(ego_xy: np.ndarray, ego_yaw: np.ndarray, states: np.ndarray, p
     states = np.ascontiguousarray(states, dtype=np.float64)
     e, h = states.shape[:2]
     out = np.empty((e, h, N_TARGETS, TARGET_FIELDS))
-    kernels.target_blocks_many(np.ascontiguousarray(ego_xy, dtype=np.float64),
-                               np.ascontiguousarray(ego_yaw, dtype=np.float64), states,
-                               np.ascontiguousarray(present, dtype=np.bool_), out)
+    kernels.target_blocks_many(
+        np.ascontiguousarray(ego_xy, dtype=np.float64),
+        np.ascontiguousarray(ego_yaw, dtype=np.float64),
+        states,
+        np.ascontiguousarray(present, dtype=np.bool_),
+        out,
+    )
     return out

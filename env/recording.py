@@ -114,12 +114,13 @@ class Episode:
     def future(self, k: int, horizon: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Target states and presence of rows k+1 .. k+horizon (default N), look-ahead included."""
         horizon = self.header["lookahead"] if horizon is None else horizon
-        states = np.concatenate([self.target_state, self.lookahead_state])[k + 1: k + 1 + horizon]
-        present = np.concatenate([self.target_present, self.lookahead_present])[k + 1: k + 1 + horizon]
+        states = np.concatenate([self.target_state, self.lookahead_state])[k + 1 : k + 1 + horizon]
+        present = np.concatenate([self.target_present, self.lookahead_present])[k + 1 : k + 1 + horizon]
         return states, present
 
 
 # ---------------------------------------------------------------- the wrapper
+
 
 class EpisodeRecorder(gym.Wrapper):
     """Record every episode of a JunctionEnv into ``directory`` (one ``.npz`` per episode).
@@ -146,8 +147,19 @@ class EpisodeRecorder(gym.Wrapper):
     def reset(self, *, seed=None, options=None):
         self._flush("unfinished")
         obs, info = self.env.reset(seed=seed, options=options)
-        self._rows = {k: [] for k in ("time", "ego_state", "dropped", "target_state", "target_present",
-                                      "action", "reward", "reward_terms")}
+        self._rows = {
+            k: []
+            for k in (
+                "time",
+                "ego_state",
+                "dropped",
+                "target_state",
+                "target_present",
+                "action",
+                "reward",
+                "reward_terms",
+            )
+        }
         self._snapshot(None)
         return obs, info
 
@@ -213,21 +225,35 @@ class EpisodeRecorder(gym.Wrapper):
         }
         sc = base.scenario
         header = {
-            "format": FORMAT, "version": VERSION,
-            "scenario": sc.id, "split": sc.split,
+            "format": FORMAT,
+            "version": VERSION,
+            "scenario": sc.id,
+            "split": sc.split,
             "scenarios_dir": str(Path(base.scenario_set.root).resolve()),
             "scenario_set_hash": self.set_hash,
             "layout": base.scenario_set.layout.kind,
-            "step_length": base.config.step_length, "lookahead": base.config.lookahead,
+            "step_length": base.config.step_length,
+            "lookahead": base.config.lookahead,
             "path_resolution": base.config.path_resolution,
-            "steps": len(rows["reward"]), "outcome": outcome,
+            "steps": len(rows["reward"]),
+            "outcome": outcome,
             "total_reward": float(np.sum(arrays["reward"])),
             "curriculum": getattr(base.curriculum, "name", None),
             "evaluation": bool(getattr(base.curriculum, "evaluation", False)),
-            "ego": {"length": VEHICLE1.length, "width": VEHICLE1.width, "b": VEHICLE1.b,
-                    "lane": sc.ego.lane, "s": sc.ego.s},
-            "goal": {"lane": sc.goal.lane, "direction": sc.goal.direction, "s_min": sc.goal.s_min,
-                     "s_max": sc.goal.s_max, "heading_tolerance": sc.goal.heading_tolerance},
+            "ego": {
+                "length": VEHICLE1.length,
+                "width": VEHICLE1.width,
+                "b": VEHICLE1.b,
+                "lane": sc.ego.lane,
+                "s": sc.ego.s,
+            },
+            "goal": {
+                "lane": sc.goal.lane,
+                "direction": sc.goal.direction,
+                "s_min": sc.goal.s_min,
+                "s_max": sc.goal.s_max,
+                "heading_tolerance": sc.goal.heading_tolerance,
+            },
             "reward_terms": list(REWARD_TERMS),
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "fields": {k: {"shape": list(shape), "doc": doc} for k, (_, shape, doc) in FIELDS.items()},
@@ -237,11 +263,11 @@ class EpisodeRecorder(gym.Wrapper):
 
 # ---------------------------------------------------------------- files
 
+
 def save_episode(directory: Path, header: dict, arrays: dict[str, np.ndarray]) -> Path:
     """Write ``header`` + ``arrays`` atomically as ``DIR/<scenario>-<k>.npz`` (k: first free)."""
     directory = Path(directory)
-    fd, tmp = tempfile.mkstemp(prefix=f"{PARTIAL}{os.getpid()}-{header['scenario']}-", suffix=".npz.tmp",
-                               dir=directory)
+    fd, tmp = tempfile.mkstemp(prefix=f"{PARTIAL}{os.getpid()}-{header['scenario']}-", suffix=".npz.tmp", dir=directory)
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; an episode is an ordinary file
         with os.fdopen(fd, "wb") as f:
@@ -268,7 +294,7 @@ def save_episode(directory: Path, header: dict, arrays: dict[str, np.ndarray]) -
 def remove_stale_partials(directory: Path) -> None:
     """Delete the temporaries of writers killed mid-write (their pid no longer exists)."""
     for p in Path(directory).glob(f"{PARTIAL}*.npz.tmp"):
-        pid = p.name[len(PARTIAL):].split("-", 1)[0]
+        pid = p.name[len(PARTIAL) :].split("-", 1)[0]
         if pid.isdigit() and not pid_alive(int(pid)):
             p.unlink(missing_ok=True)
 
@@ -298,8 +324,21 @@ def load_episode(path: str | Path) -> Episode:
             arrays = {k: data[k] for k in FIELDS}
     except EpisodeFormatError:
         raise
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError, TypeError, UnicodeDecodeError,
-            NotImplementedError, RuntimeError, MemoryError, OverflowError, IndexError) as exc:
+    except (
+        zipfile.BadZipFile,
+        zlib.error,
+        EOFError,
+        OSError,
+        ValueError,
+        KeyError,
+        TypeError,
+        UnicodeDecodeError,
+        NotImplementedError,
+        RuntimeError,
+        MemoryError,
+        OverflowError,
+        IndexError,
+    ) as exc:
         raise EpisodeFormatError(f"{path}: truncated or corrupt episode file ({type(exc).__name__}: {exc})") from None
     _check_arrays(path, header, arrays)
     return Episode(path=path, header=header, **arrays)
@@ -326,13 +365,26 @@ def _check_header(path: Path, header) -> None:
         got = header.get("format") if isinstance(header, dict) else type(header).__name__
         raise EpisodeFormatError(f"{path}: header 'format' must be {FORMAT!r}, got {got!r}")
     if header.get("version") != VERSION:
-        hint = (" (version 1 does not identify its scenario set; record it again with `junction eval --record`)"
-                if header.get("version") == 1 else "")
+        hint = (
+            " (version 1 does not identify its scenario set; record it again with `junction eval --record`)"
+            if header.get("version") == 1
+            else ""
+        )
         raise EpisodeFormatError(
             f"{path}: header 'version' is {header.get('version')!r}; this code reads version {VERSION}{hint}"
         )
-    for key in ("scenario", "scenarios_dir", "scenario_set_hash", "step_length", "lookahead", "steps", "outcome",
-                "total_reward", "ego", "reward_terms"):
+    for key in (
+        "scenario",
+        "scenarios_dir",
+        "scenario_set_hash",
+        "step_length",
+        "lookahead",
+        "steps",
+        "outcome",
+        "total_reward",
+        "ego",
+        "reward_terms",
+    ):
         if key not in header:
             raise EpisodeFormatError(f"{path}: header lacks {key!r}")
     for key, ok in _HEADER_TYPES.items():
@@ -366,8 +418,13 @@ _HEADER_TYPES = {
 
 def _check_arrays(path: Path, header: dict, arrays: dict[str, np.ndarray]) -> None:
     t = int(header["steps"])
-    sizes = {"T": t, "T+1": t + 1, "N": int(header["lookahead"]), "n": len(arrays["target_ids"]),
-             "A": arrays["action"].shape[1] if arrays["action"].ndim == 2 else -1}
+    sizes = {
+        "T": t,
+        "T+1": t + 1,
+        "N": int(header["lookahead"]),
+        "n": len(arrays["target_ids"]),
+        "A": arrays["action"].shape[1] if arrays["action"].ndim == 2 else -1,
+    }
     for name, (kind, shape, _) in FIELDS.items():
         a = arrays[name]
         want = tuple(sizes[s] if isinstance(s, str) else s for s in shape)

@@ -10,5 +10,9 @@ IDS = {"junction/FourWay-v0": "four-way", "junction/TJunction-v0": "t-junction"}
 def register_envs() -> None:
     for env_id, layout in IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="env.junction_env:JunctionEnv",
-                         vector_entry_point="env.gym_vector:JunctionVectorEnv", kwargs={"layout": layout})
+            gym.register(
+                id=env_id,
+                entry_point="env.junction_env:JunctionEnv",
+                vector_entry_point="env.gym_vector:JunctionVectorEnv",
+                kwargs={"layout": layout},
+            )

@@ -86,8 +86,15 @@ class FrameRenderer:
         max_targets, horizon: sizes of the artist pools (targets, future states per target).
     """
 
-    def __init__(self, net_file: str | Path, width: int = 640, height: int = 640, half_extent: float = 60.0,
-                 max_targets: int = 5, horizon: int = 4):
+    def __init__(
+        self,
+        net_file: str | Path,
+        width: int = 640,
+        height: int = 640,
+        half_extent: float = 60.0,
+        max_targets: int = 5,
+        horizon: int = 4,
+    ):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
         from matplotlib.patches import PathPatch, Polygon
@@ -106,22 +113,55 @@ class FrameRenderer:
         ax.set_xlim(cx - r * self.width, cx + r * self.width)
         ax.set_ylim(cy - r * self.height, cy + r * self.height)
         ax.set_aspect("equal", adjustable="box")
-        ax.add_patch(PathPatch(_area_path(drivable_area(str(net_file))), facecolor=ROAD_COLOUR, edgecolor="none",
-                               zorder=0))
+        ax.add_patch(
+            PathPatch(_area_path(drivable_area(str(net_file))), facecolor=ROAD_COLOUR, edgecolor="none", zorder=0)
+        )
         (self._path_line,) = ax.plot([], [], ls=(0, (4, 3)), color=PATH_COLOUR, lw=1.2, zorder=2)
-        self._goal = ax.add_patch(Polygon(np.zeros((3, 2)), closed=True, facecolor=GOAL_COLOUR, alpha=0.45,
-                                          edgecolor=GOAL_COLOUR, lw=1.0, zorder=1, visible=False))
+        self._goal = ax.add_patch(
+            Polygon(
+                np.zeros((3, 2)),
+                closed=True,
+                facecolor=GOAL_COLOUR,
+                alpha=0.45,
+                edgecolor=GOAL_COLOUR,
+                lw=1.0,
+                zorder=1,
+                visible=False,
+            )
+        )
 
         def pool(n, **kw):
-            return [ax.add_patch(Polygon(np.zeros((4, 2)), closed=True, animated=True, visible=False, **kw))
-                    for _ in range(n)]
+            return [
+                ax.add_patch(Polygon(np.zeros((4, 2)), closed=True, animated=True, visible=False, **kw))
+                for _ in range(n)
+            ]
 
-        self._futures = [pool(max_targets, facecolor="none", edgecolor=FUTURE_COLOUR, lw=1.2,
-                              alpha=0.95 - 0.6 * j / max(horizon - 1, 1), zorder=3) for j in range(horizon)]
+        self._futures = [
+            pool(
+                max_targets,
+                facecolor="none",
+                edgecolor=FUTURE_COLOUR,
+                lw=1.2,
+                alpha=0.95 - 0.6 * j / max(horizon - 1, 1),
+                zorder=3,
+            )
+            for j in range(horizon)
+        ]
         self._targets = pool(max_targets, facecolor=TARGET_COLOUR, edgecolor="white", lw=0.8, zorder=4)
         self._ego = pool(1, facecolor=EGO_COLOUR, edgecolor="white", lw=1.0, zorder=5)[0]
-        self._text = ax.text(0.015, 0.985, "", transform=ax.transAxes, ha="left", va="top", fontsize=10,
-                             family="monospace", color="black", animated=True, zorder=6)
+        self._text = ax.text(
+            0.015,
+            0.985,
+            "",
+            transform=ax.transAxes,
+            ha="left",
+            va="top",
+            fontsize=10,
+            family="monospace",
+            color="black",
+            animated=True,
+            zorder=6,
+        )
         self._scenario_key = None
         self._background = None
 
@@ -141,8 +181,9 @@ class FrameRenderer:
         self._background = None
 
     # ------------------------------------------------------------ frames
-    def draw(self, ego_pose=None, targets=None, present=None, sizes=None, futures=None, future_present=None,
-             text: str = "") -> np.ndarray:
+    def draw(
+        self, ego_pose=None, targets=None, present=None, sizes=None, futures=None, future_present=None, text: str = ""
+    ) -> np.ndarray:
         """One frame (height, width, 3) uint8.
 
         Args:
@@ -193,8 +234,9 @@ class EnvRenderer:
     def __init__(self, env, width: int = 640, height: int = 640):
         self.env = env
         cfg = env.config
-        self.renderer = FrameRenderer(env.scenario_set.net_file, width, height, max_targets=cfg.max_targets,
-                                      horizon=cfg.lookahead)
+        self.renderer = FrameRenderer(
+            env.scenario_set.net_file, width, height, max_targets=cfg.max_targets, horizon=cfg.lookahead
+        )
 
     def frame(self) -> np.ndarray:
         env = self.env
@@ -211,23 +253,30 @@ class EnvRenderer:
         futures = fut_present = None
         if keep.size:
             futures, fut_present = states[1:][keep][:, :n], present[1:][keep][:, :n]
-        return r.draw(np.asarray(center_pose(env.ego_state)), states[0, :n], present[0, :n], sizes, futures,
-                      fut_present, text=f"{sc.id}  t={env.episode_time:5.1f} s")
+        return r.draw(
+            np.asarray(center_pose(env.ego_state)),
+            states[0, :n],
+            present[0, :n],
+            sizes,
+            futures,
+            fut_present,
+            text=f"{sc.id}  t={env.episode_time:5.1f} s",
+        )
 
     def close(self) -> None:
         self.renderer.close()
 
 
-def episode_frames(episode, scenarios: str | Path | None = None, width: int = 640, height: int = 640,
-                   show_future: bool = True) -> Iterator[np.ndarray]:
+def episode_frames(
+    episode, scenarios: str | Path | None = None, width: int = 640, height: int = 640, show_future: bool = True
+) -> Iterator[np.ndarray]:
     """The frames (one per row, reset first) of a recorded :class:`env.recording.Episode`.
 
     Future states are drawn where the observation kept them (``episode.dropped``).
     """
     from env.config import EnvConfig
-    from generate.scenario import load_scenario_set
-
     from env.recording import check_episode_set
+    from generate.scenario import load_scenario_set
 
     sset = load_scenario_set(scenarios or episode.header["scenarios_dir"])
     check_episode_set(episode, sset.root)
@@ -249,7 +298,14 @@ def episode_frames(episode, scenarios: str | Path | None = None, width: int = 64
             text = f"{sc.id}  t={episode.time[k]:5.1f} s"
             if k == last:
                 text += f"  {episode.outcome}"
-            yield r.draw(episode.ego_pose[k], episode.target_state[k], episode.target_present[k], sizes, futures,
-                         fut_present, text=text)
+            yield r.draw(
+                episode.ego_pose[k],
+                episode.target_state[k],
+                episode.target_present[k],
+                sizes,
+                futures,
+                fut_present,
+                text=text,
+            )
     finally:
         r.close()

@@ -47,14 +47,16 @@ class ReplayError(JunctionError, RuntimeError):
 
 # ---------------------------------------------------------------- poses in SUMO's frame
 
+
 def sumo_poses(episode: Episode, k: int) -> dict[str, tuple[float, float, float, float]]:
     """Vehicle id -> (x, y, angle, speed) of row ``k`` in SUMO's frame (front bumper, compass
     degrees); the ego first, then the targets present at row ``k``."""
     ego_x, ego_y, ego_yaw = episode.ego_pose[k]
     length = episode.ego_size[0]
     fx, fy = centre_to_front(ego_x, ego_y, ego_yaw, length)
-    out = {ego_id(episode): (float(fx), float(fy), float(heading_to_sumo_angle(ego_yaw)),
-                             float(episode.ego_state[k, 3]))}
+    out = {
+        ego_id(episode): (float(fx), float(fy), float(heading_to_sumo_angle(ego_yaw)), float(episode.ego_state[k, 3]))
+    }
     st = episode.target_state[k]
     for i in np.flatnonzero(episode.target_present[k]):
         x, y, v, h = st[i]
@@ -72,6 +74,7 @@ def ego_id(episode: Episode) -> str:
 
 
 # ---------------------------------------------------------------- display
+
 
 def sumo_gui_binary() -> str:
     """Path of sumo-gui: ``$SUMO_HOME/bin``, the eclipse-sumo wheel's, or on ``PATH``."""
@@ -100,13 +103,16 @@ def virtual_display(force: bool = False, size: tuple[int, int] = (1600, 1200)) -
         return
     xvfb = shutil.which("Xvfb")
     if xvfb is None:
-        raise ReplayError("no DISPLAY and no Xvfb to run sumo-gui headless: apt-get install xvfb "
-                          "(the Debian packages are listed in .ci/apt-packages.txt)")
+        raise ReplayError(
+            "no DISPLAY and no Xvfb to run sumo-gui headless: apt-get install xvfb "
+            "(the Debian packages are listed in .ci/apt-packages.txt)"
+        )
     read_fd, write_fd = os.pipe()
     proc = subprocess.Popen(
-        [xvfb, "-displayfd", str(write_fd), "-screen", "0", f"{size[0]}x{size[1]}x24", "-nolisten", "tcp",
-         "-noreset"],
-        pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [xvfb, "-displayfd", str(write_fd), "-screen", "0", f"{size[0]}x{size[1]}x24", "-nolisten", "tcp", "-noreset"],
+        pass_fds=(write_fd,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     os.close(write_fd)
     try:
@@ -148,6 +154,7 @@ def _read_display_number(fd: int, proc: subprocess.Popen, timeout: float = 15.0)
 
 # ---------------------------------------------------------------- sumo-gui
 
+
 class SumoGuiReplay:
     """An episode in sumo-gui, driven through TraCI (use as a context manager).
 
@@ -161,9 +168,17 @@ class SumoGuiReplay:
         keep_open: leave sumo-gui open at the end (interactive use).
     """
 
-    def __init__(self, episode: Episode, scenarios: str | Path | None = None, speed: float = 1.0,
-                 track: bool = False, half_extent: float = 40.0, window: tuple[int, int] = (1200, 900),
-                 keep_open: bool = False, extra_args: tuple[str, ...] = ()):
+    def __init__(
+        self,
+        episode: Episode,
+        scenarios: str | Path | None = None,
+        speed: float = 1.0,
+        track: bool = False,
+        half_extent: float = 40.0,
+        window: tuple[int, int] = (1200, 900),
+        keep_open: bool = False,
+        extra_args: tuple[str, ...] = (),
+    ):
         from env.render import junction_centre, scenario_geometry
         from generate.scenario import load_scenario_set
 
@@ -195,10 +210,27 @@ class SumoGuiReplay:
 
         ep = self.episode
         cmd = [
-            sumo_gui_binary(), "-n", str(self.sset.net_file), "--start", "--step-length", repr(ep.step_length),
-            "--window-size", f"{self.window[0]},{self.window[1]}", "--window-pos", "0,0", "--delay", "0",
-            "--no-step-log", "true", "--no-warnings", "true", "--collision.action", "none",
-            "--time-to-teleport", "-1", *self.extra_args,
+            sumo_gui_binary(),
+            "-n",
+            str(self.sset.net_file),
+            "--start",
+            "--step-length",
+            repr(ep.step_length),
+            "--window-size",
+            f"{self.window[0]},{self.window[1]}",
+            "--window-pos",
+            "0,0",
+            "--delay",
+            "0",
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--collision.action",
+            "none",
+            "--time-to-teleport",
+            "-1",
+            *self.extra_args,
         ]
         if not self.keep_open:
             cmd.append("--quit-on-end")
@@ -215,8 +247,15 @@ class SumoGuiReplay:
         edge = next(e for e in c.edge.getIDList() if not e.startswith(":"))
         c.route.add("replay_route", [edge])
         c.polygon.add("goal", [tuple(p) for p in self.goal_xy], GOAL_RGBA, fill=True, polygonType="goal", layer=5)
-        c.polygon.add("reference_path", [tuple(p) for p in self.path_xy[::4]], PATH_RGBA, fill=False,
-                      polygonType="path", layer=6, lineWidth=0.3)
+        c.polygon.add(
+            "reference_path",
+            [tuple(p) for p in self.path_xy[::4]],
+            PATH_RGBA,
+            fill=False,
+            polygonType="path",
+            layer=6,
+            lineWidth=0.3,
+        )
         with contextlib.suppress(Exception):
             c.gui.setSchema(VIEW, "real world")
         c.gui.setOffset(VIEW, *self.centre)
@@ -297,8 +336,13 @@ class SumoGuiReplay:
         time.sleep(0.1)  # let the writer finish the file
         return path
 
-    def run(self, screenshot: str | Path | None = None, screenshot_step: int | None = None,
-            on_row: Callable[[int, dict], None] | None = None, stop_after_screenshot: bool = False) -> None:
+    def run(
+        self,
+        screenshot: str | Path | None = None,
+        screenshot_step: int | None = None,
+        on_row: Callable[[int, dict], None] | None = None,
+        stop_after_screenshot: bool = False,
+    ) -> None:
         """Show every row; take ``screenshot`` at row ``screenshot_step`` (default: the last)."""
         last = len(self.episode.time) - 1
         shot_at = last if screenshot_step is None else screenshot_step
@@ -317,6 +361,7 @@ class SumoGuiReplay:
 
 # ---------------------------------------------------------------- FCD and video
 
+
 def write_fcd(episode: Episode, path: str | Path) -> Path:
     """Write the episode as SUMO FCD XML (``<fcd-export><timestep time><vehicle .../>``):
     front-bumper positions and compass angles, like ``sumo --fcd-output``; type ``ego`` or
@@ -329,16 +374,29 @@ def write_fcd(episode: Episode, path: str | Path) -> Path:
     for k, t in enumerate(episode.time):
         step = etree.SubElement(root, "timestep", time=f"{t:.2f}")
         for vid, (x, y, angle, speed) in sumo_poses(episode, k).items():
-            etree.SubElement(step, "vehicle", id=vid, x=repr(x), y=repr(y), angle=repr(angle),
-                             type="ego" if vid == ego else "target", speed=repr(speed))
+            etree.SubElement(
+                step,
+                "vehicle",
+                id=vid,
+                x=repr(x),
+                y=repr(y),
+                angle=repr(angle),
+                type="ego" if vid == ego else "target",
+                speed=repr(speed),
+            )
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         etree.ElementTree(root).write(str(tmp), pretty_print=True, xml_declaration=True, encoding="UTF-8")
     return path
 
 
-def write_video(episode: Episode, path: str | Path, scenarios: str | Path | None = None, speed: float = 1.0,
-                size: tuple[int, int] = (640, 640)) -> Path:
+def write_video(
+    episode: Episode,
+    path: str | Path,
+    scenarios: str | Path | None = None,
+    speed: float = 1.0,
+    size: tuple[int, int] = (640, 640),
+) -> Path:
     """Render the episode with the env's top-down renderer into a ``.gif`` (Pillow) or an
     ``.mp4`` (needs ``ffmpeg`` on PATH)."""
     from env.render import episode_frames
@@ -358,8 +416,9 @@ def write_video(episode: Episode, path: str | Path, scenarios: str | Path | None
             from PIL import Image
 
             images = [Image.fromarray(f) for f in frames]
-            images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps),
-                           loop=0)
+            images[0].save(
+                tmp, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0
+            )
         else:
             _ffmpeg(ffmpeg, frames, tmp, fps, size)
     return path
@@ -368,8 +427,27 @@ def write_video(episode: Episode, path: str | Path, scenarios: str | Path | None
 def _ffmpeg(ffmpeg: str, frames, out: Path, fps: float, size: tuple[int, int]) -> None:
     first = next(frames)
     h, w = first.shape[:2]
-    cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
-           "-r", f"{fps:g}", "-i", "-", "-pix_fmt", "yuv420p", "-f", "mp4", str(out)]
+    cmd = [
+        ffmpeg,
+        "-y",
+        "-loglevel",
+        "error",
+        "-f",
+        "rawvideo",
+        "-pix_fmt",
+        "rgb24",
+        "-s",
+        f"{w}x{h}",
+        "-r",
+        f"{fps:g}",
+        "-i",
+        "-",
+        "-pix_fmt",
+        "yuv420p",
+        "-f",
+        "mp4",
+        str(out),
+    ]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         proc.stdin.write(first.tobytes())

@@ -21,8 +21,14 @@ REWARD_TERMS = (*TERMS, BONUS)
 
 def terminal_table(cfg: RewardConfig) -> np.ndarray:
     """Terminal reward per outcome code."""
-    values = {"none": 0.0, "collision": cfg.collision, "off_road": cfg.off_road, "dynamics": cfg.dynamics,
-              "goal": cfg.goal, "time_out": cfg.time_out}
+    values = {
+        "none": 0.0,
+        "collision": cfg.collision,
+        "off_road": cfg.off_road,
+        "dynamics": cfg.dynamics,
+        "goal": cfg.goal,
+        "time_out": cfg.time_out,
+    }
     return np.array([values[o] for o in OUTCOMES])
 
 
@@ -32,8 +38,9 @@ def terms(cfg: RewardConfig, table: np.ndarray, d_long, d_lat, code) -> tuple:
     return cfg.rho_long * d_long, cfg.rho_lat * d_lat, table[code]
 
 
-def reward_terms(cfg: RewardConfig, table: np.ndarray, d_long: np.ndarray, d_lat: np.ndarray,
-                 code: np.ndarray) -> np.ndarray:
+def reward_terms(
+    cfg: RewardConfig, table: np.ndarray, d_long: np.ndarray, d_lat: np.ndarray, code: np.ndarray
+) -> np.ndarray:
     """(E, 3): :func:`terms` as columns."""
     return np.stack(terms(cfg, table, d_long, d_lat, code), axis=-1)
 

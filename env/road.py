@@ -42,8 +42,9 @@ class RoadGeometry:
     @functools.cached_property
     def columns(self) -> np.ndarray:
         """(n, F) samples with the fields :attr:`PathBatch.FIELDS`."""
-        return np.column_stack([self.xy, self.heading, self.curvature, self.half_width, self.clear_left,
-                                self.clear_right, self.boundary])
+        return np.column_stack(
+            [self.xy, self.heading, self.curvature, self.half_width, self.clear_left, self.clear_right, self.boundary]
+        )
 
 
 def _smooth(a: np.ndarray, window: int) -> np.ndarray:
@@ -71,9 +72,17 @@ def road_geometry(net_file: str, ego_lane: str, goal_lane: str, goal_s: tuple[fl
     curvature = _smooth(path.curvature, max(1, round(2.0 / ds)))  # 2 m moving average
     goal_start = float(raw.lane_start[-1])
     return RoadGeometry(
-        lanes=lanes, ds=ds, xy=path.xy, heading=path.heading, curvature=curvature,
-        half_width=half_width, clear_left=left, clear_right=right, boundary=boundary,
-        goal_s=(goal_start + goal_s[0], goal_start + goal_s[1]), goal_half_width=float(raw.width[-1] / 2.0),
+        lanes=lanes,
+        ds=ds,
+        xy=path.xy,
+        heading=path.heading,
+        curvature=curvature,
+        half_width=half_width,
+        clear_left=left,
+        clear_right=right,
+        boundary=boundary,
+        goal_s=(goal_start + goal_s[0], goal_start + goal_s[1]),
+        goal_half_width=float(raw.width[-1] / 2.0),
     )
 
 
@@ -108,7 +117,7 @@ class PathBatch:
         if n > self.data.shape[1]:
             grown = np.zeros((self.data.shape[0], n, self.data.shape[2]))
             grown[:, : self.data.shape[1]] = self.data
-            grown[:, self.data.shape[1]:] = self.data[:, -1:]
+            grown[:, self.data.shape[1] :] = self.data[:, -1:]
             self.data = grown
         cols = road.columns
         self.data[e, :n] = cols

@@ -101,11 +101,24 @@ class LiveSource:
 
     live = True
 
-    def __init__(self, scenario_set: ScenarioSet, config: EnvConfig, api: str = "libsumo",
-                 sumo_binary: str = "sumo", extra_args: tuple[str, ...] = ()):
+    def __init__(
+        self,
+        scenario_set: ScenarioSet,
+        config: EnvConfig,
+        api: str = "libsumo",
+        sumo_binary: str = "sumo",
+        extra_args: tuple[str, ...] = (),
+    ):
         self.scenario_set = scenario_set
-        self.traffic = SumoTraffic(scenario_set.net_file, config.max_targets, config.lookahead, config.step_length,
-                                   api=api, sumo_binary=sumo_binary, extra_args=extra_args)
+        self.traffic = SumoTraffic(
+            scenario_set.net_file,
+            config.max_targets,
+            config.lookahead,
+            config.step_length,
+            api=api,
+            sumo_binary=sumo_binary,
+            extra_args=extra_args,
+        )
         self._scenario = -1
         self._step = 0
         self._sizes = np.zeros((1, config.max_targets, 2))
@@ -121,10 +134,15 @@ class LiveSource:
 
     def windows(self, scenario_index: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         k = int(step[0])
-        if len(scenario_index) != 1 or int(scenario_index[0]) != self._scenario or k not in (self._step,
-                                                                                                self._step + 1):
-            raise ValueError(f"live SUMO is at step {self._step} of scenario {self._scenario}; it cannot give "
-                             f"scenarios {np.asarray(scenario_index).tolist()} at steps {np.asarray(step).tolist()}")
+        if (
+            len(scenario_index) != 1
+            or int(scenario_index[0]) != self._scenario
+            or k not in (self._step, self._step + 1)
+        ):
+            raise ValueError(
+                f"live SUMO is at step {self._step} of scenario {self._scenario}; it cannot give "
+                f"scenarios {np.asarray(scenario_index).tolist()} at steps {np.asarray(step).tolist()}"
+            )
         if k == self._step + 1:
             self.traffic.advance()
             self._step = k
@@ -143,8 +161,9 @@ class LiveSource:
         self._scenario = -1
 
 
-def make_source(kind: str, scenario_set: ScenarioSet, config: EnvConfig,
-                api: str = "libsumo") -> BankSource | LiveSource:
+def make_source(
+    kind: str, scenario_set: ScenarioSet, config: EnvConfig, api: str = "libsumo"
+) -> BankSource | LiveSource:
     """``"bank"`` (the default of every env) or ``"live"``."""
     if kind == "bank":
         return BankSource(scenario_set, config, api=api)

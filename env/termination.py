@@ -17,8 +17,9 @@ CODE = {name: i for i, name in enumerate(OUTCOMES)}
 TIME_EPS = 1e-9
 
 
-def outcome(collision: np.ndarray, off_road: np.ndarray, dynamics: np.ndarray, goal: np.ndarray,
-            time_out: np.ndarray) -> np.ndarray:
+def outcome(
+    collision: np.ndarray, off_road: np.ndarray, dynamics: np.ndarray, goal: np.ndarray, time_out: np.ndarray
+) -> np.ndarray:
     """(E,) outcome codes: 0 = running, else the first true of collision, off-road, dynamics
     violation, goal, time-out (the order of :data:`OUTCOMES`)."""
     flags = np.stack([np.zeros_like(goal), collision, off_road, dynamics, goal, time_out], axis=-1)

@@ -100,11 +100,23 @@ class SumoTraffic:
             )
         sumo = _api(self.api_name)
         args = [
-            self.sumo_binary, "-n", str(self.net_file),
-            "--step-length", repr(self.step_length),
-            "--no-step-log", "true", "--no-warnings", "true",
-            "--collision.check-junctions", "true", "--collision.action", "warn",
-            "--time-to-teleport", "-1", "--seed", "0",
+            self.sumo_binary,
+            "-n",
+            str(self.net_file),
+            "--step-length",
+            repr(self.step_length),
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--collision.check-junctions",
+            "true",
+            "--collision.action",
+            "warn",
+            "--time-to-teleport",
+            "-1",
+            "--seed",
+            "0",
             *self.extra_args,
         ]
         sumo.start(args)
@@ -157,9 +169,13 @@ class SumoTraffic:
             # a fresh id per episode: a removed pending vehicle lingers until the next step
             vid = f"{t.id}.{self._episode}"
             sumo.vehicle.add(
-                vid, route_id, typeID=t.vtype, depart="now" if t.depart == 0 else repr(now + t.depart),
+                vid,
+                route_id,
+                typeID=t.vtype,
+                depart="now" if t.depart == 0 else repr(now + t.depart),
                 departLane=str(t.depart_lane),
-                departPos=repr(t.depart_pos), departSpeed=repr(t.depart_speed),
+                departPos=repr(t.depart_pos),
+                departSpeed=repr(t.depart_speed),
             )
             c = sumo.constants
             sumo.vehicle.subscribe(vid, (c.VAR_POSITION, c.VAR_ANGLE, c.VAR_SPEED))

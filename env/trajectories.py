@@ -63,9 +63,15 @@ def sumo_version() -> str:
 
 def bank_key(set_hash: str, config: EnvConfig) -> dict:
     """What a bank's frames depend on: the set's content, the frame-changing config, SUMO."""
-    return {"format": FORMAT_VERSION, "scenario_set_hash": set_hash, "sumo": sumo_version(),
-            "time_out": config.time_out, "step_length": config.step_length, "lookahead": config.lookahead,
-            "max_targets": config.max_targets}
+    return {
+        "format": FORMAT_VERSION,
+        "scenario_set_hash": set_hash,
+        "sumo": sumo_version(),
+        "time_out": config.time_out,
+        "step_length": config.step_length,
+        "lookahead": config.lookahead,
+        "max_targets": config.max_targets,
+    }
 
 
 def cache_file(root: str | Path, key: dict) -> Path:
@@ -86,8 +92,14 @@ class TrajectoryBank:
         set_hash: :func:`generate.scenario.scenario_set_hash` of the set, if already known.
     """
 
-    def __init__(self, scenario_set: ScenarioSet, config: EnvConfig, cache: bool = True, api: str = "libsumo",
-                 set_hash: str | None = None):
+    def __init__(
+        self,
+        scenario_set: ScenarioSet,
+        config: EnvConfig,
+        cache: bool = True,
+        api: str = "libsumo",
+        set_hash: str | None = None,
+    ):
         self.scenario_set = scenario_set
         self.config = config
         self.api = api
@@ -106,8 +118,9 @@ class TrajectoryBank:
             self._load(self.path)
 
     # ------------------------------------------------------------ filling
-    def fill(self, rows: Iterable[int], progress: Callable[[Iterable], Iterable] | None = None,
-             save: bool = True) -> int:
+    def fill(
+        self, rows: Iterable[int], progress: Callable[[Iterable], Iterable] | None = None, save: bool = True
+    ) -> int:
         """Compute the rows ``rows`` not filled yet (one SUMO simulation, closed at the end); with
         ``save``, write the cache if any row was computed. Returns the number computed."""
         missing = [int(i) for i in rows if not self.filled[int(i)]]
@@ -160,11 +173,22 @@ class TrajectoryBank:
         try:
             self.path.parent.mkdir(exist_ok=True)
             with atomic_path(self.path) as tmp, open(tmp, "wb") as f:
-                np.savez(f, key=np.array(json.dumps(self.key, sort_keys=True)), states=self.states,
-                         present=self.present, sizes=self.sizes, filled=self.filled, ids=np.array(self.ids, dtype=str))
+                np.savez(
+                    f,
+                    key=np.array(json.dumps(self.key, sort_keys=True)),
+                    states=self.states,
+                    present=self.present,
+                    sizes=self.sizes,
+                    filled=self.filled,
+                    ids=np.array(self.ids, dtype=str),
+                )
         except OSError as exc:
-            warnings.warn(f"trajectory bank: cannot write its cache {self.path} ({exc.strerror or exc}); "
-                          "keeping it in memory only", RuntimeWarning, stacklevel=2)
+            warnings.warn(
+                f"trajectory bank: cannot write its cache {self.path} ({exc.strerror or exc}); "
+                "keeping it in memory only",
+                RuntimeWarning,
+                stacklevel=2,
+            )
             self.path = None
             return None
         self._dirty = False
@@ -184,8 +208,10 @@ class TrajectoryBank:
                     return
                 states, present, sizes = data["states"], data["present"], data["sizes"]  # each read once
                 if ids != self.ids or states.shape != self.states.shape:
-                    raise ValueError(f"holds {len(ids)} scenarios of shape {states.shape}, "
-                                     f"the set {len(self.ids)} of shape {self.states.shape}")
+                    raise ValueError(
+                        f"holds {len(ids)} scenarios of shape {states.shape}, "
+                        f"the set {len(self.ids)} of shape {self.states.shape}"
+                    )
                 if take.all():  # a fresh bank and a complete file: no copies
                     self.states, self.present, self.sizes = states, present, sizes
                 else:
@@ -194,16 +220,18 @@ class TrajectoryBank:
                 if not merge:
                     self._dirty = False
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-            raise BankCacheError(f"{path}: unreadable trajectory-bank cache ({type(exc).__name__}: {exc}); "
-                                 "delete it and it is rebuilt") from None
+            raise BankCacheError(
+                f"{path}: unreadable trajectory-bank cache ({type(exc).__name__}: {exc}); delete it and it is rebuilt"
+            ) from None
 
 
 #: Banks alive in this process, by (set directory, cache file or key), shared by the envs of one set.
 _SHARED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 
 
-def shared_bank(scenario_set: ScenarioSet, config: EnvConfig, cache: bool = True,
-                api: str = "libsumo") -> TrajectoryBank:
+def shared_bank(
+    scenario_set: ScenarioSet, config: EnvConfig, cache: bool = True, api: str = "libsumo"
+) -> TrajectoryBank:
     """The bank of ``scenario_set`` and ``config`` that this process already holds, or a new one."""
     set_hash = scenario_set_hash(scenario_set.root)
     key = (str(Path(scenario_set.root).resolve()), json.dumps(bank_key(set_hash, config), sort_keys=True), cache)

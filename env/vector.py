@@ -36,9 +36,17 @@ class BatchedJunctionVecEnv(VecEnv):
     that reset, as ``JunctionEnv.reset(options=...)`` does.
     """
 
-    def __init__(self, scenarios: str | Path, n_envs: int, split: str | None = "train",
-                 curriculum: str | Curriculum = "none", evaluation: bool = False,
-                 config: EnvConfig | None = None, progress=None, cache: bool = True):
+    def __init__(
+        self,
+        scenarios: str | Path,
+        n_envs: int,
+        split: str | None = "train",
+        curriculum: str | Curriculum = "none",
+        evaluation: bool = False,
+        config: EnvConfig | None = None,
+        progress=None,
+        cache: bool = True,
+    ):
         self.config = config or EnvConfig()
         self.scenario_set = load_scenario_set(scenarios)
         self.pool = self.scenario_set.split(split)

@@ -89,7 +89,7 @@ class WorkerVecEnv(VecEnv):
         # checked here, before the slicing below could split a wrongly shaped array across workers
         actions = check_actions(actions, (self.num_envs, self.action_space.shape[0]), what="actions")
         for w, c in enumerate(self.conns):
-            c.send(("step", actions[w * self.k:(w + 1) * self.k]))
+            c.send(("step", actions[w * self.k : (w + 1) * self.k]))
 
     def step_wait(self):
         out = [self._recv(c) for c in self.conns]

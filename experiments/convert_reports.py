@@ -22,8 +22,12 @@ def is_old_report(path: Path) -> bool:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return False
-    return (isinstance(data, dict) and isinstance(data.get("results"), list) and "success_rate" in data
-            and "episodes_file" not in data)
+    return (
+        isinstance(data, dict)
+        and isinstance(data.get("results"), list)
+        and "success_rate" in data
+        and "episodes_file" not in data
+    )
 
 
 def convert(path: Path) -> None:

@@ -47,9 +47,17 @@ def episode(env, policy, sid: str, push: float | None, push_after: int) -> dict:
         if terminated or truncated:
             break
     wp = obs[S["path"]].reshape(5, 3)
-    return {"scenario": sid, "outcome": info.get("outcome", "time_out"), "steps": k, "alone_from": alone_from,
-            "v": float(obs[S["ego"]][0]), "action": action.round(3).tolist(), "wp_first": wp[0, :2].round(2).tolist(),
-            "wp_last": wp[-1, :2].round(1).tolist(), "pushed_steps": pushes}
+    return {
+        "scenario": sid,
+        "outcome": info.get("outcome", "time_out"),
+        "steps": k,
+        "alone_from": alone_from,
+        "v": float(obs[S["ego"]][0]),
+        "action": action.round(3).tolist(),
+        "wp_first": wp[0, :2].round(2).tolist(),
+        "wp_last": wp[-1, :2].round(1).tolist(),
+        "pushed_steps": pushes,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--push-after", type=int, default=120)
     args = ap.parse_args(argv)
     sset = load_scenario_set(args.scenarios)
-    ids = [s.id for s in sset.split(args.split) if s.goal.direction == args.direction][:args.count]
+    ids = [s.id for s in sset.split(args.split) if s.goal.direction == args.direction][: args.count]
     if not ids:
         ap.error(f"no {args.direction} scenarios in split {args.split!r} of {args.scenarios}")
     policy, curriculum, config = load_policy(args.run)

@@ -27,7 +27,7 @@ def main() -> None:
     if "RESULTS_TABLE" in text:
         text = text.replace("RESULTS_TABLE", block)
     else:
-        text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END):]
+        text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END) :]
     doc.write_text(text)
     dest = ROOT / "results" / "ablation"
     dest.mkdir(parents=True, exist_ok=True)

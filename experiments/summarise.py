@@ -19,8 +19,8 @@ def phase_dips(rows: list[dict]) -> list[float]:
     dips = []
     for i in range(1, len(rows)):
         if rows[i]["phase"] != rows[i - 1]["phase"]:
-            before = [float(r["success_rate"]) for r in rows[max(0, i - 3):i]]
-            after = [float(r["success_rate"]) for r in rows[i:i + 10]]
+            before = [float(r["success_rate"]) for r in rows[max(0, i - 3) : i]]
+            after = [float(r["success_rate"]) for r in rows[i : i + 10]]
             dips.append(100 * (sum(before) / len(before) - min(after)))
     return dips
 
@@ -31,13 +31,15 @@ def pooled_dips(rows: list[dict], window: int = 10) -> list[float]:
     that of the ``window`` after. A single iteration's rate rests on 30-150 episodes, so the
     least of 10 such rates (:func:`phase_dips`) sits several points below their mean even where
     nothing changed; pooling compares like with like."""
+
     def rate(part):
         n = sum(int(r["episodes"]) for r in part)
         return sum(int(r["episodes"]) * float(r["success_rate"]) for r in part) / n if n else float("nan")
+
     dips = []
     for i in range(1, len(rows)):
         if rows[i]["phase"] != rows[i - 1]["phase"]:
-            dips.append(100 * (rate(rows[max(0, i - window):i]) - rate(rows[i:i + window])))
+            dips.append(100 * (rate(rows[max(0, i - window) : i]) - rate(rows[i : i + window])))
     return dips
 
 
@@ -49,7 +51,9 @@ def summarise(out: Path) -> list[dict]:
         rep = json.loads(ev.read_text()) if ev.exists() else None
         last = rows[-10:]
         entry = {
-            "run": run.name, "iterations": len(rows), "steps_M": int(rows[-1]["timesteps"]) / 1e6,
+            "run": run.name,
+            "iterations": len(rows),
+            "steps_M": int(rows[-1]["timesteps"]) / 1e6,
             "train_success_last10": 100 * sum(float(r["success_rate"]) for r in last) / len(last),
             "dips": phase_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
             "pooled_dips": pooled_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
@@ -64,18 +68,22 @@ def summarise(out: Path) -> list[dict]:
 
 
 def markdown(table: list[dict]) -> str:
-    lines = ["| run | iterations | val success % | left | straight | right | weakest | time-outs | "
-             "train success (last 10 it.) % | c1 dips after phase changes (points) | pooled dips (points) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| run | iterations | val success % | left | straight | right | weakest | time-outs | "
+        "train success (last 10 it.) % | c1 dips after phase changes (points) | pooled dips (points) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for e in table:
         g = e.get("by_goal", {})
         weakest = min(g.values()) if g else float("nan")
         dips = ", ".join(f"{d:.1f}" for d in e["dips"]) or "-"
         pooled = ", ".join(f"{d:.1f}" for d in e.get("pooled_dips", [])) or "-"
-        lines.append(f"| {e['run']} | {e['iterations']} | {e.get('val', float('nan')):.1f} | "
-                     f"{g.get('left', float('nan')):.1f} | {g.get('straight', float('nan')):.1f} | "
-                     f"{g.get('right', float('nan')):.1f} | {weakest:.1f} | {e.get('time_outs', '-')} | "
-                     f"{e['train_success_last10']:.1f} | {dips} | {pooled} |")
+        lines.append(
+            f"| {e['run']} | {e['iterations']} | {e.get('val', float('nan')):.1f} | "
+            f"{g.get('left', float('nan')):.1f} | {g.get('straight', float('nan')):.1f} | "
+            f"{g.get('right', float('nan')):.1f} | {weakest:.1f} | {e.get('time_outs', '-')} | "
+            f"{e['train_success_last10']:.1f} | {dips} | {pooled} |"
+        )
     return "\n".join(lines) + "\n"
 
 

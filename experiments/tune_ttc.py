@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.limit < 1 or args.passes < 1:
         ap.error("--limit and --passes must be >= 1")
     env_cfg = EnvConfig()
-    tune = [(root, [s.id for s in load_scenario_set(root).split("fit")[:args.limit]]) for root in args.scenarios]
+    tune = [(root, [s.id for s in load_scenario_set(root).split("fit")[: args.limit]]) for root in args.scenarios]
     cfg = TTCConfig()
     best, rates = success(tune, cfg, env_cfg)
     trials = [{"settings": dataclasses.asdict(cfg), "fit_success": best, "per_set": rates}]
@@ -98,8 +98,15 @@ def main(argv: list[str] | None = None) -> int:
         ids = [s.id for s in load_scenario_set(root).split("val")]
         outcomes = run(root, ids, cfg, env_cfg)
         val[root] = sum(o == "goal" for o in outcomes.values()) / len(outcomes)
-    report = {"command": " ".join(sys.argv), "env": env_cfg.to_dict(), "limit": args.limit,
-              "chosen": dataclasses.asdict(cfg), "fit_success": best, "val_success": val, "trials": trials}
+    report = {
+        "command": " ".join(sys.argv),
+        "env": env_cfg.to_dict(),
+        "limit": args.limit,
+        "chosen": dataclasses.asdict(cfg),
+        "fit_success": best,
+        "val_success": val,
+        "trials": trials,
+    }
     args.out.write_text(json.dumps(report, indent=1) + "\n")
     print(json.dumps({"chosen": report["chosen"], "fit_success": best, "val_success": val}, indent=1))
     return 0

@@ -29,11 +29,15 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--seed", type=int, default=0, help="seed of the sampler, >= 0")
     g.add_argument("--out", type=Path, help="output directory (default: scenarios/LAYOUT)")
     g.add_argument("--test-fraction", type=float, help="share in the test split (default: the paper's)")
-    g.add_argument("--targets", type=_targets,
-                   help="MIN-MAX targets per scenario, at most 5 (default: one per other arm)")
-    g.add_argument("--force", action="store_true",
-                   help="replace an existing scenario set (a directory with manifest.json); a file or any other "
-                        "non-empty directory is always refused")
+    g.add_argument(
+        "--targets", type=_targets, help="MIN-MAX targets per scenario, at most 5 (default: one per other arm)"
+    )
+    g.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing scenario set (a directory with manifest.json); a file or any other "
+        "non-empty directory is always refused",
+    )
     g.set_defaults(func=run_generate)
     i = sub.add_parser("info", help="summarise a scenario set")
     i.add_argument("dir", type=Path)

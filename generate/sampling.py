@@ -8,6 +8,7 @@ speeds uniform in [5, 10] m/s, each on a fixed route through the junction with a
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -19,7 +20,6 @@ from shapely.geometry import Polygon
 from generate.scenario import DIRECTIONS, Ego, Goal, Scenario, Target, VType
 from sumo_net.geometry import GeometryError, read_net, route_lanes
 from sumo_net.layout import Layout
-import itertools
 
 #: Paper's set sizes: (scenarios, test scenarios) per layout.
 PAPER_COUNTS = {"four-way": (2000, 600), "t-junction": (544, 164)}
@@ -119,8 +119,12 @@ class Sampler:
         x, y, h = self._pose(lane_id, s_centre)
         c, s = math.cos(h), math.sin(h)
         hl, hw = length / 2, width / 2
-        return Polygon([(x + c * dx * hl - s * dy * hw, y + s * dx * hl + c * dy * hw)
-                        for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
+        return Polygon(
+            [
+                (x + c * dx * hl - s * dy * hw, y + s * dx * hl + c * dy * hw)
+                for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))
+            ]
+        )
 
     def sample(self, rng: np.random.Generator, scenario_id: str, split: str) -> Scenario:
         st = self.settings
@@ -151,8 +155,13 @@ class Sampler:
                 f"(target_spacing {st.target_spacing} m, target_stop_distance {st.target_stop_distance} m)"
             )
         return Scenario(
-            id=scenario_id, split=split, ego=Ego(ego_lane, round(float(ego_s), 3)), goal=goal,
-            targets=tuple(targets), vtypes=(st.vtype,), routes_file=f"routes/{scenario_id}.rou.xml",
+            id=scenario_id,
+            split=split,
+            ego=Ego(ego_lane, round(float(ego_s), 3)),
+            goal=goal,
+            targets=tuple(targets),
+            vtypes=(st.vtype,),
+            routes_file=f"routes/{scenario_id}.rou.xml",
         )
 
     def _place_targets(self, rng: np.random.Generator, picks: list[str], ego_shape: Polygon) -> list[Target] | None:
@@ -180,10 +189,17 @@ class Sampler:
             out_lane = out_lanes[rng.integers(len(out_lanes))]
             route_lanes(self.net_file, lane_id, out_lane)
             out_edge = self._net.getLane(out_lane).getEdge().getID()
-            targets.append(Target(
-                id=f"t{k}", vtype=vt.id, edges=(edge, out_edge), depart=0.0, depart_lane=lane_idx,
-                depart_pos=round(float(pos), 3), depart_speed=round(float(rng.uniform(*st.target_speed)), 3),
-            ))
+            targets.append(
+                Target(
+                    id=f"t{k}",
+                    vtype=vt.id,
+                    edges=(edge, out_edge),
+                    depart=0.0,
+                    depart_lane=lane_idx,
+                    depart_pos=round(float(pos), 3),
+                    depart_speed=round(float(rng.uniform(*st.target_speed)), 3),
+                )
+            )
         return targets
 
 

@@ -20,8 +20,8 @@ from pathlib import Path
 
 from lxml import etree
 
-from sumo_net.layout import Layout, LayoutError
 from sumo_net.errors import JunctionError
+from sumo_net.layout import Layout, LayoutError
 
 SCHEMA = "sumo-junction-rl/scenario-set"
 SCHEMA_VERSION = 1
@@ -99,20 +99,36 @@ class Scenario:
 
 # ---------------------------------------------------------------- routes files (lxml)
 
+
 def routes_xml(scenario: Scenario) -> etree._Element:
     root = etree.Element("routes")
     for vt in scenario.vtypes:
         etree.SubElement(
-            root, "vType", id=vt.id, length=_n(vt.length), width=_n(vt.width), accel=_n(vt.accel),
-            decel=_n(vt.decel), maxSpeed=_n(vt.max_speed), minGap=_n(vt.min_gap),
-            sigma=_n(vt.sigma), speedDev=_n(vt.speed_dev),
+            root,
+            "vType",
+            id=vt.id,
+            length=_n(vt.length),
+            width=_n(vt.width),
+            accel=_n(vt.accel),
+            decel=_n(vt.decel),
+            maxSpeed=_n(vt.max_speed),
+            minGap=_n(vt.min_gap),
+            sigma=_n(vt.sigma),
+            speedDev=_n(vt.speed_dev),
         )
     for t in scenario.targets:
         etree.SubElement(root, "route", id=f"r_{t.id}", edges=" ".join(t.edges))
     for t in sorted(scenario.targets, key=lambda t: (t.depart, t.id)):
         etree.SubElement(
-            root, "vehicle", id=t.id, type=t.vtype, route=f"r_{t.id}", depart=_n(t.depart),
-            departLane=str(t.depart_lane), departPos=_n(t.depart_pos), departSpeed=_n(t.depart_speed),
+            root,
+            "vehicle",
+            id=t.id,
+            type=t.vtype,
+            route=f"r_{t.id}",
+            depart=_n(t.depart),
+            departLane=str(t.depart_lane),
+            departPos=_n(t.depart_pos),
+            departSpeed=_n(t.depart_speed),
         )
     return root
 
@@ -122,9 +138,7 @@ def _n(value: float) -> str:
 
 
 def write_routes(scenario: Scenario, path: Path) -> None:
-    etree.ElementTree(routes_xml(scenario)).write(
-        str(path), pretty_print=True, xml_declaration=True, encoding="UTF-8"
-    )
+    etree.ElementTree(routes_xml(scenario)).write(str(path), pretty_print=True, xml_declaration=True, encoding="UTF-8")
 
 
 def _num(el: etree._Element, attr: str, path: Path, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -151,10 +165,15 @@ def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[T
         raise ScenarioError(f"{path}: malformed XML: {exc}") from None
     vtypes = tuple(
         VType(
-            id=el.get("id"), length=_num(el, "length", path, 0.5, 30), width=_num(el, "width", path, 0.3, 5),
-            accel=_num(el, "accel", path, 0.01, 20), decel=_num(el, "decel", path, 0.01, 20),
-            max_speed=_num(el, "maxSpeed", path, 0.1, 100), min_gap=_num(el, "minGap", path, 0, 50),
-            sigma=_num(el, "sigma", path, 0, 1), speed_dev=_num(el, "speedDev", path, 0, 1),
+            id=el.get("id"),
+            length=_num(el, "length", path, 0.5, 30),
+            width=_num(el, "width", path, 0.3, 5),
+            accel=_num(el, "accel", path, 0.01, 20),
+            decel=_num(el, "decel", path, 0.01, 20),
+            max_speed=_num(el, "maxSpeed", path, 0.1, 100),
+            min_gap=_num(el, "minGap", path, 0, 50),
+            sigma=_num(el, "sigma", path, 0, 1),
+            speed_dev=_num(el, "speedDev", path, 0, 1),
         )
         for el in root.iter("vType")
     )
@@ -182,15 +201,22 @@ def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[T
             raise ScenarioError(
                 f"{path}: <vehicle id={vid!r}> attribute 'route' names unknown route {el.get('route')!r}"
             )
-        targets.append(Target(
-            id=vid, vtype=el.get("type"), edges=routes[el.get("route")],
-            depart=_num(el, "depart", path, 0), depart_lane=int(_num(el, "departLane", path, 0, 16)),
-            depart_pos=_num(el, "departPos", path, 0), depart_speed=_num(el, "departSpeed", path, 0, 100),
-        ))
+        targets.append(
+            Target(
+                id=vid,
+                vtype=el.get("type"),
+                edges=routes[el.get("route")],
+                depart=_num(el, "depart", path, 0),
+                depart_lane=int(_num(el, "departLane", path, 0, 16)),
+                depart_pos=_num(el, "departPos", path, 0),
+                depart_speed=_num(el, "departSpeed", path, 0, 100),
+            )
+        )
     return vtypes, tuple(targets)
 
 
 # ---------------------------------------------------------------- manifest
+
 
 @dataclass(frozen=True)
 class ScenarioSet:
@@ -298,7 +324,12 @@ def load_scenario_set(root: str | Path) -> ScenarioSet:
 
 
 def _parse_entry(
-    entry: dict, i: int, mpath: Path, root: Path, edges: set[str], lanes: dict[str, float],
+    entry: dict,
+    i: int,
+    mpath: Path,
+    root: Path,
+    edges: set[str],
+    lanes: dict[str, float],
     connections: set[tuple[str, str]] = frozenset(),
 ) -> Scenario:
     where = f"{mpath}: scenarios[{i}]"
@@ -379,8 +410,9 @@ def scenario_set_hash(root: str | Path) -> str:
             try:
                 blob = (root / name).read_bytes()
             except OSError as exc:
-                raise ScenarioError(f"{root / name}: cannot read it ({exc.strerror or exc}), named by {mpath}") \
-                    from None
+                raise ScenarioError(
+                    f"{root / name}: cannot read it ({exc.strerror or exc}), named by {mpath}"
+                ) from None
         digest.update(f"{name}\0{len(blob)}\0".encode())
         digest.update(blob)
     return digest.hexdigest()

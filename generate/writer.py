@@ -15,8 +15,8 @@ from generate.paths import OutputPathError, check_output_dir, pid_alive
 from generate.sampling import GeneratorSettings, Sampler
 from generate.scenario import MANIFEST, NET_FILE, SCHEMA, Scenario, manifest_dict, write_routes
 from sumo_net.build import build_net
-from sumo_net.layout import LAYOUTS
 from sumo_net.errors import JunctionError
+from sumo_net.layout import LAYOUTS
 
 
 class OutputExistsError(JunctionError, FileExistsError):
@@ -55,12 +55,16 @@ def check_set_output(out: Path, force: bool) -> Path:
             raise OutputExistsError(f"{out} is a file; --out names the directory of a scenario set")
         cwd = Path.cwd().resolve()
         if out.resolve() == cwd or out.resolve() in cwd.parents:
-            raise OutputExistsError(f"{out} is the current directory or one of its parents; name a new "
-                                    "directory below it, e.g. --out scenarios/NAME")
+            raise OutputExistsError(
+                f"{out} is the current directory or one of its parents; name a new "
+                "directory below it, e.g. --out scenarios/NAME"
+            )
         if any(out.iterdir()):
             if not is_scenario_set(out):
-                raise OutputExistsError(f"{out} is not empty and is not a scenario set (no {MANIFEST} of "
-                                        f"{SCHEMA!r}); refusing to replace it, even with --force")
+                raise OutputExistsError(
+                    f"{out} is not empty and is not a scenario set (no {MANIFEST} of "
+                    f"{SCHEMA!r}); refusing to replace it, even with --force"
+                )
             if not force:
                 raise OutputExistsError(f"{out} exists and is not empty; pass --force to replace it")
     try:
@@ -156,7 +160,7 @@ def _recover_swap(out: Path) -> None:
     """After a run killed between the two renames of :func:`_swap_in`: restore the previous set
     if ``out`` is missing, else delete the leftover."""
     for p in sorted(out.parent.glob(f".{out.name}.old-*")):
-        pid = p.name[len(f".{out.name}.old-"):]
+        pid = p.name[len(f".{out.name}.old-") :]
         if pid.isdigit() and not pid_alive(int(pid)):
             if not out.exists():
                 os.replace(p, out)
@@ -168,11 +172,9 @@ def _remove_stale_partials(out: Path) -> None:
     """Remove the temporaries that killed runs (SIGKILL, power loss) left beside ``out``: those
     whose process no longer exists."""
     for p in out.parent.glob(f".{out.name}.partial-*"):
-        pid = p.name[len(f".{out.name}.partial-"):].split("-", 1)[0]
+        pid = p.name[len(f".{out.name}.partial-") :].split("-", 1)[0]
         if pid.isdigit() and not pid_alive(int(pid)):
             shutil.rmtree(p, ignore_errors=True)
-
-
 
 
 def _jsonable(obj):

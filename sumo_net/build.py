@@ -18,8 +18,8 @@ from pathlib import Path
 from lxml import etree
 
 from sumo_net.atomic import atomic_path
-from sumo_net.layout import ARM_DIRECTIONS, Layout
 from sumo_net.errors import JunctionError
+from sumo_net.layout import ARM_DIRECTIONS, Layout
 
 SUMO_VERSION = "1.28.0"
 
@@ -69,9 +69,7 @@ def plain_xml(layout: Layout, tiles: int | None = None) -> tuple[etree._Element,
     for tile in [None] if tiles is None else range(tiles):
         ox, oy = (0.0, 0.0) if tile is None else tile_origin(layout, tile, tiles)
         p = tile_prefix(tile)
-        etree.SubElement(
-            nodes, "node", id=f"{p}C", x=_f(ox), y=_f(oy), type=layout.junction_type
-        )
+        etree.SubElement(nodes, "node", id=f"{p}C", x=_f(ox), y=_f(oy), type=layout.junction_type)
         for arm in layout.arms:
             dx, dy = ARM_DIRECTIONS[arm]
             x, y = ox + dx * layout.arm_length, oy + dy * layout.arm_length
@@ -97,15 +95,22 @@ INTERNAL_LINK_DETAIL = 20
 
 def netconvert_args(layout: Layout) -> list[str]:
     return [
-        "--no-turnarounds", "true",
-        "--offset.disable-normalization", "true",
-        "--junctions.corner-detail", "5",
+        "--no-turnarounds",
+        "true",
+        "--offset.disable-normalization",
+        "true",
+        "--junctions.corner-detail",
+        "5",
         # internal (junction) lanes as 20 segments instead of netconvert's 5 (4 straight pieces, whose
         # heading jumped by up to 0.49 rad inside a turn and made the curvature input spike to 0.25 1/m)
-        "--junctions.internal-link-detail", str(INTERNAL_LINK_DETAIL),
-        "--default.lanewidth", _f(layout.lane_width),
-        "--default.junctions.radius", _f(layout.corner_radius),
-        "--no-warnings", "false",
+        "--junctions.internal-link-detail",
+        str(INTERNAL_LINK_DETAIL),
+        "--default.lanewidth",
+        _f(layout.lane_width),
+        "--default.junctions.radius",
+        _f(layout.corner_radius),
+        "--no-warnings",
+        "false",
     ]
 
 
@@ -140,9 +145,12 @@ def _netconvert(tmpdir: Path, result_path: Path, layout: Layout, tiles: int | No
     """Run netconvert on the plain XML in ``tmpdir``, writing ``result_path``; errors raise."""
     cmd = [
         str(netconvert_binary()),
-        "--node-files", str(tmpdir / "plain.nod.xml"),
-        "--edge-files", str(tmpdir / "plain.edg.xml"),
-        "--output-file", str(result_path),
+        "--node-files",
+        str(tmpdir / "plain.nod.xml"),
+        "--edge-files",
+        str(tmpdir / "plain.edg.xml"),
+        "--output-file",
+        str(result_path),
         *netconvert_args(layout),
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)

@@ -22,8 +22,9 @@ def _hints(cls: type) -> dict[str, Any]:
         return {f.name: f.type for f in dataclasses.fields(cls)}
 
 
-def check_keys(cls: type, keys, *, where: str = "", prefix: str = "", kind: str = "config key",
-               error: type[Exception] = ValueError) -> None:
+def check_keys(
+    cls: type, keys, *, where: str = "", prefix: str = "", kind: str = "config key", error: type[Exception] = ValueError
+) -> None:
     """Refuse ``keys`` that are not init fields of the dataclass ``cls``: one line naming the dotted
     key(s), ``where`` they were read and the known keys."""
     known = [f.name for f in dataclasses.fields(cls) if f.init]
@@ -31,12 +32,21 @@ def check_keys(cls: type, keys, *, where: str = "", prefix: str = "", kind: str 
     if unknown:
         head = f"{where}: " if where else ""
         names = ", ".join(repr(prefix + str(k)) for k in unknown)
-        raise error(f"{head}unknown {kind}{'s' if len(unknown) > 1 else ''} {names}; known {kind}s"
-                    f"{' of ' + prefix[:-1] if prefix else ''}: {', '.join(known)}")
+        raise error(
+            f"{head}unknown {kind}{'s' if len(unknown) > 1 else ''} {names}; known {kind}s"
+            f"{' of ' + prefix[:-1] if prefix else ''}: {', '.join(known)}"
+        )
 
 
-def from_dict(cls: type[T], data: object, *, where: str = "", prefix: str = "", kind: str = "config key",
-              error: type[Exception] = ValueError) -> T:
+def from_dict(
+    cls: type[T],
+    data: object,
+    *,
+    where: str = "",
+    prefix: str = "",
+    kind: str = "config key",
+    error: type[Exception] = ValueError,
+) -> T:
     """Build the dataclass ``cls`` from ``data``.
 
     Args:

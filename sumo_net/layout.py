@@ -66,9 +66,7 @@ class Layout:
                 "'right_before_left' or 'allway_stop'"
             )
         if self.junction_type not in _JUNCTION_TYPES:
-            raise LayoutError(
-                f"unknown junction_type {self.junction_type!r}; choose one of {_JUNCTION_TYPES}"
-            )
+            raise LayoutError(f"unknown junction_type {self.junction_type!r}; choose one of {_JUNCTION_TYPES}")
         if self.major_road not in _AXES:
             raise LayoutError(f"major_road must be one of {sorted(_AXES)}, got {self.major_road!r}")
         if self.kind == "t-junction" and self.major_road != "east-west":

@@ -30,6 +30,7 @@ def _killed_at(k: int, write) -> bool:
                 if count[0] == k:
                     os._exit(9)
                 return fn(*args, **kwargs)
+
             return wrapped
 
         for name in _CALLS:

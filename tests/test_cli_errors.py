@@ -11,8 +11,8 @@ import textwrap
 from pathlib import Path
 
 import pytest
-
 from cli_helpers import ROOT
+
 from sumo_net.errors import EXIT_USAGE, JunctionError, UsageError
 from train.cli import main
 
@@ -32,11 +32,22 @@ def test_project_errors_derive_from_one_base_and_keep_their_old_base():
     from train.plot import PlotInputError
     from train.reproduce import ReproduceError
 
-    for cls, old in ((EpisodeFormatError, ValueError), (ReplayError, RuntimeError), (ScenarioError, ValueError),
-                     (SimulationAlreadyRunning, RuntimeError), (OutputPathError, ValueError),
-                     (OutputExistsError, FileExistsError), (LayoutError, ValueError), (CheckpointError, ValueError),
-                     (ConfigError, ValueError), (AgentError, ValueError), (OverrideError, ValueError),
-                     (PlotInputError, ValueError), (ReproduceError, ValueError), (UsageError, ValueError)):
+    for cls, old in (
+        (EpisodeFormatError, ValueError),
+        (ReplayError, RuntimeError),
+        (ScenarioError, ValueError),
+        (SimulationAlreadyRunning, RuntimeError),
+        (OutputPathError, ValueError),
+        (OutputExistsError, FileExistsError),
+        (LayoutError, ValueError),
+        (CheckpointError, ValueError),
+        (ConfigError, ValueError),
+        (AgentError, ValueError),
+        (OverrideError, ValueError),
+        (PlotInputError, ValueError),
+        (ReproduceError, ValueError),
+        (UsageError, ValueError),
+    ):
         assert issubclass(cls, JunctionError) and issubclass(cls, old), cls
 
 
@@ -84,8 +95,9 @@ def test_a_value_error_deep_inside_training_keeps_its_traceback(tmp_path):
                        "--name", "r", "--no-progress"]))
     """)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
-    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300,
-                       check=False)
+    r = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300, check=False
+    )
     assert r.returncode == 1, (r.returncode, r.stderr)
     assert "Traceback (most recent call last)" in r.stderr and "ValueError: deep inside the update" in r.stderr
     assert "junction train: error:" not in r.stderr

@@ -23,8 +23,13 @@ JUNCTION = Path(sys.executable).parent / "junction"  # the console script of thi
 def junction(*args, cwd: Path | None = None, script: bool = False, timeout: float = 120.0):
     cmd = [str(JUNCTION)] if script else [sys.executable, "-m", "train.cli"]
     return subprocess.run(
-        [*cmd, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=timeout,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"}, check=False,
+        [*cmd, *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        check=False,
     )
 
 
@@ -74,8 +79,9 @@ def test_info_into_a_closed_pipe_stops_quietly(cli_set):
     read, write = os.pipe()
     os.close(read)  # the reader is gone before the first line: every write fails with EPIPE
     try:
-        proc = subprocess.run([str(JUNCTION), "info", str(cli_set)], stdout=write, stderr=subprocess.PIPE,
-                              timeout=60, check=False)
+        proc = subprocess.run(
+            [str(JUNCTION), "info", str(cli_set)], stdout=write, stderr=subprocess.PIPE, timeout=60, check=False
+        )
     finally:
         os.close(write)
     assert b"Traceback" not in proc.stderr and b"BrokenPipe" not in proc.stderr, proc.stderr.decode()
@@ -150,7 +156,9 @@ def _start_long_run(out: Path) -> subprocess.Popen:
     """A generate run too long to finish, waited for until it is writing its partial set."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "train.cli", "generate", "--count", "200000", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
         # a shell may start background jobs with SIGINT ignored: give the run a terminal's Ctrl-C
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
@@ -198,7 +206,8 @@ def test_killed_forced_run_keeps_the_previous_set(cli_set, tmp_path):
     before = (out / MANIFEST).read_bytes()
     proc = subprocess.Popen(
         [sys.executable, "-m", "train.cli", "generate", "--count", "200000", "--out", str(out), "--force"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     try:
         deadline = time.monotonic() + 30.0

@@ -13,14 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import junction
 
 from generate.sampling import default_settings
 from generate.scenario import MANIFEST, ScenarioError, load_scenario_set, scenario_set_hash
 from generate.writer import generate_set
 from train.plot import _bar_label, bar_groups, load_report
-from cli_helpers import junction
-
-
 
 
 def refused(proc: subprocess.CompletedProcess, *needles: str) -> None:
@@ -108,8 +106,11 @@ def test_eval_refuses_bad_values_and_paths_before_any_episode(tmp_path, two_sets
     a_file.write_text("")
     refused(junction("eval", "--policy", "ttc", "--scenarios", a, "--out", a_file / "x.json"), str(a_file), "is a file")
     refused(junction("eval", "--policy", "ttc", "--scenarios", a, "--out", tmp_path), "is a directory")
-    refused(junction("eval", "--policy", "ttc", "--scenarios", a, "--record", a_file, "--out", tmp_path / "r.json"),
-            "--record", "is a file")
+    refused(
+        junction("eval", "--policy", "ttc", "--scenarios", a, "--record", a_file, "--out", tmp_path / "r.json"),
+        "--record",
+        "is a file",
+    )
     assert not (tmp_path / "r.json").exists()
 
 
@@ -129,8 +130,19 @@ def test_partial_eval_is_recorded_as_partial(tmp_path, two_sets):
 
 
 def _report(path: Path, method: str, rate: float, episodes: int = 10, layout: str = "four-way", **kw) -> Path:
-    path.write_text(json.dumps({"policy": method, "curriculum": method, "layout": layout, "success_rate": rate,
-                                "episodes": episodes, "command": "junction eval", **kw}))
+    path.write_text(
+        json.dumps(
+            {
+                "policy": method,
+                "curriculum": method,
+                "layout": layout,
+                "success_rate": rate,
+                "episodes": episodes,
+                "command": "junction eval",
+                **kw,
+            }
+        )
+    )
     return path
 
 
@@ -191,8 +203,12 @@ def episode_a(two_sets, tmp_path_factory) -> Path:
 @pytest.mark.slow
 def test_replay_refuses_another_scenario_set_with_the_same_ids(tmp_path, two_sets, episode_a):
     a, b = two_sets
-    refused(junction("replay", episode_a, "--scenarios", b, "--no-gui", "--fcd", tmp_path / "b.xml"),
-            str(episode_a), "another scenario set", str(b))
+    refused(
+        junction("replay", episode_a, "--scenarios", b, "--no-gui", "--fcd", tmp_path / "b.xml"),
+        str(episode_a),
+        "another scenario set",
+        str(b),
+    )
     assert not (tmp_path / "b.xml").exists()
     proc = junction("replay", episode_a, "--scenarios", a, "--no-gui", "--fcd", tmp_path / "a.xml")
     assert proc.returncode == 0, proc.stderr
@@ -204,8 +220,11 @@ def test_replay_checks_every_output_path_first(tmp_path, episode_a):
     a_file = tmp_path / "file"
     a_file.write_text("")
     refused(junction("replay", episode_a, "--no-gui", "--fcd", a_file / "x.xml"), "--fcd", "is a file")
-    refused(junction("replay", episode_a, "--no-gui", "--fcd", tmp_path / "ok.xml", "--video", tmp_path / "v.txt"),
-            "--video", ".gif")
+    refused(
+        junction("replay", episode_a, "--no-gui", "--fcd", tmp_path / "ok.xml", "--video", tmp_path / "v.txt"),
+        "--video",
+        ".gif",
+    )
     refused(junction("replay", episode_a, "--screenshot", tmp_path), "--screenshot", "must end in")
     assert not (tmp_path / "ok.xml").exists()  # nothing written before the last path was checked
 
@@ -247,11 +266,15 @@ def test_plot_tells_seeds_of_one_method_apart(tmp_path):
     runs = [_run_dir(tmp_path / f"c1-s{s}", "c1", s) for s in (0, 1)] + [_run_dir(tmp_path / "ppo", "none", 3)]
     fig, (ax_r, ax_s) = plt.subplots(1, 2)
     _draw_curves(ax_r, ax_s, [(r, *read_progress(r)) for r in runs])
-    lines = {ln.get_label(): (ln.get_color(), ln.get_linestyle())
-             for ln in ax_r.get_lines() if ln.get_label()[0] != "_"}
+    lines = {
+        ln.get_label(): (ln.get_color(), ln.get_linestyle()) for ln in ax_r.get_lines() if ln.get_label()[0] != "_"
+    }
     plt.close(fig)
-    assert lines == {"Curriculum 1 seed 0 (c1-s0)": ("tab:orange", "-"),
-                     "Curriculum 1 seed 1 (c1-s1)": ("tab:orange", "--"), "PPO seed 3 (ppo)": ("tab:blue", "-")}
+    assert lines == {
+        "Curriculum 1 seed 0 (c1-s0)": ("tab:orange", "-"),
+        "Curriculum 1 seed 1 (c1-s1)": ("tab:orange", "--"),
+        "PPO seed 3 (ppo)": ("tab:blue", "-"),
+    }
     png = tmp_path / "curves.svg"
     proc = junction("plot", *runs, "--out", png)
     assert proc.returncode == 0, proc.stderr

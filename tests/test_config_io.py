@@ -19,11 +19,14 @@ def test_round_trip_through_json_rebuilds_nested_groups_and_tuples():
     assert from_dict(EnvConfig, {"reward": {"goal": 5.0}}).reward.goal == 5.0
 
 
-@pytest.mark.parametrize(("data", "key", "group"), [
-    ({"bogus": 1}, "'bogus'", "known config keys: curriculum"),
-    ({"ppo": {"n_env": 1}}, "'ppo.n_env'", "known config keys of ppo: n_envs"),
-    ({"env": {"reward": {"gol": 1}}}, "'env.reward.gol'", "known config keys of env.reward: rho_long"),
-])
+@pytest.mark.parametrize(
+    ("data", "key", "group"),
+    [
+        ({"bogus": 1}, "'bogus'", "known config keys: curriculum"),
+        ({"ppo": {"n_env": 1}}, "'ppo.n_env'", "known config keys of ppo: n_envs"),
+        ({"env": {"reward": {"gol": 1}}}, "'env.reward.gol'", "known config keys of env.reward: rho_long"),
+    ],
+)
 def test_unknown_key_is_one_line_naming_the_file_the_dotted_key_and_the_known_keys(data, key, group):
     with pytest.raises(ConfigError) as info:
         from_dict(TrainConfig, data, where="runs/x/config.json", error=ConfigError)

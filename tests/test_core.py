@@ -53,10 +53,19 @@ def _straight_road(length: float = 50.0) -> RoadGeometry:
     1.75 m on the right; goal stretch s in [30, 40]."""
     s = np.arange(0.0, length + 1e-9, DS)
     n = len(s)
-    return RoadGeometry(lanes=("a", "b"), ds=DS, xy=np.column_stack([s, np.zeros(n)]), heading=np.zeros(n),
-                        curvature=np.zeros(n), half_width=np.full(n, 1.75), clear_left=np.full(n, 5.25),
-                        clear_right=np.full(n, 1.75), boundary=np.full(n, 1.75), goal_s=(30.0, 40.0),
-                        goal_half_width=1.75)
+    return RoadGeometry(
+        lanes=("a", "b"),
+        ds=DS,
+        xy=np.column_stack([s, np.zeros(n)]),
+        heading=np.zeros(n),
+        curvature=np.zeros(n),
+        half_width=np.full(n, 1.75),
+        clear_left=np.full(n, 5.25),
+        clear_right=np.full(n, 1.75),
+        boundary=np.full(n, 1.75),
+        goal_s=(30.0, 40.0),
+        goal_half_width=1.75,
+    )
 
 
 def _hand_scene(n_envs: int):
@@ -103,8 +112,9 @@ def test_observe_a_hand_computed_scene(n_envs: int):
     # one step straight ahead at 3 m/s: 0.3 m of advancement, time-left 0.1 s less
     core.apply(np.zeros((n_envs, 2)))
     res = core.observe(states, present, sizes)
-    np.testing.assert_allclose(res.obs[:, LAYOUT.slices["goal"]], np.tile([0.0, 0.3, 0.0, cfg.time_out - 0.1],
-                                                                          (n_envs, 1)), atol=1e-5)
+    np.testing.assert_allclose(
+        res.obs[:, LAYOUT.slices["goal"]], np.tile([0.0, 0.3, 0.0, cfg.time_out - 0.1], (n_envs, 1)), atol=1e-5
+    )
     np.testing.assert_allclose(res.terms[:, 0], cfg.reward.rho_long * 0.3, atol=1e-9)
 
 

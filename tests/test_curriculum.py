@@ -9,8 +9,8 @@ import pytest
 
 from env.curriculum import (
     CURRICULA,
-    N,
     C2Config,
+    N,
     NoCurriculum,
     PhasedDropout,
     PredictedDropout,

@@ -28,8 +28,8 @@ from env.coordinates import to_frame, wrap_angle
 from env.dynamics import VEHICLE1, center_pose
 from env.junction_env import JunctionEnv
 from env.observation import LAYOUT
-from env.reward import TERMS
 from env.registration import IDS, register_envs
+from env.reward import TERMS
 from env.road import scenario_road
 from generate.scenario import load_scenario_set
 from sumo_net.geometry import drivable_area, read_net
@@ -214,8 +214,11 @@ def test_collision_with_a_crossing_target(fw_env):
     ego = ego_polygon(fw_env)
     states, present = fw_env.target_window()
     lengths, widths = fw_env.target_sizes().T
-    hits = [ego.intersects(Polygon(corners(*states[0, j, [0, 1, 3]], lengths[j], widths[j])))
-            for j in range(len(sc.targets)) if present[0, j]]
+    hits = [
+        ego.intersects(Polygon(corners(*states[0, j, [0, 1, 3]], lengths[j], widths[j])))
+        for j in range(len(sc.targets))
+        if present[0, j]
+    ]
     assert any(hits)
     assert ego.within(drivable_area(fw_env.scenario_set.net_file))  # not an off-road in disguise
 
@@ -293,8 +296,9 @@ def pursuit(v_target: float, look: int) -> Callable[[np.ndarray, int], np.ndarra
 LOOK_5M = CFG.waypoint_offsets.index(5.0)  # pure pursuit on the 5 m waypoint
 
 
-@pytest.mark.parametrize(("direction", "v_target", "look"), [("straight", 6.0, LOOK_5M), ("left", 6.0, LOOK_5M),
-                                                              ("right", 3.0, LOOK_5M)])
+@pytest.mark.parametrize(
+    ("direction", "v_target", "look"), [("straight", 6.0, LOOK_5M), ("left", 6.0, LOOK_5M), ("right", 3.0, LOOK_5M)]
+)
 def test_scripted_drive_reaches_the_goal(fw_env, direction, v_target, look):
     sc, trace = search(fw_env, pursuit(v_target, look), "goal", direction=direction)
     info = check_final(trace, "goal", 2000.0)
@@ -307,8 +311,12 @@ def test_scripted_drive_reaches_the_goal(fw_env, direction, v_target, look):
     road = scenario_road(fw_env.scenario_set.net_file, sc, CFG.path_resolution)
     s_end = sc.ego.s + sum(inf["advance_long"] for *_, inf in trace[1:]) / CFG.reward.rho_long
     assert road.goal_s[0] <= s_end <= road.goal_s[1]
-    np.testing.assert_allclose([o[S["goal"]][1] * CFG.reward.rho_long for o, *_ in trace[1:]],
-                               [inf["advance_long"] for *_, inf in trace[1:]], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        [o[S["goal"]][1] * CFG.reward.rho_long for o, *_ in trace[1:]],
+        [inf["advance_long"] for *_, inf in trace[1:]],
+        rtol=1e-5,
+        atol=1e-5,
+    )
 
 
 # ---------------------------------------------------------------- determinism
@@ -372,8 +380,14 @@ def test_same_seed_same_actions_bit_identical_in_and_across_processes(fourway_se
     digests, ids = [], []
     for run_no in range(2):
         o, r = tmp_path / f"obs{run_no}.npy", tmp_path / f"rew{run_no}.npy"
-        proc = subprocess.run([sys.executable, str(script), str(fourway_set), str(seed), str(o), str(r)],
-                              cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+        proc = subprocess.run(
+            [sys.executable, str(script), str(fourway_set), str(seed), str(o), str(r)],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
         assert proc.returncode == 0, proc.stderr
         ids.append(proc.stdout.strip())
         digests.append(hashlib.sha256(o.read_bytes() + r.read_bytes()).hexdigest())

@@ -33,8 +33,10 @@ def act(steer: float, accel: float, *extra: float) -> np.ndarray:
 
 
 @pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is:UserWarning")
-@pytest.mark.parametrize(("env_id", "set_name", "curriculum"), [("junction/FourWay-v0", "fourway_set", "none"),
-                                                                ("junction/TJunction-v0", "tjunction_set", "c2")])
+@pytest.mark.parametrize(
+    ("env_id", "set_name", "curriculum"),
+    [("junction/FourWay-v0", "fourway_set", "none"), ("junction/TJunction-v0", "tjunction_set", "c2")],
+)
 def test_gymnasium_and_sb3_env_checkers(request, closing, env_id, set_name, curriculum):
     from gymnasium.utils.env_checker import check_env as gym_check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -81,9 +83,15 @@ def test_c2_pred_chooses_the_dropout_and_earns_psi(fourway_set, closing):
     obs, _ = env.reset(seed=0)
     assert all(_has_target_rows(obs, f"targets_future_{i}") for i in range(1, 5))  # no pred yet at reset
     # kappa = (0.75, 0.25, -0.25, -0.75): a growing pred drops the farthest future states first
-    for pred, dropped in ((1.0, [True] * 4), (0.0, [False, False, True, True]), (-1.0, [False] * 4),
-                          (0.5, [False, True, True, True]), (-0.5, [False, False, False, True]),
-                          (-0.25, [False, False, True, True]), (3.0, [True] * 4)):
+    for pred, dropped in (
+        (1.0, [True] * 4),
+        (0.0, [False, False, True, True]),
+        (-1.0, [False] * 4),
+        (0.5, [False, True, True, True]),
+        (-0.5, [False, False, False, True]),
+        (-0.25, [False, False, True, True]),
+        (3.0, [True] * 4),
+    ):
         obs, reward, terminated, _, info = env.step(act(0.0, 0.0, pred))
         assert not terminated
         assert info["dropped"].tolist() == dropped

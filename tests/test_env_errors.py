@@ -47,8 +47,10 @@ def test_wrong_action_shape_is_refused(fw_env, bad):
         fw_env.step(np.array(bad, dtype=np.float32))
 
 
-@pytest.mark.parametrize("bad", [np.array([0.1 + 1j, 0.0]), np.array([True, False]), np.array(["0", "0"]),
-                                 np.array([0.0, None], dtype=object)])
+@pytest.mark.parametrize(
+    "bad",
+    [np.array([0.1 + 1j, 0.0]), np.array([True, False]), np.array(["0", "0"]), np.array([0.0, None], dtype=object)],
+)
 def test_non_real_action_is_refused(fw_env, bad):
     fw_env.reset(seed=0)
     with pytest.raises(ValueError, match=rf"action must hold real numbers \(float or int\), got dtype {bad.dtype}"):
@@ -71,8 +73,11 @@ def test_step_on_a_closed_env_is_refused(fourway_set, closing):
 def test_reset_to_a_scenario_of_another_split_is_refused(fourway_set, closing):
     env = closing(JunctionEnv(fourway_set, split="train"))
     test_id = next(s.id for s in env.scenario_set.scenarios if s.split == "test")
-    with pytest.raises(ScenarioError, match=rf"scenario '{test_id}' is in split 'test', this env draws from split "
-                                            r"'train'; pass .*any_split") as err:
+    with pytest.raises(
+        ScenarioError,
+        match=rf"scenario '{test_id}' is in split 'test', this env draws from split "
+        r"'train'; pass .*any_split",
+    ) as err:
         env.reset(options={"scenario": test_id})
     assert str(fourway_set / "manifest.json") in str(err.value)
     _, info = env.reset(options={"scenario": test_id, "any_split": True})
@@ -113,11 +118,14 @@ def set_copy(fourway_set, tmp_path) -> Path:
     return dest
 
 
-@pytest.mark.parametrize(("text", "match"), [
-    ('{"schema": ', "malformed JSON"),
-    ('{"schema": "something-else", "version": 1}', "field 'schema' must be"),
-    ("[1, 2]", "field 'schema' must be"),
-])
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ('{"schema": ', "malformed JSON"),
+        ('{"schema": "something-else", "version": 1}', "field 'schema' must be"),
+        ("[1, 2]", "field 'schema' must be"),
+    ],
+)
 def test_corrupt_manifest_names_the_file(set_copy, text, match):
     (set_copy / "manifest.json").write_text(text)
     with pytest.raises(ScenarioError, match=match) as err:
@@ -180,10 +188,13 @@ def test_unknown_scenario_id(fw_env):
         fw_env.reset(options={"scenario": "fw-99999"})
 
 
-@pytest.mark.parametrize(("env_id", "set_name", "holds", "is_"), [
-    ("junction/FourWay-v0", "tjunction_set", "t-junction", "four-way"),
-    ("junction/TJunction-v0", "fourway_set", "four-way", "t-junction"),
-])
+@pytest.mark.parametrize(
+    ("env_id", "set_name", "holds", "is_"),
+    [
+        ("junction/FourWay-v0", "tjunction_set", "t-junction", "four-way"),
+        ("junction/TJunction-v0", "fourway_set", "four-way", "t-junction"),
+    ],
+)
 def test_layout_mismatch_is_refused(request, env_id, set_name, holds, is_):
     set_dir = request.getfixturevalue(set_name)
     with pytest.raises(ScenarioError, match=f"holds {holds} scenarios, this env is {is_}") as err:

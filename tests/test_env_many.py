@@ -65,8 +65,7 @@ def test_two_envs_stepping_interleaved_equal_each_alone(fourway_set, tjunction_s
 
 
 def test_gymnasium_sync_vector_env_of_three(fourway_set):
-    envs = gym.vector.SyncVectorEnv([lambda: gym.make("junction/FourWay-v0", scenarios=fourway_set)
-                                     for _ in range(3)])
+    envs = gym.vector.SyncVectorEnv([lambda: gym.make("junction/FourWay-v0", scenarios=fourway_set) for _ in range(3)])
     try:
         obs, infos = envs.reset(seed=[0, 1, 2])
         assert obs.shape == (3, 129) and len(set(infos["scenario"].tolist())) >= 2

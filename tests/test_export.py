@@ -11,22 +11,39 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import junction
 
 from train.export import AGENT_FILES, AgentError, ExportedPolicy, export_agent
 from train.report_io import read_report
-from cli_helpers import junction
 
 pytestmark = pytest.mark.slow  # end to end: subprocess commands, training, kills
-
-
 
 
 @pytest.fixture(scope="module")
 def run_and_agent(tmp_path_factory, fourway_set) -> tuple[Path, Path]:
     out = tmp_path_factory.mktemp("export")
-    r = junction("train", "--scenarios", str(fourway_set), "--curriculum", "c2", "--iterations", "2", "--envs", "2",
-                 "--n-steps", "32", "--batch-size", "64", "--threads", "1", "--out", str(out), "--name", "run",
-                 "--no-progress")
+    r = junction(
+        "train",
+        "--scenarios",
+        str(fourway_set),
+        "--curriculum",
+        "c2",
+        "--iterations",
+        "2",
+        "--envs",
+        "2",
+        "--n-steps",
+        "32",
+        "--batch-size",
+        "64",
+        "--threads",
+        "1",
+        "--out",
+        str(out),
+        "--name",
+        "run",
+        "--no-progress",
+    )
     assert r.returncode == 0, r.stderr
     return out / "run", export_agent(out / "run", out / "agents" / "run")
 
@@ -74,8 +91,10 @@ def test_a_foreign_file_is_refused_by_name(run_and_agent, tmp_path, fourway_set)
     (agent / "vecnormalize.pkl").write_bytes(b"\x80\x04N.")
     r = junction("eval", str(agent), "--scenarios", str(fourway_set))
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines() == [f"junction eval: error: {agent / 'vecnormalize.pkl'}: unexpected file in "
-                                             f"an agent directory (allowed: {', '.join(AGENT_FILES)})"]
+    assert r.stderr.strip().splitlines() == [
+        f"junction eval: error: {agent / 'vecnormalize.pkl'}: unexpected file in "
+        f"an agent directory (allowed: {', '.join(AGENT_FILES)})"
+    ]
 
 
 def test_an_object_array_is_refused_even_with_a_matching_hash(run_and_agent, tmp_path):

@@ -27,11 +27,16 @@ from train.plot import PlotInputError, load_report
 
 pytestmark = pytest.mark.slow  # hundreds of derandomized examples per loader
 
-FUZZ = settings(max_examples=60, deadline=None, derandomize=True, database=None,
-                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+FUZZ = settings(
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
 JSON = st.recursive(
-    st.none() | st.booleans() | st.integers(-10**12, 10**12) | st.floats(allow_nan=False) | st.text(max_size=12),
+    st.none() | st.booleans() | st.integers(-(10**12), 10**12) | st.floats(allow_nan=False) | st.text(max_size=12),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
     max_leaves=12,
 )
@@ -95,17 +100,45 @@ def test_fuzz_scenario_set_bytes(work_set, base_set, which, mutations):
 
 
 @FUZZ
-@given(path=st.lists(st.sampled_from(["scenarios", 0, 1, "ego", "goal", "lane", "s", "split", "routes", "layout",
-                                      "id", "version", "net", "speed", "s_min", "heading_tolerance", "arms"]),
-                     min_size=1, max_size=4), value=JSON)
+@given(
+    path=st.lists(
+        st.sampled_from(
+            [
+                "scenarios",
+                0,
+                1,
+                "ego",
+                "goal",
+                "lane",
+                "s",
+                "split",
+                "routes",
+                "layout",
+                "id",
+                "version",
+                "net",
+                "speed",
+                "s_min",
+                "heading_tolerance",
+                "arms",
+            ]
+        ),
+        min_size=1,
+        max_size=4,
+    ),
+    value=JSON,
+)
 def test_fuzz_manifest_fields(work_set, path, value):
     mpath = work_set / MANIFEST
     original = mpath.read_text()
     data = json.loads(original)
     node = data
     for key in path[:-1]:  # walk as far as the path exists, then replace the value there
-        nxt = node[key] if isinstance(node, dict) and key in node else (
-            node[key] if isinstance(node, list) and isinstance(key, int) and key < len(node) else None)
+        nxt = (
+            node[key]
+            if isinstance(node, dict) and key in node
+            else (node[key] if isinstance(node, list) and isinstance(key, int) and key < len(node) else None)
+        )
         if not isinstance(nxt, dict | list):
             break
         node = nxt
@@ -121,10 +154,28 @@ def test_fuzz_manifest_fields(work_set, path, value):
 
 
 @FUZZ
-@given(tag=st.sampled_from(["vType", "route", "vehicle"]), attr=st.sampled_from(
-    ["id", "type", "route", "edges", "depart", "departLane", "departPos", "departSpeed", "length", "width", "accel",
-     "sigma", "maxSpeed"]), value=st.text(max_size=10) | st.sampled_from(["nan", "-1", "1e309", "0", "t0.1", ""]),
-       drop=st.booleans())
+@given(
+    tag=st.sampled_from(["vType", "route", "vehicle"]),
+    attr=st.sampled_from(
+        [
+            "id",
+            "type",
+            "route",
+            "edges",
+            "depart",
+            "departLane",
+            "departPos",
+            "departSpeed",
+            "length",
+            "width",
+            "accel",
+            "sigma",
+            "maxSpeed",
+        ]
+    ),
+    value=st.text(max_size=10) | st.sampled_from(["nan", "-1", "1e309", "0", "t0.1", ""]),
+    drop=st.booleans(),
+)
 def test_fuzz_routes_attributes(work_set, tag, attr, value, drop):
     from lxml import etree
 
@@ -171,9 +222,27 @@ def test_fuzz_episode_bytes(episode_file, tmp_path, mutations):
 
 
 @FUZZ
-@given(key=st.sampled_from(["format", "version", "scenario", "scenarios_dir", "scenario_set_hash", "step_length",
-                            "lookahead", "steps", "outcome", "total_reward", "ego", "reward_terms",
-                            "path_resolution"]), value=JSON, drop=st.booleans())
+@given(
+    key=st.sampled_from(
+        [
+            "format",
+            "version",
+            "scenario",
+            "scenarios_dir",
+            "scenario_set_hash",
+            "step_length",
+            "lookahead",
+            "steps",
+            "outcome",
+            "total_reward",
+            "ego",
+            "reward_terms",
+            "path_resolution",
+        ]
+    ),
+    value=JSON,
+    drop=st.booleans(),
+)
 def test_fuzz_episode_header(episode_file, tmp_path, key, value, drop):
     with np.load(episode_file) as data:
         arrays = {k: data[k] for k in data.files}
@@ -224,8 +293,9 @@ def test_fuzz_config_json(tmp_path, value, key):
 
 # ---------------------------------------------------------------- the env's step and reset inputs
 
-DTYPES = st.sampled_from([np.float16, np.float32, np.float64, np.int8, np.int64, np.uint8, np.bool_, np.complex64,
-                          np.str_, object])
+DTYPES = st.sampled_from(
+    [np.float16, np.float32, np.float64, np.int8, np.int64, np.uint8, np.bool_, np.complex64, np.str_, object]
+)
 
 
 @st.composite
@@ -235,8 +305,11 @@ def actions(draw):
         shape = (2,)  # the right shape half of the time, so that values and dtypes are reached
     dtype = draw(DTYPES)
     n = int(np.prod(shape))
-    values = draw(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32) | st.integers(-300, 300),
-                           min_size=n, max_size=n))
+    values = draw(
+        st.lists(
+            st.floats(allow_nan=True, allow_infinity=True, width=32) | st.integers(-300, 300), min_size=n, max_size=n
+        )
+    )
     arr = np.array(values, dtype=object).reshape(shape)
     try:
         with np.errstate(all="ignore"):
@@ -262,7 +335,7 @@ def test_fuzz_env_step(one_env, action, as_list):
         env.reset(seed=0)
     given_action = action.tolist() if as_list and action.dtype != object else action
     arr = np.asarray(given_action)
-    valid = (arr.shape == (2,) and arr.dtype.kind in "fiu" and np.isfinite(arr.astype(np.float64)).all())
+    valid = arr.shape == (2,) and arr.dtype.kind in "fiu" and np.isfinite(arr.astype(np.float64)).all()
     try:
         obs, reward, *_ = env.step(given_action)
     except ValueError as exc:
@@ -274,10 +347,16 @@ def test_fuzz_env_step(one_env, action, as_list):
 
 
 @FUZZ
-@given(seed=st.none() | st.integers(-5, 2**40) | st.booleans() | st.floats(),
-       options=st.none() | st.just([]) | st.dictionaries(st.sampled_from(["scenario", "any_split", "other"]),
-                                                         st.text(max_size=8) | st.integers() | st.sampled_from(
-                                                             ["tj-00000", "tj-00001", "tj-00002"]), max_size=2))
+@given(
+    seed=st.none() | st.integers(-5, 2**40) | st.booleans() | st.floats(),
+    options=st.none()
+    | st.just([])
+    | st.dictionaries(
+        st.sampled_from(["scenario", "any_split", "other"]),
+        st.text(max_size=8) | st.integers() | st.sampled_from(["tj-00000", "tj-00001", "tj-00002"]),
+        max_size=2,
+    ),
+)
 def test_fuzz_env_reset(one_env, seed, options):
     try:
         obs, info = one_env.reset(seed=seed, options=options)
@@ -288,10 +367,19 @@ def test_fuzz_env_reset(one_env, seed, options):
 
 
 @FUZZ
-@given(csv_blob=st.binary(max_size=60) | st.sampled_from(
-    [b"timesteps,mean_reward_10,success_rate\n1,nan,0.5\n", b"timesteps,mean_reward_10\n1,2\n",
-     b"timesteps,mean_reward_10,success_rate,phase\nx,1,1,0\n", b"\xff\xfe", b"a\0b\n"]),
-       cfg=JSON | st.just({"curriculum": "c1", "seed": 0}))
+@given(
+    csv_blob=st.binary(max_size=60)
+    | st.sampled_from(
+        [
+            b"timesteps,mean_reward_10,success_rate\n1,nan,0.5\n",
+            b"timesteps,mean_reward_10\n1,2\n",
+            b"timesteps,mean_reward_10,success_rate,phase\nx,1,1,0\n",
+            b"\xff\xfe",
+            b"a\0b\n",
+        ]
+    ),
+    cfg=JSON | st.just({"curriculum": "c1", "seed": 0}),
+)
 def test_fuzz_run_dirs_given_to_plot(tmp_path, csv_blob, cfg):
     from train.plot import read_progress
 

@@ -49,10 +49,12 @@ def _footprint(shape, s_centre: float, length: float, width: float) -> Polygon:
     front = gh.positionAtShapeOffset(shape, s_centre + 0.5)
     h = math.atan2(front[1] - back[1], front[0] - back[0])
     c, s = math.cos(h), math.sin(h)
-    return Polygon([
-        (x + c * dx * length / 2 - s * dy * width / 2, y + s * dx * length / 2 + c * dy * width / 2)
-        for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))
-    ])
+    return Polygon(
+        [
+            (x + c * dx * length / 2 - s * dy * width / 2, y + s * dx * length / 2 + c * dy * width / 2)
+            for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))
+        ]
+    )
 
 
 def _footprints(net, scenario, ego_size) -> list[Polygon]:
@@ -179,8 +181,13 @@ def test_sampler_on_a_multi_lane_layout_uses_connected_lanes(layout):
 
 
 def test_bad_settings_raise():
-    for kwargs in ({"targets": (4, 9)}, {"targets": (3, 1)}, {"count": 0}, {"test_fraction": 1.5},
-                   {"target_speed": (10.0, 5.0)}):
+    for kwargs in (
+        {"targets": (4, 9)},
+        {"targets": (3, 1)},
+        {"count": 0},
+        {"test_fraction": 1.5},
+        {"target_speed": (10.0, 5.0)},
+    ):
         with pytest.raises(ValueError, match=next(iter(kwargs)).split("_")[0]):
             GeneratorSettings(**kwargs)
     with pytest.raises(ValueError, match="ego_arm"):
@@ -259,6 +266,7 @@ def test_interrupted_generation_leaves_nothing(tmp_path):
                 if i == n:
                     raise KeyboardInterrupt
                 yield i
+
         return progress
 
     out = tmp_path / "set"
@@ -287,9 +295,20 @@ def test_scenarios_run_in_sumo_without_collisions(fourway_set, tjunction_set, su
         assert len(sset.scenarios) == 60
         for sc in sset.scenarios:
             args = [
-                "-n", sset.net_file, "-r", root / sc.routes_file, "--step-length", str(STEP),
-                "--collision.check-junctions", "true", "--collision.action", "warn",
-                "--no-step-log", "true", "--time-to-teleport", "20",
+                "-n",
+                sset.net_file,
+                "-r",
+                root / sc.routes_file,
+                "--step-length",
+                str(STEP),
+                "--collision.check-junctions",
+                "true",
+                "--collision.action",
+                "warn",
+                "--no-step-log",
+                "true",
+                "--time-to-teleport",
+                "20",
             ]
             if traci is None:
                 traci = sumo(args)
@@ -327,6 +346,7 @@ def _manifest(change):
         change(data)
         path.write_text(json.dumps(data))
         return path, ""
+
     return corrupt
 
 
@@ -338,6 +358,7 @@ def _routes(old: str, new: str):
         assert old in text
         path.write_text(text.replace(old, new, 1))
         return path, ""
+
     return corrupt
 
 
@@ -346,6 +367,7 @@ def _delete(rel: str | None):
         name = rel or json.loads((root / MANIFEST).read_text())["scenarios"][0]["routes"]
         (root / name).unlink()
         return root / name, ""
+
     return corrupt
 
 
@@ -353,6 +375,7 @@ def _write(rel: str, text: str):
     def corrupt(root: Path) -> tuple[Path, str]:
         (root / rel).write_text(text)
         return root / rel, ""
+
     return corrupt
 
 
@@ -387,14 +410,18 @@ CORRUPTIONS = {
     "ego-speed-not-a-number": (_manifest(lambda d: _first_sub(d, "ego", "speed", "abc")), ["ego.speed"]),
     "goal-s-min-not-a-number": (_manifest(lambda d: _first_sub(d, "goal", "s_min", "abc")), ["goal", "abc"]),
     "goal-bad-direction": (_manifest(lambda d: _first_sub(d, "goal", "direction", "up")), ["goal.direction"]),
-    "goal-bad-tolerance": (_manifest(lambda d: _first_sub(d, "goal", "heading_tolerance", 4.0)),
-                           ["goal.heading_tolerance"]),
+    "goal-bad-tolerance": (
+        _manifest(lambda d: _first_sub(d, "goal", "heading_tolerance", 4.0)),
+        ["goal.heading_tolerance"],
+    ),
     "routes-missing": (_delete(None), ["scenarios[0].routes", "missing"]),
     "routes-malformed-xml": (_routes("</routes>", "</rou"), ["malformed XML"]),
     "route-unknown-edge": (_routes('edges="', 'edges="X_in '), ["'edges'", "X_in"]),
     "route-empty": (_routes('<route id="r_t0" edges="', '<route id="r_t0" x="'), ["'edges'", "r_t0"]),
-    "route-not-connected": (_routes('<route id="r_t0" edges="', '<route id="r_t0" edges="S_in S_out '),
-                            ["'route'", "S_in", "connected"]),
+    "route-not-connected": (
+        _routes('<route id="r_t0" edges="', '<route id="r_t0" edges="S_in S_out '),
+        ["'route'", "S_in", "connected"],
+    ),
     "depart-speed-abc": (_routes('departSpeed="', 'departSpeed="abc'), ["'departSpeed'", "abc", "t0"]),
     "depart-speed-nan": (_routes('departSpeed="', 'departSpeed="nan" x="'), ["'departSpeed'", "nan", "t0"]),
     "depart-speed-negative": (_routes('departSpeed="', 'departSpeed="-'), ["'departSpeed'", "range"]),

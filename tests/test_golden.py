@@ -60,8 +60,10 @@ def _compare(golden: dict, got: dict, prefix: str) -> None:
             bad = a != b
         if bad.any():
             where = np.argwhere(bad)[0]
-            pytest.fail(f"{key}: first differs at index {tuple(where.tolist())}: got {b[tuple(where)]!r}, "
-                        f"golden {a[tuple(where)]!r} ({int(bad.sum())} value(s) differ)")
+            pytest.fail(
+                f"{key}: first differs at index {tuple(where.tolist())}: got {b[tuple(where)]!r}, "
+                f"golden {a[tuple(where)]!r} ({int(bad.sum())} value(s) differ)"
+            )
 
 
 def test_golden_scenario_sets_regenerate(golden, golden_sets):

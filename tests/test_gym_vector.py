@@ -17,10 +17,16 @@ register_envs()
 @pytest.mark.parametrize("curriculum", ["none", "c2"])
 def test_make_vec_equals_sync_vector_env_of_junction_envs(fourway_set, curriculum):
     n, steps = 3, 300
-    fast = gym.make_vec("junction/FourWay-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                        scenarios=fourway_set, curriculum=curriculum)
-    sync = gym.make_vec("junction/FourWay-v0", num_envs=n, vectorization_mode="sync", scenarios=fourway_set,
-                        curriculum=curriculum)
+    fast = gym.make_vec(
+        "junction/FourWay-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        scenarios=fourway_set,
+        curriculum=curriculum,
+    )
+    sync = gym.make_vec(
+        "junction/FourWay-v0", num_envs=n, vectorization_mode="sync", scenarios=fourway_set, curriculum=curriculum
+    )
     try:
         assert isinstance(fast, JunctionVectorEnv) and isinstance(fast, VectorEnv)
         assert fast.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP

@@ -31,14 +31,21 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def spawn(*args) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.Popen([sys.executable, "-m", "train.cli", *map(str, args)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, env=env)
+    return subprocess.Popen(
+        [sys.executable, "-m", "train.cli", *map(str, args)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env
+    )
 
 
 def run(*args) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "train.cli", *map(str, args)], capture_output=True, text=True,
-                          env=env, timeout=300, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "train.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        check=False,
+    )
 
 
 def kill_when(proc: subprocess.Popen, reached, timeout: float = 120.0) -> bool:
@@ -69,6 +76,7 @@ def _routes_written(parent: Path, name: str, k: int):
             if k >= 0 and routes.is_dir() and sum(1 for _ in routes.iterdir()) >= k:
                 return True
         return False
+
     return reached
 
 
@@ -104,8 +112,9 @@ def test_interrupted_swap_is_recovered(tmp_path):
 
     out = generate_set(default_settings("t-junction", count=4, seed=0), tmp_path / "set")
     before = snapshot(out)
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True,
-                          check=True)
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True, check=True
+    )
     os.replace(out, tmp_path / f".set.old-{int(dead.stdout)}")
     with pytest.raises(OutputExistsError, match="--force"):  # the restored set is not silently replaced
         generate_set(default_settings("t-junction", count=5, seed=1), out)
@@ -129,10 +138,12 @@ def test_kill_eval_keeps_the_previous_report_and_whole_episodes(tmp_path, small_
     kills = 0
     for k in points:
         before = {p.name for p in record.glob("*.npz")} if record.exists() else set()
-        proc = spawn("eval", "--policy", "ttc", "--scenarios", small_set, "--limit", n, "--record", record,
-                     "--out", report)
-        kills += kill_when(proc, lambda b=before, k=k: record.is_dir()
-                           and len({p.name for p in record.glob("*.npz")} - b) >= k)
+        proc = spawn(
+            "eval", "--policy", "ttc", "--scenarios", small_set, "--limit", n, "--record", record, "--out", report
+        )
+        kills += kill_when(
+            proc, lambda b=before, k=k: record.is_dir() and len({p.name for p in record.glob("*.npz")} - b) >= k
+        )
         now = report.read_bytes()
         if now != previous:  # the new report, complete
             rep = read_report(report)  # the summary and its rows, checked against each other

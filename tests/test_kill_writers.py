@@ -65,8 +65,12 @@ def _no_process_left():
 
 
 def _start(args: list[str]) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, "-m", "train.cli", "train", *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "train.cli", "train", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     _LIVE.append(proc)
     return proc
 
@@ -118,8 +122,21 @@ def _assert_logs_agree(run: Path, iterations: int) -> None:
 def test_kill_minus_9_at_random_points_then_resume(tmp_path, tiny_set):
     rng = random.Random(20261216)
     run = tmp_path / "r"
-    args = ["--scenarios", str(tiny_set), "--curriculum", "c1", "--iterations", str(ITERATIONS),
-            "--checkpoint-every", "1", "--out", str(tmp_path), "--name", "r", *TINY]
+    args = [
+        "--scenarios",
+        str(tiny_set),
+        "--curriculum",
+        "c1",
+        "--iterations",
+        str(ITERATIONS),
+        "--checkpoint-every",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--name",
+        "r",
+        *TINY,
+    ]
     done, kills = 0, 0
     proc = _start(args)
     for _ in range(KILLS):
@@ -140,8 +157,12 @@ def test_kill_minus_9_at_random_points_then_resume(tmp_path, tiny_set):
     assert _kill_after_progress(proc, run, rng)
     assert not (run / "COMPLETE").exists()
     _check_checkpoint(run, ITERATIONS)
-    r = subprocess.run([sys.executable, "-m", "train.cli", "train", "--resume", str(run), "--no-progress"],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "train.cli", "train", "--resume", str(run), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     assert (run / "COMPLETE").read_text() == f"{EXTENDED} iterations\n"
     _assert_logs_agree(run, EXTENDED)

@@ -19,21 +19,21 @@ F1 = LAYOUT.slices["targets_future_1"]
 
 def _batch(rng: np.random.Generator, n: int) -> np.ndarray:
     obs = rng.normal(3.0, 2.0, (n, LAYOUT.size))
-    obs[:, NOW.start + 2::4] = rng.uniform(5.0, 10.0, (n, 5 * 5))[:, :25]  # target speeds, every block
+    obs[:, NOW.start + 2 :: 4] = rng.uniform(5.0, 10.0, (n, 5 * 5))[:, :25]  # target speeds, every block
     return obs
 
 
 def test_observed_marks_target_slots_whose_four_values_are_all_zero():
     obs = np.ones((2, LAYOUT.size))
-    obs[0, NOW.start:NOW.start + 4] = 0.0  # slot 0 empty
+    obs[0, NOW.start : NOW.start + 4] = 0.0  # slot 0 empty
     obs[1, F1] = 0.0  # future 1 dropped
     obs[1, NOW.start + 4 + 2] = 0.0  # a target at rest is still observed (x, y non-zero)
     m = LAYOUT.observed(obs)
     assert m.shape == obs.shape and m.dtype == bool
-    assert not m[0, NOW.start:NOW.start + 4].any() and m[0, NOW.start + 4:].all() and m[0, :NOW.start].all()
-    assert not m[1, F1].any() and m[1, NOW].all() and m[1, F1.stop:].all()
-    obs[0, :NOW.start] = 0.0  # ego, path, goal and road entries always count, even at zero
-    assert LAYOUT.observed(obs)[0, :NOW.start].all()
+    assert not m[0, NOW.start : NOW.start + 4].any() and m[0, NOW.start + 4 :].all() and m[0, : NOW.start].all()
+    assert not m[1, F1].any() and m[1, NOW].all() and m[1, F1.stop :].all()
+    obs[0, : NOW.start] = 0.0  # ego, path, goal and road entries always count, even at zero
+    assert LAYOUT.observed(obs)[0, : NOW.start].all()
 
 
 def test_dropped_blocks_reach_the_network_as_exact_zero_and_do_not_move_the_statistics():
@@ -49,9 +49,9 @@ def test_dropped_blocks_reach_the_network_as_exact_zero_and_do_not_move_the_stat
     np.testing.assert_allclose(rms.var[F1], plain.var[F1], rtol=1e-9)
     everything = RunningMeanStd(shape=(LAYOUT.size,))
     everything.update(dropped)
-    np.testing.assert_allclose(rms.mean[:F1.start], everything.mean[:F1.start], rtol=1e-9)  # every row counts
+    np.testing.assert_allclose(rms.mean[: F1.start], everything.mean[: F1.start], rtol=1e-9)  # every row counts
     np.testing.assert_allclose(rms.count[F1], 1e-4 + 2000)
-    np.testing.assert_allclose(rms.count[:NOW.start], 1e-4 + 4000)
+    np.testing.assert_allclose(rms.count[: NOW.start], 1e-4 + 4000)
     z = normalize_observation(dropped[:4], rms.mean, rms.var, 10.0, 1e-8)
     assert z.dtype == np.float32
     assert np.all(z[0, F1] == 0.0) and np.all(z[2, F1] == 0.0)
@@ -69,18 +69,33 @@ def test_copy_keeps_per_entry_counts():
 
 
 def test_overrides_parse_by_field_type_and_refuse_unknown_keys():
-    cfg = apply_overrides(TrainConfig(), parse_overrides(
-        ["env.time_out=30", "ppo.batch_size=2048", "ppo.mask_unobserved=false",
-         "env.waypoint_offsets=2,5,10,15,25", "env.reward.goal=1000", "split=fit"]))
+    cfg = apply_overrides(
+        TrainConfig(),
+        parse_overrides(
+            [
+                "env.time_out=30",
+                "ppo.batch_size=2048",
+                "ppo.mask_unobserved=false",
+                "env.waypoint_offsets=2,5,10,15,25",
+                "env.reward.goal=1000",
+                "split=fit",
+            ]
+        ),
+    )
     assert cfg.env.time_out == 30.0 and cfg.ppo.batch_size == 2048 and cfg.ppo.mask_unobserved is False
     assert cfg.env.waypoint_offsets == (2.0, 5.0, 10.0, 15.0, 25.0) and cfg.env.reward.goal == 1000.0
     assert cfg.split == "fit" and TrainConfig().env == EnvConfig()
     whole = apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=16384"]))
     assert whole.ppo.minibatch == whole.ppo.samples_per_iteration == 16384
     assert apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=99999"])).ppo.minibatch == 16384
-    for bad, msg in [("env.time_ot=3", "unknown key 'env.time_ot'"), ("ppo.batch_size=x", "not a valid int"),
-                     ("env=3", "is a group"), ("env.waypoint_offsets=1,2", "waypoint_offsets"),
-                     ("novalue", "expected KEY=VALUE"), ("ppo.norm_obs=maybe", "true or false"),
-                     ("env.time_out=nan", "not a valid float")]:
+    for bad, msg in [
+        ("env.time_ot=3", "unknown key 'env.time_ot'"),
+        ("ppo.batch_size=x", "not a valid int"),
+        ("env=3", "is a group"),
+        ("env.waypoint_offsets=1,2", "waypoint_offsets"),
+        ("novalue", "expected KEY=VALUE"),
+        ("ppo.norm_obs=maybe", "true or false"),
+        ("env.time_out=nan", "not a valid float"),
+    ]:
         with pytest.raises(ValueError, match=msg):
             apply_overrides(TrainConfig(), parse_overrides([bad]))

@@ -16,6 +16,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon, box
 
+from env import kernels
 from env.collision import corners, outside, rectangles_overlap
 from env.config import RewardConfig
 from env.coordinates import (
@@ -30,7 +31,6 @@ from env.coordinates import (
 from env.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
 from env.reward import BONUS, REWARD_TERMS, TERMS, info, reward_terms, terminal_table, total
 from env.road import PathBatch, RoadGeometry
-from env import kernels
 from env.termination import CODE, OUTCOMES, dynamics_violated, goal_reached, outcome, timed_out
 
 # ---------------------------------------------------------------- layout
@@ -45,7 +45,12 @@ def test_layout_blocks_are_contiguous_and_129_long():
         start = sl.stop
     assert start == 129
     assert [b.name for b in BLOCKS] == [
-        "ego", "path", "goal", "road", "targets_now", *(f"targets_future_{i}" for i in range(1, N_FUTURE + 1))
+        "ego",
+        "path",
+        "goal",
+        "road",
+        "targets_now",
+        *(f"targets_future_{i}" for i in range(1, N_FUTURE + 1)),
     ]
     names = LAYOUT.names()
     assert len(names) == len(set(names)) == 129
@@ -76,8 +81,9 @@ def test_coordinates_round_trip():
     assert np.all((h > -np.pi) & (h <= np.pi))
     np.testing.assert_allclose(heading_to_sumo_angle(h), angle, atol=1e-9)
     # compass: north (0 deg) = +y = pi/2, east (90 deg) = +x = 0, south = -pi/2, west = pi
-    np.testing.assert_allclose(sumo_angle_to_heading(np.array([0.0, 90.0, 180.0, 270.0])),
-                               [np.pi / 2, 0.0, -np.pi / 2, np.pi], atol=1e-12)
+    np.testing.assert_allclose(
+        sumo_angle_to_heading(np.array([0.0, 90.0, 180.0, 270.0])), [np.pi / 2, 0.0, -np.pi / 2, np.pi], atol=1e-12
+    )
     x, y, length = rng.normal(size=200), rng.normal(size=200), rng.uniform(1, 10, 200)
     cx, cy = front_to_centre(x, y, h, length)
     np.testing.assert_allclose(np.hypot(cx - x, cy - y), length / 2)
@@ -103,9 +109,18 @@ def test_sumo_float_conversion_equals_the_array_one_bit_for_bit():
 @pytest.mark.parametrize("wrap", [wrap_angle, kernels.wrap], ids=["array", "kernel"])
 def test_wrap_angle_hand_values(wrap):
     """(-pi, pi]: pi stays, -pi becomes pi, whole turns vanish (to 1e-12 of a hand value)."""
-    cases = [(0.0, 0.0), (np.pi, np.pi), (-np.pi, np.pi), (3 * np.pi, np.pi), (-3 * np.pi, np.pi),
-             (0.5, 0.5), (0.5 + 2 * np.pi, 0.5), (-0.5 - 4 * np.pi, -0.5), (7.0, 7.0 - 2 * np.pi),
-             (-4.0, 2 * np.pi - 4.0)]
+    cases = [
+        (0.0, 0.0),
+        (np.pi, np.pi),
+        (-np.pi, np.pi),
+        (3 * np.pi, np.pi),
+        (-3 * np.pi, np.pi),
+        (0.5, 0.5),
+        (0.5 + 2 * np.pi, 0.5),
+        (-0.5 - 4 * np.pi, -0.5),
+        (7.0, 7.0 - 2 * np.pi),
+        (-4.0, 2 * np.pi - 4.0),
+    ]
     for a, want in cases:
         got = float(wrap(a))
         assert -np.pi < got <= np.pi and got == pytest.approx(want, abs=1e-12), (a, got, want)
@@ -140,8 +155,12 @@ def test_rectangles_overlap_matches_shapely_on_random_rectangles():
     b_size = np.stack([rng.uniform(1, 6, (e, m)), rng.uniform(0.3, 2.5, (e, m))], -1)
     got = rectangles_overlap(a_pose, a_size, b_pose, b_size)
     assert got.shape == (e, m) and got.dtype == bool
-    want = np.array([[_poly(*a_pose[i], *a_size[i]).intersects(_poly(*b_pose[i, j], *b_size[i, j])) for j in range(m)]
-                     for i in range(e)])
+    want = np.array(
+        [
+            [_poly(*a_pose[i], *a_size[i]).intersects(_poly(*b_pose[i, j], *b_size[i, j])) for j in range(m)]
+            for i in range(e)
+        ]
+    )
     np.testing.assert_array_equal(got, want)
     assert 0.1 < want.mean() < 0.9  # both outcomes well represented
 
@@ -150,13 +169,17 @@ def test_rectangles_overlap_special_cases():
     a = np.array([[0.0, 0.0, 0.0]])
     size = np.array([4.0, 2.0])  # (2,) broadcast to every env
     sizes = np.full((1, 5, 2), [4.0, 2.0])
-    b = np.array([[
-        [100.0, 0.0, 0.0],  # far: decided by the bounding circles
-        [3.9, 0.0, 0.0],  # nose to tail, overlapping by 0.1 m
-        [4.1, 0.0, 0.0],  # 0.1 m apart
-        [0.0, 0.0, np.pi / 2],  # crossing
-        [2.0 + 1.0 + 0.01, 2.0 + 1.0 + 0.01, np.pi / 4],  # diagonal, corners circles overlap, SAT separates
-    ]])
+    b = np.array(
+        [
+            [
+                [100.0, 0.0, 0.0],  # far: decided by the bounding circles
+                [3.9, 0.0, 0.0],  # nose to tail, overlapping by 0.1 m
+                [4.1, 0.0, 0.0],  # 0.1 m apart
+                [0.0, 0.0, np.pi / 2],  # crossing
+                [2.0 + 1.0 + 0.01, 2.0 + 1.0 + 0.01, np.pi / 4],  # diagonal, corners circles overlap, SAT separates
+            ]
+        ]
+    )
     got = rectangles_overlap(a, size, b, sizes)
     np.testing.assert_array_equal(got, [[False, True, False, True, False]])
     # every pair far apart: the early return
@@ -223,14 +246,23 @@ def test_reward_terms_and_terminal_table():
     cfg = RewardConfig()
     table = terminal_table(cfg)
     assert dict(zip(OUTCOMES, table, strict=True)) == {
-        "none": 0.0, "collision": -1000.0, "off_road": -1000.0, "dynamics": -1000.0, "goal": 2000.0,
-        "time_out": -100.0}
+        "none": 0.0,
+        "collision": -1000.0,
+        "off_road": -1000.0,
+        "dynamics": -1000.0,
+        "goal": 2000.0,
+        "time_out": -100.0,
+    }
     terms = reward_terms(cfg, table, np.array([0.5, 1.0]), np.array([-0.1, 0.2]), np.array([0, CODE["goal"]]))
     assert TERMS == ("advance_long", "advance_lat", "terminal")
     np.testing.assert_allclose(terms, [[2.5, -0.5, 0.0], [5.0, 1.0, 2000.0]])
     assert (*TERMS, BONUS) == REWARD_TERMS == ("advance_long", "advance_lat", "terminal", "dropout_bonus")
-    assert info([2.5, -0.5, 0.0], 0.25) == {"advance_long": 2.5, "advance_lat": -0.5, "terminal": 0.0,
-                                            "dropout_bonus": 0.25}
+    assert info([2.5, -0.5, 0.0], 0.25) == {
+        "advance_long": 2.5,
+        "advance_lat": -0.5,
+        "terminal": 0.0,
+        "dropout_bonus": 0.25,
+    }
 
 
 def test_total_sums_the_terms_in_numpys_order():
@@ -297,9 +329,17 @@ def test_target_blocks_keeps_the_five_nearest():
 def _road(xy: np.ndarray, heading: np.ndarray, curvature: np.ndarray, ds: float, half=1.75, left=5.25, right=1.75):
     n = len(xy)
     return RoadGeometry(
-        lanes=("a", "b"), ds=ds, xy=xy, heading=heading, curvature=curvature, half_width=np.full(n, half),
-        clear_left=np.full(n, left), clear_right=np.full(n, right), boundary=np.full(n, min(left, right)),
-        goal_s=(10.0, 20.0), goal_half_width=half,
+        lanes=("a", "b"),
+        ds=ds,
+        xy=xy,
+        heading=heading,
+        curvature=curvature,
+        half_width=np.full(n, half),
+        clear_left=np.full(n, left),
+        clear_right=np.full(n, right),
+        boundary=np.full(n, min(left, right)),
+        goal_s=(10.0, 20.0),
+        goal_half_width=half,
     )
 
 

@@ -97,7 +97,7 @@ def test_episode_holds_what_the_env_saw(recorded, small_set):
     np.testing.assert_array_equal(ep.lookahead_state, states[1:, :n])
     np.testing.assert_array_equal(ep.lookahead_present, present[1:, :n])
     future, future_present = ep.future(t - 2)  # rows t-1, t, then the look-ahead
-    np.testing.assert_array_equal(future[:2], ep.target_state[t - 1:])
+    np.testing.assert_array_equal(future[:2], ep.target_state[t - 1 :])
     np.testing.assert_array_equal(future[2:], states[1:3, :n])
     assert future_present.shape == (4, n)
     assert not ep.dropped.any()  # curriculum 1, phase 0: every future state observed
@@ -139,8 +139,9 @@ def test_files_are_written_atomically_one_per_episode(small_set, tmp_path, monke
         rec.close()  # a second close is harmless
     finally:
         env.close()
-    assert sorted(p.name for p in (tmp_path / "eps").iterdir()) == [f"{SCENARIO}-000.npz"], \
+    assert sorted(p.name for p in (tmp_path / "eps").iterdir()) == [f"{SCENARIO}-000.npz"], (
         "a failed write leaves neither a file nor a temporary behind"
+    )
     umask = os.umask(0)
     os.umask(umask)
     assert (tmp_path / "eps" / f"{SCENARIO}-000.npz").stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
@@ -171,7 +172,7 @@ def test_load_refuses_truncated_corrupt_and_foreign_files(recorded, tmp_path):
     cases["corrupt"] = tmp_path / "corrupt.npz"
     with zipfile.ZipFile(path) as z:  # flip bytes inside the compressed data of one array
         info = z.getinfo("ego_state.npy")
-    name_len, extra_len = struct.unpack("<HH", raw[info.header_offset + 26: info.header_offset + 30])
+    name_len, extra_len = struct.unpack("<HH", raw[info.header_offset + 26 : info.header_offset + 30])
     data0 = info.header_offset + 30 + name_len + extra_len
     # Whether flipped bytes make zlib fail ("invalid distance too far back") or decompress to
     # wrong bytes caught by the CRC depends on the bytes zlib wrote, which differ between zlib
@@ -179,7 +180,7 @@ def test_load_refuses_truncated_corrupt_and_foreign_files(recorded, tmp_path):
     for k in range(16):
         start = data0 + (info.compress_size - 8) * k // 15
         bad = bytearray(raw)
-        bad[start:start + 8] = bytes(b ^ 0xFF for b in bad[start:start + 8])
+        bad[start : start + 8] = bytes(b ^ 0xFF for b in bad[start : start + 8])
         cases[f"corrupt{k}"] = tmp_path / f"corrupt{k}.npz"
         cases[f"corrupt{k}"].write_bytes(bytes(bad))
     del cases["corrupt"]
@@ -192,9 +193,17 @@ def test_load_refuses_truncated_corrupt_and_foreign_files(recorded, tmp_path):
     cases["missing_field"] = _rewrite(path, tmp_path / "missing.npz", drop="target_state")
     cases["wrong_shape"] = _rewrite(path, tmp_path / "shape.npz", reshape="ego_pose")
     cases["no_header"] = _rewrite(path, tmp_path / "nohdr.npz", drop="header")
-    expect = {"wrong_format": "format", "wrong_version": "version", "missing_field": "target_state",
-              "wrong_shape": "ego_pose", "no_header": "header", "truncated": "truncated or corrupt",
-              "corrupt": "truncated or corrupt", "not_a_zip": "truncated or corrupt", "empty": "truncated or corrupt"}
+    expect = {
+        "wrong_format": "format",
+        "wrong_version": "version",
+        "missing_field": "target_state",
+        "wrong_shape": "ego_pose",
+        "no_header": "header",
+        "truncated": "truncated or corrupt",
+        "corrupt": "truncated or corrupt",
+        "not_a_zip": "truncated or corrupt",
+        "empty": "truncated or corrupt",
+    }
     for name, p in cases.items():
         with pytest.raises(EpisodeFormatError) as err:
             load_episode(p)

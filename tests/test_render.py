@@ -34,7 +34,7 @@ def small_set(tmp_path_factory) -> Path:
 
 
 def _rgb(hex_colour: str) -> np.ndarray:
-    return np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)])
+    return np.array([int(hex_colour[i : i + 2], 16) for i in (1, 3, 5)])
 
 
 def _mask(frame: np.ndarray, hex_colour: str, tol: int = 12) -> np.ndarray:
@@ -61,8 +61,13 @@ def rendered(small_set, tmp_path_factory):
         rec.close()  # saves the cut episode (outcome "unfinished")
     finally:
         env.close()
-    return {"before_reset": before_reset, "frames": frames, "poses": poses, "episode": rec.last_path,
-            "net": env.scenario_set.net_file}
+    return {
+        "before_reset": before_reset,
+        "frames": frames,
+        "poses": poses,
+        "episode": rec.last_path,
+        "net": env.scenario_set.net_file,
+    }
 
 
 def test_frames_show_ego_targets_and_goal(rendered):

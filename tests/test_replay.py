@@ -30,9 +30,13 @@ SCENARIO = "fw-00001"
 STEPS = 40
 SHOT_ROW = 30
 
-pytestmark = [pytest.mark.slow,  # sumo-gui under Xvfb, screenshots, a recorded episode
-              pytest.mark.skipif(shutil.which("Xvfb") is None and not os.environ.get("DISPLAY"),
-                                 reason="needs Xvfb (apt-get install xvfb, see .ci/apt-packages.txt)")]
+pytestmark = [
+    pytest.mark.slow,  # sumo-gui under Xvfb, screenshots, a recorded episode
+    pytest.mark.skipif(
+        shutil.which("Xvfb") is None and not os.environ.get("DISPLAY"),
+        reason="needs Xvfb (apt-get install xvfb, see .ci/apt-packages.txt)",
+    ),
+]
 
 
 @pytest.fixture(scope="module")
@@ -115,8 +119,11 @@ def test_fcd_export_parses_with_sumolib_and_matches(episode_file, tmp_path):
 
     ep = load_episode(episode_file)
     out = write_fcd(ep, tmp_path / "ep.fcd.xml")
-    steps = list(sumolib.xml.parse_fast_nested(str(out), "timestep", ["time"], "vehicle",
-                                               ["id", "x", "y", "angle", "type", "speed"]))
+    steps = list(
+        sumolib.xml.parse_fast_nested(
+            str(out), "timestep", ["time"], "vehicle", ["id", "x", "y", "angle", "type", "speed"]
+        )
+    )
     rows: dict[float, dict] = {}
     for timestep, vehicle in steps:
         rows.setdefault(float(timestep.time), {})[vehicle.id] = vehicle
@@ -139,9 +146,24 @@ def test_junction_replay_screenshot_end_to_end(episode_file, tmp_path):
     shot, fcd = tmp_path / "cli.png", tmp_path / "cli.xml"
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}  # headless: the command starts Xvfb
     proc = subprocess.run(
-        [sys.executable, "-m", "train.cli", "replay", str(episode_file), "--speed", "0", "--screenshot", str(shot),
-         "--fcd", str(fcd)],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "train.cli",
+            "replay",
+            str(episode_file),
+            "--speed",
+            "0",
+            "--screenshot",
+            str(shot),
+            "--fcd",
+            str(fcd),
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
     assert f"scenario {SCENARIO}" in proc.stdout and "screenshot:" in proc.stdout

@@ -10,10 +10,27 @@ import pytest
 from train.plot import load_report
 from train.report_io import ReportError, read_report, read_summary, rows_path, write_report
 
-ROWS = [{"scenario": f"s{i}", "outcome": "goal" if i % 2 else "collision", "reward": 1.125 * i, "length": 10 + i,
-         "mean_pred": None, "goal": "left"} for i in range(5)]
-REPORT = {"policy": "ttc", "layout": "four-way", "split": "test", "episodes": 5, "success_rate": 0.4,
-          "outcomes": {"goal": 2, "collision": 3}, "curriculum": "ttc", "results": ROWS}
+ROWS = [
+    {
+        "scenario": f"s{i}",
+        "outcome": "goal" if i % 2 else "collision",
+        "reward": 1.125 * i,
+        "length": 10 + i,
+        "mean_pred": None,
+        "goal": "left",
+    }
+    for i in range(5)
+]
+REPORT = {
+    "policy": "ttc",
+    "layout": "four-way",
+    "split": "test",
+    "episodes": 5,
+    "success_rate": 0.4,
+    "outcomes": {"goal": 2, "collision": 3},
+    "curriculum": "ttc",
+    "results": ROWS,
+}
 
 
 def test_summary_and_rows_round_trip(tmp_path):

@@ -15,14 +15,14 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_helpers import junction
 
+from generate.scenario import scenario_set_hash
 from train.callbacks import CSV_FIELDS
 from train.config import TrainConfig
-from generate.scenario import scenario_set_hash
-from train.reproduce_tasks import is_locked
 from train.report_io import read_report
+from train.reproduce_tasks import is_locked
 from train.table import convergence
-from cli_helpers import junction
 
 TINY_SET = ["--set", "ppo.n_envs=2", "--set", "ppo.n_steps=32", "--set", "ppo.batch_size=64"]
 RUNS = ("four-way_none_seed0", "four-way_none_seed1", "four-way_c2_seed0", "four-way_c2_seed1")
@@ -30,12 +30,28 @@ RUNS = ("four-way_none_seed0", "four-way_none_seed1", "four-way_c2_seed0", "four
 STABLE = tuple(f for f in CSV_FIELDS if f not in ("rollout_s", "update_s"))
 
 
-
-
 def reproduce_args(scenarios: Path, out: Path, *extra: str) -> list[str]:
-    return ["reproduce", "--layouts", "four-way", "--methods", "none,c2", "--seeds", "0,1", "--iterations", "2",
-            "--scenarios", f"four-way={scenarios}", "--out", str(out), "--cpus", "1", "--progress-every", "2",
-            *TINY_SET, *extra]
+    return [
+        "reproduce",
+        "--layouts",
+        "four-way",
+        "--methods",
+        "none,c2",
+        "--seeds",
+        "0,1",
+        "--iterations",
+        "2",
+        "--scenarios",
+        f"four-way={scenarios}",
+        "--out",
+        str(out),
+        "--cpus",
+        "1",
+        "--progress-every",
+        "2",
+        *TINY_SET,
+        *extra,
+    ]
 
 
 def stable_rows(run: Path) -> list[dict]:
@@ -61,8 +77,9 @@ def reproduced(tmp_path_factory, fourway_set) -> dict:
     while any(is_locked(out / "runs" / n) for n in RUNS if (out / "runs" / n).exists()):  # orphans die
         assert time.monotonic() < deadline, "a Ray worker outlived its killed driver"
         time.sleep(0.2)
-    finished = {n: (out / "runs" / n / "progress.csv").read_bytes() for n in RUNS
-                if (out / "runs" / n / "COMPLETE").exists()}
+    finished = {
+        n: (out / "runs" / n / "progress.csv").read_bytes() for n in RUNS if (out / "runs" / n / "COMPLETE").exists()
+    }
     mtimes = {n: (out / "runs" / n / "progress.csv").stat().st_mtime_ns for n in finished}
     rerun = junction(*reproduce_args(fourway_set, out, "--export", str(out / "agents")))
     assert rerun.returncode == 0, rerun.stderr
@@ -96,8 +113,9 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
     assert table["scenarios"]["four-way"]["sha256"] == scenario_set_hash(reproduced["scenarios"])
     rows = table["layouts"]["four-way"]
     name = "four-way_c2_seed1"
-    r = junction("eval", str(out / "runs" / name), "--scenarios", str(reproduced["scenarios"]),
-                 "--out", str(tmp_path / "e.json"))
+    r = junction(
+        "eval", str(out / "runs" / name), "--scenarios", str(reproduced["scenarios"]), "--out", str(tmp_path / "e.json")
+    )
     assert r.returncode == 0, r.stderr
     report = read_report(tmp_path / "e.json")
     seed = next(s for s in rows["c2"]["seeds"] if s["run"] == name)
@@ -106,8 +124,12 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
     own = read_report(out / "runs" / name / "eval-test.json")
     assert own["results"] == report["results"]  # episode for episode
     assert rows["c2"]["pred"]["mean"] == pytest.approx(
-        sum(json.loads((out / "runs" / n / "eval-test.json").read_text())["pred"]["mean"]
-            for n in ("four-way_c2_seed0", "four-way_c2_seed1")) / 2)
+        sum(
+            json.loads((out / "runs" / n / "eval-test.json").read_text())["pred"]["mean"]
+            for n in ("four-way_c2_seed0", "four-way_c2_seed1")
+        )
+        / 2
+    )
     ttc = json.loads((out / "baselines" / "four-way-ttc-test.json").read_text())
     assert rows["ttc"]["success"]["best"] == ttc["success_rate"] and ttc["episodes"] == report["episodes"]
     cfg = TrainConfig.load(out / "runs" / name / "config.json")
@@ -117,9 +139,30 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
 @pytest.mark.slow
 def test_a_reproduce_run_equals_junction_train_with_the_same_seed(reproduced, tmp_path):
     """Training is deterministic for a seed and thread count (reproduce uses --cpus-per-run 1)."""
-    r = junction("train", "--scenarios", str(reproduced["scenarios"]), "--curriculum", "none", "--seed", "1",
-                 "--iterations", "2", "--envs", "2", "--n-steps", "32", "--batch-size", "64", "--threads", "1",
-                 "--out", str(tmp_path), "--name", "plain", "--no-progress")
+    r = junction(
+        "train",
+        "--scenarios",
+        str(reproduced["scenarios"]),
+        "--curriculum",
+        "none",
+        "--seed",
+        "1",
+        "--iterations",
+        "2",
+        "--envs",
+        "2",
+        "--n-steps",
+        "32",
+        "--batch-size",
+        "64",
+        "--threads",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--name",
+        "plain",
+        "--no-progress",
+    )
     assert r.returncode == 0, r.stderr
     assert stable_rows(tmp_path / "plain") == stable_rows(reproduced["out"] / "runs" / "four-way_none_seed1")
 
@@ -130,11 +173,32 @@ def test_a_worker_killed_mid_run_is_retried_and_resumes_from_its_checkpoint(repr
     see the README: the checkpoint holds no running episodes, and SB3's load reseeds the RNGs from the
     run's seed instead of continuing their streams)."""
     out, run = tmp_path / "out", tmp_path / "out" / "runs" / "four-way_none_seed1"
-    args = ["reproduce", "--layouts", "four-way", "--methods", "none", "--seeds", "1", "--iterations", "4",
-            "--scenarios", f"four-way={reproduced['scenarios']}", "--out", str(out), "--cpus", "2",
-            "--progress-every", "60", "--no-baselines", "--set", "checkpoint_every=2", *TINY_SET]
-    proc = subprocess.Popen([sys.executable, "-m", "train.cli", *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+    args = [
+        "reproduce",
+        "--layouts",
+        "four-way",
+        "--methods",
+        "none",
+        "--seeds",
+        "1",
+        "--iterations",
+        "4",
+        "--scenarios",
+        f"four-way={reproduced['scenarios']}",
+        "--out",
+        str(out),
+        "--cpus",
+        "2",
+        "--progress-every",
+        "60",
+        "--no-baselines",
+        "--set",
+        "checkpoint_every=2",
+        *TINY_SET,
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "train.cli", *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     state, killed, deadline = run / "checkpoint" / "state.json", None, time.monotonic() + 180
     while killed is None and time.monotonic() < deadline and proc.poll() is None:
         if state.exists() and not (run / "COMPLETE").exists():
@@ -148,7 +212,7 @@ def test_a_worker_killed_mid_run_is_retried_and_resumes_from_its_checkpoint(repr
     rows = stable_rows(run)
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
     plain = stable_rows(reproduced["out"] / "runs" / "four-way_none_seed1")  # curriculum none: no schedule
-    assert rows[:min(checkpoint, 2)] == plain[:checkpoint]
+    assert rows[: min(checkpoint, 2)] == plain[:checkpoint]
 
 
 @pytest.mark.slow
@@ -244,6 +308,9 @@ def test_an_address_where_no_cluster_listens_is_one_line(fourway_set, tmp_path):
         port = s.getsockname()[1]
     r = junction(*reproduce_args(fourway_set, tmp_path / "o", "--address", f"127.0.0.1:{port}"), timeout=60)
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines()[-1].startswith(f"junction reproduce: error: cannot join the Ray cluster at "
-                                                        f"127.0.0.1:{port}: ")
+    assert (
+        r.stderr.strip()
+        .splitlines()[-1]
+        .startswith(f"junction reproduce: error: cannot join the Ray cluster at 127.0.0.1:{port}: ")
+    )
     assert "Traceback" not in r.stderr

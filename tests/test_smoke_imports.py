@@ -20,7 +20,9 @@ def test_import_is_light():
     start; imports flow sumo_net <- generate <- env <- train)."""
     import subprocess
 
-    code = ("import sys, env.junction_env, env.replay_cli, generate.cli; "
-            "print(sorted({'torch', 'stable_baselines3', 'train'} & set(sys.modules)))")
+    code = (
+        "import sys, env.junction_env, env.replay_cli, generate.cli; "
+        "print(sorted({'torch', 'stable_baselines3', 'train'} & set(sys.modules)))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

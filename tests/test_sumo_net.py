@@ -16,6 +16,7 @@ import shapely
 import sumolib.geomhelper as gh
 
 import sumo_net.build as build
+from env.road import road_geometry
 from sumo_net.build import NetBuildError, build_net, tile_origin
 from sumo_net.geometry import (
     GeometryError,
@@ -26,7 +27,6 @@ from sumo_net.geometry import (
     route_lanes,
     route_path,
 )
-from env.road import road_geometry
 from sumo_net.layout import FOUR_WAY, LAYOUTS, T_JUNCTION, Layout, LayoutError
 
 LAYOUT_CASES = {
@@ -134,10 +134,20 @@ def test_every_layout_builds_and_drives_in_sumo(name, sumo):
     assert all(len(e.getLanes()) == layout.lanes for e in net.getEdges(withInternal=False))
     assert net.getNode("C").getType() == layout.junction_type
 
-    traci = sumo([
-        "-n", net_file, "--step-length", "0.1", "--no-step-log", "true",
-        "--collision.check-junctions", "true", "--collision.action", "warn",
-    ])
+    traci = sumo(
+        [
+            "-n",
+            net_file,
+            "--step-length",
+            "0.1",
+            "--no-step-log",
+            "true",
+            "--collision.check-junctions",
+            "true",
+            "--collision.action",
+            "warn",
+        ]
+    )
     # one vehicle per turn from every arm, leaving 15 s apart so that they never meet
     routes = sorted(
         (f"{arm}_in", to_edge.getID()) for arm in layout.arms for to_edge in net.getEdge(f"{arm}_in").getOutgoing()
@@ -263,8 +273,12 @@ def test_route_paths_chain_lane_shapes(name, geometry_nets):
         assert abs(path.length - sumo_lengths.sum()) <= LANE_LENGTH_TOL * len(lanes)
         np.testing.assert_allclose(path.width, [net.getLane(lane).getWidth() for lane in lanes])
         # heading at each vertex = heading of the shape segment leaving it
-        seg_headings = [math.atan2(q[1] - p[1], q[0] - p[0])
-                        for shape in shapes for p, q in itertools.pairwise(shape) if math.dist(p, q) > 1e-9]
+        seg_headings = [
+            math.atan2(q[1] - p[1], q[0] - p[0])
+            for shape in shapes
+            for p, q in itertools.pairwise(shape)
+            if math.dist(p, q) > 1e-9
+        ]
         assert _angle_diff(path.heading[:-1], seg_headings).max() < 1e-9
         assert _angle_diff(path.heading[-1], seg_headings[-1]) < 1e-9
         assert np.all(np.abs(np.diff(path.heading)) < math.pi)  # unwrapped
@@ -301,8 +315,10 @@ def test_left_turn_from_the_major_road_has_two_internal_lanes(fourway_net):
 
 
 def test_routes_from_the_ego_arm(fourway_net, tjunction_net):
-    fw = {d: route_lanes(fourway_net, "S_in_0", f"{arm}_out_0") for d, arm in
-          (("left", "W"), ("straight", "N"), ("right", "E"))}
+    fw = {
+        d: route_lanes(fourway_net, "S_in_0", f"{arm}_out_0")
+        for d, arm in (("left", "W"), ("straight", "N"), ("right", "E"))
+    }
     assert all(len(lanes) == 3 for lanes in fw.values())
     tj = {d: route_lanes(tjunction_net, "S_in_0", f"{arm}_out_0") for d, arm in (("left", "W"), ("right", "E"))}
     assert all(len(lanes) == 3 for lanes in tj.values())
@@ -430,8 +446,12 @@ def test_tiled_net_has_disjoint_prefixed_copies(layout, sumo):
         assert len(lanes) == 4 and all(lane.startswith(f":k{i}_C") for lane in lanes[1:-1])
         path = route_path(net_file, lanes)
         assert shapely.contains_xy(area, path.xy[1:-1, 0], path.xy[1:-1, 1]).all()
-        assert path.length == pytest.approx(route_path(build_net(layout), ("E_in_0", *(
-            lane.replace(f"k{i}_", "") for lane in lanes[1:-1]), "S_out_0")).length, abs=1e-6)
+        assert path.length == pytest.approx(
+            route_path(
+                build_net(layout), ("E_in_0", *(lane.replace(f"k{i}_", "") for lane in lanes[1:-1]), "S_out_0")
+            ).length,
+            abs=1e-6,
+        )
 
     # and SUMO drives one vehicle per tile at the same time
     traci = sumo(["-n", net_file, "--step-length", "0.1", "--no-step-log", "true"])
@@ -443,4 +463,3 @@ def test_tiled_net_has_disjoint_prefixed_copies(layout, sumo):
         traci.simulationStep()
         arrived.update(traci.simulation.getArrivedIDList())
     assert arrived == {f"v{i}" for i in range(tiles)}
-

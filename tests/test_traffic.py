@@ -87,7 +87,7 @@ def test_frame_conversion_matches_sumo(fw, closing):
             vt = next(v for v in scenario.vtypes if v.id == t.vtype)
             assert (lengths[slot], widths[slot]) == (vt.length, vt.width)
             assert traffic.sumo.vehicle.getLength(traffic.target_ids[slot]) == vt.length
-        assert not lengths[len(scenario.targets):].any()
+        assert not lengths[len(scenario.targets) :].any()
         assert _check_newest_row(traffic) == len(scenario.targets)
         for k in range(1, 61):
             traffic.advance()
@@ -167,7 +167,7 @@ def test_absent_targets_are_zero_and_the_ego_is_not_a_sumo_vehicle(fourway_set, 
     for block in ("targets_now", *(f"targets_future_{i}" for i in range(1, N + 1))):
         rows = LAYOUT.view(obs, block).reshape(5, 4)
         assert np.count_nonzero(rows.any(axis=1)) == n_targets - 1, block
-        np.testing.assert_array_equal(rows[n_targets - 1:], 0.0)
+        np.testing.assert_array_equal(rows[n_targets - 1 :], 0.0)
 
     inserted_at = None
     for k in range(100):
@@ -213,7 +213,7 @@ def test_targets_gone_from_the_network_are_absent(fourway_set, closing):
             np.testing.assert_array_equal(states[~present], 0.0)
             now = LAYOUT.view(obs, "targets_now").reshape(5, 4)
             assert np.count_nonzero(now.any(axis=1)) == present[0].sum()
-            np.testing.assert_array_equal(now[present[0].sum():], 0.0)
+            np.testing.assert_array_equal(now[present[0].sum() :], 0.0)
             for i in range(1, N + 1):
                 fut = LAYOUT.view(obs, f"targets_future_{i}").reshape(5, 4)
                 assert np.count_nonzero(fut.any(axis=1)) == present[i].sum()

@@ -12,24 +12,32 @@ import time
 from pathlib import Path
 
 import pytest
-
-from train.config import TrainConfig, c1_phase
-from train.report_io import read_report, rows_path
 from cli_helpers import junction
 from cli_helpers import progress_rows as rows
 
+from train.config import TrainConfig, c1_phase
+from train.report_io import read_report, rows_path
+
 TINY = ["--envs", "2", "--n-steps", "32", "--batch-size", "32", "--no-progress"]
-
-
-
-
 
 
 @pytest.fixture(scope="module")
 def c2_run(tmp_path_factory, fourway_set) -> Path:
     out = tmp_path_factory.mktemp("runs")
-    r = junction("train", "--scenarios", str(fourway_set), "--curriculum", "c2", "--iterations", "2",
-                 "--out", str(out), "--name", "c2", *TINY)
+    r = junction(
+        "train",
+        "--scenarios",
+        str(fourway_set),
+        "--curriculum",
+        "c2",
+        "--iterations",
+        "2",
+        "--out",
+        str(out),
+        "--name",
+        "c2",
+        *TINY,
+    )
     assert r.returncode == 0, r.stderr
     return out / "c2"
 
@@ -44,8 +52,15 @@ def test_c1_schedule_equal_shares():
 
 @pytest.mark.slow
 def test_train_writes_a_complete_run_directory(c2_run: Path):
-    for name in ("config.json", "command.txt", "progress.csv", "COMPLETE", "checkpoint/model.zip",
-                 "checkpoint/vecnormalize.pkl", "checkpoint/state.json"):
+    for name in (
+        "config.json",
+        "command.txt",
+        "progress.csv",
+        "COMPLETE",
+        "checkpoint/model.zip",
+        "checkpoint/vecnormalize.pkl",
+        "checkpoint/state.json",
+    ):
         assert (c2_run / name).exists(), name
     assert any((c2_run / "tb").rglob("events.out.tfevents.*"))
     cfg = json.loads((c2_run / "config.json").read_text())
@@ -61,8 +76,25 @@ def test_train_writes_a_complete_run_directory(c2_run: Path):
 @pytest.mark.slow
 def test_resume_after_sigterm_continues_without_gaps(tmp_path, fourway_set):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    args = [sys.executable, "-m", "train.cli", "train", "--scenarios", str(fourway_set), "--curriculum", "c1",
-            "--iterations", "40", "--checkpoint-every", "1", "--out", str(tmp_path), "--name", "r", *TINY]
+    args = [
+        sys.executable,
+        "-m",
+        "train.cli",
+        "train",
+        "--scenarios",
+        str(fourway_set),
+        "--curriculum",
+        "c1",
+        "--iterations",
+        "40",
+        "--checkpoint-every",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--name",
+        "r",
+        *TINY,
+    ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     run = tmp_path / "r"
     deadline = time.time() + 240
@@ -111,8 +143,19 @@ def test_eval_run_ttc_random_and_plot(tmp_path, c2_run, fourway_set):
     for name, spec in (("run", [str(c2_run)]), ("ttc", ["--policy", "ttc"]), ("random", ["--policy", "random"])):
         out = tmp_path / f"{name}.json"
         workers = ["--workers", "2"] if name == "ttc" else []
-        r = junction("eval", *spec, "--scenarios", str(fourway_set), "--split", "test", "--limit", "6",
-                     "--out", str(out), *workers)
+        r = junction(
+            "eval",
+            *spec,
+            "--scenarios",
+            str(fourway_set),
+            "--split",
+            "test",
+            "--limit",
+            "6",
+            "--out",
+            str(out),
+            *workers,
+        )
         assert r.returncode == 0, r.stderr
         assert "success" in r.stdout
         assert "results" not in json.loads(out.read_text()) and rows_path(out).is_file()  # summary + rows
@@ -139,9 +182,8 @@ def test_eval_run_ttc_random_and_plot(tmp_path, c2_run, fourway_set):
 @pytest.mark.slow
 def test_ttc_beats_random(fourway_set):
     """On a fixed set of test scenarios the TTC driver succeeds far more often than random actions."""
-    from train.evaluate import evaluate_chunk, summarize
-
     from generate.scenario import load_scenario_set
+    from train.evaluate import evaluate_chunk, summarize
 
     ids = [s.id for s in load_scenario_set(fourway_set).split("test")][:12]
     ttc = summarize(evaluate_chunk("ttc", str(fourway_set), ids))

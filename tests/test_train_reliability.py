@@ -10,17 +10,13 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
-from train.config import ConfigError, TrainConfig, c1_phase
 from cli_helpers import junction
 from cli_helpers import progress_rows as rows
 
+from train.config import ConfigError, TrainConfig, c1_phase
+
 TINY = ["--envs", "2", "--n-steps", "16", "--batch-size", "32"]
 SPI = 32  # samples per iteration of TINY
-
-
-
-
 
 
 def tb_steps(run: Path, tag: str = "progress/update_s") -> list[int]:
@@ -50,8 +46,22 @@ def tiny_set(tmp_path_factory) -> Path:
 def done_run(tmp_path_factory, tiny_set) -> tuple[Path, subprocess.CompletedProcess]:
     """A finished 4-iteration curriculum-1 run, trained with the progress bar on. Copy before changing."""
     out = tmp_path_factory.mktemp("runs")
-    r = junction("train", "--scenarios", str(tiny_set), "--curriculum", "c1", "--iterations", "4",
-                 "--checkpoint-every", "1", "--out", str(out), "--name", "a", *TINY)
+    r = junction(
+        "train",
+        "--scenarios",
+        str(tiny_set),
+        "--curriculum",
+        "c1",
+        "--iterations",
+        "4",
+        "--checkpoint-every",
+        "1",
+        "--out",
+        str(out),
+        "--name",
+        "a",
+        *TINY,
+    )
     assert r.returncode == 0, r.stderr
     return out / "a", r
 
@@ -60,20 +70,23 @@ def copy_run(done_run, tmp_path: Path) -> Path:
     return Path(shutil.copytree(done_run[0], tmp_path / "run"))
 
 
-@pytest.mark.parametrize("flags, message", [
-    (["--envs", "0"], "--envs: must be >= 1, got 0"),
-    (["--envs", "-2"], "--envs: must be >= 1, got -2"),
-    (["--n-steps", "0"], "--n-steps: must be >= 1, got 0"),
-    (["--threads", "-1"], "--threads: must be >= 1, got -1"),
-    (["--threads", "0"], "--threads: must be >= 1, got 0"),
-    (["--checkpoint-every", "0"], "--checkpoint-every: must be >= 1, got 0"),
-    (["--iterations", "0"], "--iterations: must be >= 1, got 0"),
-    (["--seed", "-1"], "--seed: must be >= 0, got -1"),
-    (["--envs", "x"], "expected a whole number, got 'x'"),
-    (["--envs", "2", "--n-steps", "16", "--batch-size", "24"], "batch_size 24 must divide the 32 samples"),
-    (["--vec", "workers", "--workers", "3", "--envs", "4"], "4 envs do not split evenly over 3 workers"),
-    (["--name", "a/b"], "a run name is one directory name"),
-])
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--envs", "0"], "--envs: must be >= 1, got 0"),
+        (["--envs", "-2"], "--envs: must be >= 1, got -2"),
+        (["--n-steps", "0"], "--n-steps: must be >= 1, got 0"),
+        (["--threads", "-1"], "--threads: must be >= 1, got -1"),
+        (["--threads", "0"], "--threads: must be >= 1, got 0"),
+        (["--checkpoint-every", "0"], "--checkpoint-every: must be >= 1, got 0"),
+        (["--iterations", "0"], "--iterations: must be >= 1, got 0"),
+        (["--seed", "-1"], "--seed: must be >= 0, got -1"),
+        (["--envs", "x"], "expected a whole number, got 'x'"),
+        (["--envs", "2", "--n-steps", "16", "--batch-size", "24"], "batch_size 24 must divide the 32 samples"),
+        (["--vec", "workers", "--workers", "3", "--envs", "4"], "4 envs do not split evenly over 3 workers"),
+        (["--name", "a/b"], "a run name is one directory name"),
+    ],
+)
 def test_bad_values_get_one_line_before_any_work(flags, message, tmp_path, monkeypatch, capsys):
     from train.cli import main
 
@@ -93,8 +106,10 @@ def test_out_in_the_way_is_refused_before_any_work(tmp_path, monkeypatch, capsys
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "file").write_text("x")
-    for out, message in ((tmp_path / "file", "is a file, not a directory"),
-                         (tmp_path / "file" / "runs", "is a file, not a directory")):
+    for out, message in (
+        (tmp_path / "file", "is a file, not a directory"),
+        (tmp_path / "file" / "runs", "is a file, not a directory"),
+    ):
         assert main(["train", "--out", str(out), "--iterations", "1"]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0] and str(tmp_path / "file") in err[0]
@@ -126,17 +141,21 @@ def test_resume_below_the_completed_count_is_refused_and_changes_nothing(done_ru
     before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.name != "command.txt"}
     r = junction("train", "--resume", str(run), "--iterations", "3", "--no-progress")
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines()[-1] == (f"junction train: error: {run} has completed 4 iterations; "
-                                                 "--iterations 3 is below that (pass 4 or more)")
+    assert r.stderr.strip().splitlines()[-1] == (
+        f"junction train: error: {run} has completed 4 iterations; --iterations 3 is below that (pass 4 or more)"
+    )
     assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.name != "command.txt"} == before
 
 
-@pytest.mark.parametrize("damage, named", [
-    ("truncate vecnormalize.pkl", "vecnormalize.pkl"),
-    ("truncate state.json", "state.json"),
-    ("flip model.zip", "model.zip"),
-    ("delete model.zip", "model.zip"),
-])
+@pytest.mark.parametrize(
+    "damage, named",
+    [
+        ("truncate vecnormalize.pkl", "vecnormalize.pkl"),
+        ("truncate state.json", "state.json"),
+        ("flip model.zip", "model.zip"),
+        ("delete model.zip", "model.zip"),
+    ],
+)
 @pytest.mark.slow
 def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
@@ -146,8 +165,9 @@ def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_ru
     if action == "truncate":
         path.write_bytes(data[: len(data) // 2])
     elif action == "flip":
-        path.write_bytes(data[: len(data) // 2] + bytes(b ^ 0xFF for b in data[len(data) // 2:][:64])
-                         + data[len(data) // 2 + 64:])
+        path.write_bytes(
+            data[: len(data) // 2] + bytes(b ^ 0xFF for b in data[len(data) // 2 :][:64]) + data[len(data) // 2 + 64 :]
+        )
     else:
         path.unlink()
     config = (run / "config.json").read_bytes()
@@ -195,10 +215,14 @@ def test_c1_phase_floor_never_goes_back():
 
 def test_config_load_names_the_file(tmp_path):
     path = tmp_path / "config.json"
-    for text, message in (('{"iterations": 5', "not a readable JSON file"), ("[1]", "expected a JSON object"),
-                          ('{"ppo": {"n_envs": 0}}', "ppo.n_envs must be a whole number >= 1"),
-                          ('{"checkpoint_every": 0}', "checkpoint_every must be a whole number >= 1"),
-                          ('{"ppo": 3}', "ppo must be a JSON object"), ('{"bogus": 1}', "unknown config key")):
+    for text, message in (
+        ('{"iterations": 5', "not a readable JSON file"),
+        ("[1]", "expected a JSON object"),
+        ('{"ppo": {"n_envs": 0}}', "ppo.n_envs must be a whole number >= 1"),
+        ('{"checkpoint_every": 0}', "checkpoint_every must be a whole number >= 1"),
+        ('{"ppo": 3}', "ppo must be a JSON object"),
+        ('{"bogus": 1}', "unknown config key"),
+    ):
         path.write_text(text)
         with pytest.raises(ConfigError, match=message) as info:
             TrainConfig.load(path)

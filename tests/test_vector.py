@@ -61,8 +61,11 @@ def test_vector_env_errors(fourway_set):
     with pytest.raises(TypeError):
         vec.env_method("set_phase", 1)  # curriculum "none" has no phases
     for bad in (np.zeros(4), np.zeros((1, 4)), np.zeros((4, 1)), np.zeros((2, 2, 1))):  # 4 values, but not (E, A)
-        with pytest.raises(ValueError, match=r"actions must have 2 values for each of 2 envs \(shape \(2, 2\)\), got "
-                                             rf"shape {re.escape(str(bad.shape))}"):
+        with pytest.raises(
+            ValueError,
+            match=r"actions must have 2 values for each of 2 envs \(shape \(2, 2\)\), got "
+            rf"shape {re.escape(str(bad.shape))}",
+        ):
             vec.step(bad)
     with pytest.raises(ValueError, match="real numbers"):
         vec.step(np.zeros((2, 2), dtype=complex))

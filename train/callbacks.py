@@ -32,8 +32,16 @@ class TrainingMonitor(BaseCallback):
             10-20x slower when another process holds a core).
     """
 
-    def __init__(self, run_dir: Path, cfg: TrainConfig, start_iteration: int, progress: bool = True,
-                 start_phase: int = -1, update_threads: int = 1, rollout_threads: int = 1):
+    def __init__(
+        self,
+        run_dir: Path,
+        cfg: TrainConfig,
+        start_iteration: int,
+        progress: bool = True,
+        start_phase: int = -1,
+        update_threads: int = 1,
+        rollout_threads: int = 1,
+    ):
         super().__init__()
         self.run_dir, self.cfg = run_dir, cfg
         self.iteration = start_iteration  # completed rollouts (their update runs right after)
@@ -61,14 +69,17 @@ class TrainingMonitor(BaseCallback):
         self._rewards10.append(mean_r)
         valid = [r for r in self._rewards10 if not np.isnan(r)]
         row = {
-            "iteration": self.iteration, "timesteps": self.iteration * self.cfg.ppo.samples_per_iteration,
-            "episodes": n, "mean_reward": f"{mean_r:.3f}",
+            "iteration": self.iteration,
+            "timesteps": self.iteration * self.cfg.ppo.samples_per_iteration,
+            "episodes": n,
+            "mean_reward": f"{mean_r:.3f}",
             "mean_reward_10": f"{np.mean(valid):.3f}" if valid else "nan",
             "success_rate": f"{np.mean(self._ep_success):.4f}" if n else "nan",
             "mean_length": f"{np.mean(self._ep_lengths):.1f}" if n else "nan",
             "phase": self.phase if self.cfg.curriculum == "c1" else "",
             "mean_pred": f"{np.mean(self._preds):.4f}" if self._preds else "",
-            "rollout_s": f"{self._rollout_s:.3f}", "update_s": f"{update_s:.3f}",
+            "rollout_s": f"{self._rollout_s:.3f}",
+            "update_s": f"{update_s:.3f}",
         }
         logged = self.model.logger.name_to_value  # SB3's values of the update just run (never dumped)
         for key in TRAIN_FIELDS:
@@ -88,8 +99,9 @@ class TrainingMonitor(BaseCallback):
             from tqdm import tqdm
 
             # one tick per whole iteration (rollout + update): the rate, and so the ETA, counts both
-            self._bar = tqdm(total=self.cfg.iterations, initial=self.iteration, unit="it", dynamic_ncols=True,
-                             smoothing=0.1)
+            self._bar = tqdm(
+                total=self.cfg.iterations, initial=self.iteration, unit="it", dynamic_ncols=True, smoothing=0.1
+            )
 
     def _request_stop(self, signum, frame) -> None:
         self.stop_requested = signal.Signals(signum).name

@@ -45,8 +45,12 @@ def save_checkpoint(run_dir: Path, model, iteration: int, phase: int) -> Path:
         if hasattr(venv, "save"):  # VecNormalize
             venv.save(str(tmp / NORMALIZER))
         files = {name: _sha256(tmp / name) for name in (MODEL, NORMALIZER) if (tmp / name).exists()}
-        state = {"iteration": int(iteration), "timesteps": int(model.num_timesteps), "phase": int(phase),
-                 "files": files}
+        state = {
+            "iteration": int(iteration),
+            "timesteps": int(model.num_timesteps),
+            "phase": int(phase),
+            "files": files,
+        }
         (tmp / STATE).write_text(json.dumps(state, indent=1) + "\n", encoding="utf-8")
     return Path(run_dir) / CHECKPOINT
 

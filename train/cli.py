@@ -16,16 +16,13 @@ from sumo_net.errors import EXIT_USAGE, JunctionError
 
 #: Modules whose ``add_parsers`` registers their subcommands, in help order. Each is light to
 #: import: torch, SUMO and friends are imported only when a command runs.
-SUBCOMMANDS = ("generate.cli", "train.run", "train.evaluate", "train.plot", "env.replay_cli",
-               "train.reproduce")
+SUBCOMMANDS = ("generate.cli", "train.run", "train.evaluate", "train.plot", "env.replay_cli", "train.reproduce")
 
 
 def build_parser() -> argparse.ArgumentParser:
     import importlib
 
-    parser = argparse.ArgumentParser(
-        prog="junction", description="SUMO co-simulation for RL at unsignalized junctions"
-    )
+    parser = argparse.ArgumentParser(prog="junction", description="SUMO co-simulation for RL at unsignalized junctions")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in SUBCOMMANDS:
         importlib.import_module(module).add_parsers(sub)

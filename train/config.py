@@ -16,6 +16,7 @@ from sumo_net.errors import JunctionError
 class ConfigError(JunctionError, ValueError):
     """A ``config.json`` that cannot be read, or holds unknown keys or bad values (names the file)."""
 
+
 #: Paper Table II: iterations per layout.
 PAPER_ITERATIONS = {"four-way": 650, "t-junction": 600}
 CURRICULA = ("none", "c1", "c2")
@@ -68,8 +69,10 @@ class PPOConfig:
         if isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 2:
             raise ValueError(f"ppo.batch_size must be a whole number >= 2, got {self.batch_size!r}")
         if self.batch_size < n and n % self.batch_size:  # a batch_size >= n is the whole batch
-            raise ValueError(f"ppo.batch_size {self.batch_size} must divide the {n} samples of an iteration "
-                             f"(n_envs {self.n_envs} x n_steps {self.n_steps})")
+            raise ValueError(
+                f"ppo.batch_size {self.batch_size} must divide the {n} samples of an iteration "
+                f"(n_envs {self.n_envs} x n_steps {self.n_steps})"
+            )
         if self.activation not in ("tanh", "relu"):
             raise ValueError(f"ppo.activation must be 'tanh' or 'relu', got {self.activation!r}")
 
@@ -143,6 +146,7 @@ class TrainConfig:
     @classmethod
     def _from_dict(cls, data: dict, path: Path) -> TrainConfig:
         return from_dict(cls, data, where=str(path), error=ConfigError)
+
 
 def c1_phase(iteration: int, iterations: int, shares: tuple[float, ...], floor: int = 0) -> int:
     """Curriculum-1 phase at a (0-based) iteration: phases 0..N take consecutive shares of the budget.

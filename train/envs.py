@@ -26,8 +26,16 @@ def env_factory(scenarios: Path, split: str, curriculum: str, config: EnvConfig,
     return functools.partial(_make, str(scenarios), split, curriculum, evaluation, config, c2)
 
 
-def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfig, c2=None, split: str = "train",
-                 vec: str = "batched", workers: int = 1):
+def make_vec_env(
+    scenarios: Path,
+    n_envs: int,
+    curriculum: str,
+    config: EnvConfig,
+    c2=None,
+    split: str = "train",
+    vec: str = "batched",
+    workers: int = 1,
+):
     """``n_envs`` monitored envs: all batched in this process (``vec="batched"``, the fastest), one
     live libsumo simulation per subprocess (``vec="subproc"``), or ``n_envs`` single envs on the
     trajectory bank in this process (``vec="dummy"``, SB3's DummyVecEnv)."""
@@ -38,8 +46,9 @@ def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfi
         from env.curriculum import make_curriculum
         from env.vector import BatchedJunctionVecEnv
 
-        venv = BatchedJunctionVecEnv(scenarios, n_envs, split=split, curriculum=make_curriculum(curriculum, c2=c2),
-                                     config=config)
+        venv = BatchedJunctionVecEnv(
+            scenarios, n_envs, split=split, curriculum=make_curriculum(curriculum, c2=c2), config=config
+        )
         return VecMonitor(venv, info_keywords=("outcome",))
     if vec == "workers":
         from env.curriculum import make_curriculum
@@ -47,13 +56,17 @@ def make_vec_env(scenarios: Path, n_envs: int, curriculum: str, config: EnvConfi
 
         if n_envs % workers:
             raise ValueError(f"{n_envs} envs do not split evenly over {workers} workers")
-        venv = WorkerVecEnv(workers, n_envs // workers, scenarios=scenarios, split=split,
-                            curriculum=make_curriculum(curriculum, c2=c2), config=config)
+        venv = WorkerVecEnv(
+            workers,
+            n_envs // workers,
+            scenarios=scenarios,
+            split=split,
+            curriculum=make_curriculum(curriculum, c2=c2),
+            config=config,
+        )
         return VecMonitor(venv, info_keywords=("outcome",))
 
-    fns = [
-        _monitored(env_factory(scenarios, split, curriculum, config, c2), Monitor) for _ in range(n_envs)
-    ]
+    fns = [_monitored(env_factory(scenarios, split, curriculum, config, c2), Monitor) for _ in range(n_envs)]
     if vec == "dummy":  # envs on the trajectory bank: any number of them in this process
         return DummyVecEnv(fns)
     if vec != "subproc":

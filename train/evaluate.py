@@ -30,20 +30,30 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("run_dir", nargs="?", type=Path, help="run directory of `junction train`")
     p.add_argument("--policy", choices=("ttc", "random"), help="a baseline instead of a run")
     p.add_argument("--scenarios", type=Path, required=True)
-    p.add_argument("--split", default="test", choices=("train", "test", "fit", "val"),
-                   help="test (default); val and fit are the two parts of the train split used for tuning")
-    p.add_argument("--limit", type=int, help="only the first N >= 1 scenarios of the split (the report says "
-                                             "complete: false)")
+    p.add_argument(
+        "--split",
+        default="test",
+        choices=("train", "test", "fit", "val"),
+        help="test (default); val and fit are the two parts of the train split used for tuning",
+    )
+    p.add_argument(
+        "--limit", type=int, help="only the first N >= 1 scenarios of the split (the report says complete: false)"
+    )
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
     p.add_argument("--seed", type=int, default=0, help="seed of the random policy")
-    p.add_argument("--out", type=Path, help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json); "
-                                         "the per-episode rows go beside it, in X.episodes.jsonl")
+    p.add_argument(
+        "--out",
+        type=Path,
+        help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json); "
+        "the per-episode rows go beside it, in X.episodes.jsonl",
+    )
     p.add_argument("--record", type=Path, help="save every episode to this directory")
     p.set_defaults(func=run_eval)
 
 
-def evaluate_chunk(spec: str, scenarios: str, ids: list[str], seed: int = 0, record: str | None = None,
-                   env_config=None) -> list[dict]:
+def evaluate_chunk(
+    spec: str, scenarios: str, ids: list[str], seed: int = 0, record: str | None = None, env_config=None
+) -> list[dict]:
     """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each.
     ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines."""
     import torch
@@ -73,8 +83,15 @@ def evaluate_chunk(spec: str, scenarios: str, ids: list[str], seed: int = 0, rec
                     preds.append(info["pred"])
                 if terminated or truncated:
                     break
-            results.append({"scenario": sid, "outcome": info.get("outcome", "time_out"), "reward": round(total, 3),
-                            "length": steps, "mean_pred": float(np.mean(preds)) if preds else None})
+            results.append(
+                {
+                    "scenario": sid,
+                    "outcome": info.get("outcome", "time_out"),
+                    "reward": round(total, 3),
+                    "length": steps,
+                    "mean_pred": float(np.mean(preds)) if preds else None,
+                }
+            )
     finally:
         env.close()
     return results
@@ -97,14 +114,21 @@ def summarize(results: list[dict]) -> dict:
         for g in goals:
             sub = collections.Counter(r["outcome"] for r in results if r.get("goal") == g)
             m = sum(sub.values())
-            report["by_goal"][g] = {"episodes": m, "success_rate": sub["goal"] / m,
-                                    "outcomes": {o: sub.get(o, 0) for o in REPORT_OUTCOMES}}
+            report["by_goal"][g] = {
+                "episodes": m,
+                "success_rate": sub["goal"] / m,
+                "outcomes": {o: sub.get(o, 0) for o in REPORT_OUTCOMES},
+            }
     preds = [r["mean_pred"] for r in results if r["mean_pred"] is not None]
     if preds:
         report["pred"] = {
-            "mean": float(np.mean(preds)), "std": float(np.std(preds)),
-            "by_outcome": {o: float(np.mean([r["mean_pred"] for r in results if r["outcome"] == o]))
-                           for o in REPORT_OUTCOMES if counts.get(o)},
+            "mean": float(np.mean(preds)),
+            "std": float(np.std(preds)),
+            "by_outcome": {
+                o: float(np.mean([r["mean_pred"] for r in results if r["outcome"] == o]))
+                for o in REPORT_OUTCOMES
+                if counts.get(o)
+            },
         }
     return report
 
@@ -119,8 +143,9 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     if args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if not split:
-        raise UsageError(f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with "
-                         "--test-fraction 0 or 1?)")
+        raise UsageError(
+            f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with --test-fraction 0 or 1?)"
+        )
     name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
     out = args.out or (args.run_dir / name if args.run_dir else Path(name))
     check_output_file(out, what="--out")
@@ -150,8 +175,9 @@ def run_eval(args: argparse.Namespace) -> int:
             info_file = args.run_dir / "run.json"
             trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
             if trained and trained != sset.layout.kind:
-                raise UsageError(f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is "
-                                 f"{sset.layout.kind}")
+                raise UsageError(
+                    f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is {sset.layout.kind}"
+                )
         split = [s.id for s in sset.split(args.split)]
         out = _check_request(args, split)
     except BaseException as exc:
@@ -169,8 +195,10 @@ def run_eval(args: argparse.Namespace) -> int:
     else:
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            futures = [pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record)
-                       for i, c in enumerate(chunks)]
+            futures = [
+                pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record)
+                for i, c in enumerate(chunks)
+            ]
             results = [r for f in futures for r in f.result()]
         order = {sid: i for i, sid in enumerate(ids)}
         results.sort(key=lambda r: order[r["scenario"]])
@@ -179,11 +207,19 @@ def run_eval(args: argparse.Namespace) -> int:
     direction = {s.id: s.goal.direction for s in sset.scenarios}
     for r in results:
         r["goal"] = direction[r["scenario"]]
-    report = {"policy": str(args.run_dir) if args.run_dir else spec, "scenarios": str(args.scenarios),
-              "layout": sset.layout.kind, "split": args.split,
-              # a --limit run covers part of the split: plots label it partial
-              "split_size": len(split), "complete": len(ids) == len(split), "limit": args.limit,
-              "command": shlex.join(["junction", *sys.argv[1:]]), **summarize(results), "results": results}
+    report = {
+        "policy": str(args.run_dir) if args.run_dir else spec,
+        "scenarios": str(args.scenarios),
+        "layout": sset.layout.kind,
+        "split": args.split,
+        # a --limit run covers part of the split: plots label it partial
+        "split_size": len(split),
+        "complete": len(ids) == len(split),
+        "limit": args.limit,
+        "command": shlex.join(["junction", *sys.argv[1:]]),
+        **summarize(results),
+        "results": results,
+    }
     if args.run_dir is not None:
         report["curriculum"] = run_policy.curriculum
         report["iteration"] = run_policy.state["iteration"]
@@ -192,8 +228,10 @@ def run_eval(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     write_report(out, report)  # the summary and X.episodes.jsonl
     o = report["outcomes"]
-    print(f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
-          f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}")
+    print(
+        f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
+        f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}"
+    )
     for g, sub in report.get("by_goal", {}).items():
         failures = ", ".join(f"{k} {v}" for k, v in sub["outcomes"].items() if k != "goal" and v)
         detail = f" ({failures})" if failures else ""

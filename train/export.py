@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from train.config import TrainConfig
 from sumo_net.errors import JunctionError
+from train.config import TrainConfig
 
 FORMAT = "sumo-junction-rl/agent"
 VERSION = 1
@@ -66,11 +66,18 @@ def export_agent(run_dir: Path, dest: Path, layout: str | None = None) -> Path:
         np.savez(tmp / "weights.npz", **arrays)
         shutil.copyfile(run_dir / "config.json", tmp / "config.json")
         (tmp / "run.json").write_text(json.dumps({"layout": layout}) + "\n")
-        meta = {"format": FORMAT, "version": VERSION, "curriculum": pol.curriculum, "layout": layout,
-                "iteration": pol.state["iteration"], "timesteps": pol.state["timesteps"], "source": run_dir.name,
-                "observation_shape": list(policy.observation_space.shape),
-                "normalizer": {"enabled": pol.obs_rms is not None, "clip_obs": pol.clip_obs, "epsilon": pol.epsilon},
-                "sha256": {"weights.npz": _sha256(tmp / "weights.npz"), "config.json": _sha256(tmp / "config.json")}}
+        meta = {
+            "format": FORMAT,
+            "version": VERSION,
+            "curriculum": pol.curriculum,
+            "layout": layout,
+            "iteration": pol.state["iteration"],
+            "timesteps": pol.state["timesteps"],
+            "source": run_dir.name,
+            "observation_shape": list(policy.observation_space.shape),
+            "normalizer": {"enabled": pol.obs_rms is not None, "clip_obs": pol.clip_obs, "epsilon": pol.epsilon},
+            "sha256": {"weights.npz": _sha256(tmp / "weights.npz"), "config.json": _sha256(tmp / "config.json")},
+        }
         (tmp / "agent.json").write_text(json.dumps(meta, indent=1) + "\n")
         if dest.exists():
             shutil.rmtree(dest)
@@ -83,8 +90,9 @@ def export_agent(run_dir: Path, dest: Path, layout: str | None = None) -> Path:
 def _read_meta(root: Path) -> dict:
     extra = sorted(p.name for p in root.iterdir() if p.name not in AGENT_FILES)
     if extra:
-        raise AgentError(f"{root / extra[0]}: unexpected file in an agent directory "
-                         f"(allowed: {', '.join(AGENT_FILES)})")
+        raise AgentError(
+            f"{root / extra[0]}: unexpected file in an agent directory (allowed: {', '.join(AGENT_FILES)})"
+        )
     for name in AGENT_FILES:
         if not (root / name).is_file():
             raise AgentError(f"{root / name} is missing")
@@ -131,17 +139,26 @@ class ExportedPolicy:
             raise AgentError(f"{root / 'weights.npz'}: bad or missing space bounds ({exc})") from None
         arch = [p.hidden_units] * p.hidden_layers
         activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
-        self.policy = ActorCriticPolicy(obs_space, act_space, lambda _: 0.0, net_arch={"pi": arch, "vf": arch},
-                                        activation_fn=activation, log_std_init=p.log_std_init, ortho_init=False)
+        self.policy = ActorCriticPolicy(
+            obs_space,
+            act_space,
+            lambda _: 0.0,
+            net_arch={"pi": arch, "vf": arch},
+            activation_fn=activation,
+            log_std_init=p.log_std_init,
+            ortho_init=False,
+        )
         expected = self.policy.state_dict()
-        given = {k[len("policy/"):]: v for k, v in arrays.items() if k.startswith("policy/")}
+        given = {k[len("policy/") :]: v for k, v in arrays.items() if k.startswith("policy/")}
         if set(given) != set(expected):
             diff = sorted(set(given) ^ set(expected))
             raise AgentError(f"{root / 'weights.npz'}: tensors do not match the network of config.json ({diff[:3]})")
         for k, v in given.items():
             if v.shape != tuple(expected[k].shape) or v.dtype != np.float32:
-                raise AgentError(f"{root / 'weights.npz'}: tensor {k} has shape {v.shape} {v.dtype}, "
-                                 f"expected {tuple(expected[k].shape)} float32")
+                raise AgentError(
+                    f"{root / 'weights.npz'}: tensor {k} has shape {v.shape} {v.dtype}, "
+                    f"expected {tuple(expected[k].shape)} float32"
+                )
         self.policy.load_state_dict({k: torch.from_numpy(v) for k, v in given.items()})
         self.policy.set_training_mode(False)
         norm = meta["normalizer"]

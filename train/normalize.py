@@ -52,8 +52,9 @@ class MaskedRunningMeanStd(RunningMeanStd):
         self.count = tot
 
 
-def normalize_observation(obs: np.ndarray, mean: np.ndarray, var: np.ndarray, clip: float,
-                          epsilon: float) -> np.ndarray:
+def normalize_observation(
+    obs: np.ndarray, mean: np.ndarray, var: np.ndarray, clip: float, epsilon: float
+) -> np.ndarray:
     """``clip((obs - mean) / sqrt(var + epsilon))`` with unobserved entries exactly 0 (float32)."""
     z = np.clip((obs - mean) / np.sqrt(var + epsilon), -clip, clip)
     return np.where(LAYOUT.observed(obs), z, 0.0).astype(np.float32)

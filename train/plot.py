@@ -32,8 +32,13 @@ class PlotInputError(JunctionError, ValueError):
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="training curves of runs and success-rate bars of eval reports")
     p.add_argument("runs", nargs="*", type=Path, help="run directories")
-    p.add_argument("--eval", nargs="*", type=Path, default=[],
-                   help="eval JSON reports (several of one method and layout: mean bar with min-max range)")
+    p.add_argument(
+        "--eval",
+        nargs="*",
+        type=Path,
+        default=[],
+        help="eval JSON reports (several of one method and layout: mean bar with min-max range)",
+    )
     p.add_argument("--out", type=Path, required=True, help="image file (" + ", ".join(IMAGE_SUFFIXES) + ")")
     p.add_argument("--title", default="")
     p.set_defaults(func=run_plot)
@@ -64,8 +69,11 @@ def load_report(path: Path) -> dict:
         raise PlotInputError(f"{path}: is a {data['schema']} file, not an eval report (junction eval writes those)")
     if not isinstance(data, dict):
         raise PlotInputError(f"{path}: not an eval report (a JSON {type(data).__name__}, expected an object)")
-    for key, ok in (("layout", lambda v: isinstance(v, str)), ("success_rate", _rate),
-                    ("episodes", lambda v: isinstance(v, int) and not isinstance(v, bool) and v > 0)):
+    for key, ok in (
+        ("layout", lambda v: isinstance(v, str)),
+        ("success_rate", _rate),
+        ("episodes", lambda v: isinstance(v, int) and not isinstance(v, bool) and v > 0),
+    ):
         if not ok(data.get(key)):
             raise PlotInputError(f"{path}: not an eval report: field {key!r} is missing or bad ({data.get(key)!r})")
     method = data.get("curriculum") or data.get("policy")
@@ -120,9 +128,14 @@ def bar_groups(reports: list[dict]) -> tuple[list[str], list[str], dict[tuple[st
             match = [r for r in reports if r["method"] == m and r["layout"] == lay]
             if match:
                 vals = [100 * r["success_rate"] for r in match]
-                groups[m, lay] = {"mean": sum(vals) / len(vals), "min": min(vals), "max": max(vals), "n": len(vals),
-                                  "partial": not all(r["complete"] for r in match),
-                                  "episodes": [r["episodes"] for r in match]}
+                groups[m, lay] = {
+                    "mean": sum(vals) / len(vals),
+                    "min": min(vals),
+                    "max": max(vals),
+                    "n": len(vals),
+                    "partial": not all(r["complete"] for r in match),
+                    "episodes": [r["episodes"] for r in match],
+                }
     return layouts, methods, groups
 
 
@@ -167,12 +180,25 @@ def _draw_bars(ax, reports) -> None:
                 hi.append(g["max"] - g["mean"])
                 labels.append(_bar_label(g))
         partial = any(groups[m, lay]["partial"] for lay in layouts if (m, lay) in groups)
-        bars = ax.bar(xs, vals, width, color=COLORS.get(m), label=LABELS.get(m, m) + (" (partial)" if partial else ""),
-                      hatch="//" if partial else None)
+        bars = ax.bar(
+            xs,
+            vals,
+            width,
+            color=COLORS.get(m),
+            label=LABELS.get(m, m) + (" (partial)" if partial else ""),
+            hatch="//" if partial else None,
+        )
         multi = [k for k in range(len(xs)) if lo[k] or hi[k]]  # a range bar only where reports differ
         if multi:
-            ax.errorbar([xs[k] for k in multi], [vals[k] for k in multi], yerr=[[lo[k] for k in multi],
-                        [hi[k] for k in multi]], fmt="none", ecolor="black", capsize=3, lw=0.8)
+            ax.errorbar(
+                [xs[k] for k in multi],
+                [vals[k] for k in multi],
+                yerr=[[lo[k] for k in multi], [hi[k] for k in multi]],
+                fmt="none",
+                ecolor="black",
+                capsize=3,
+                lw=0.8,
+            )
         ax.bar_label(bars, labels=labels, fontsize=6, padding=2)
     ax.set_xticks(range(len(layouts)), layouts)
     any_partial = any(g["partial"] for g in groups.values())

@@ -18,11 +18,29 @@ from sumo_net.atomic import atomic_dir, atomic_write
 from sumo_net.errors import JunctionError
 
 #: Columns of ``progress.csv``; the ``TRAIN_FIELDS`` are SB3's ``train/*`` values of the update.
-TRAIN_FIELDS = ("loss", "policy_gradient_loss", "value_loss", "entropy_loss", "approx_kl", "clip_fraction",
-                "explained_variance", "std")
+TRAIN_FIELDS = (
+    "loss",
+    "policy_gradient_loss",
+    "value_loss",
+    "entropy_loss",
+    "approx_kl",
+    "clip_fraction",
+    "explained_variance",
+    "std",
+)
 CSV_FIELDS = (
-    "iteration", "timesteps", "episodes", "mean_reward", "mean_reward_10", "success_rate", "mean_length",
-    "phase", "mean_pred", "rollout_s", "update_s", *TRAIN_FIELDS,
+    "iteration",
+    "timesteps",
+    "episodes",
+    "mean_reward",
+    "mean_reward_10",
+    "success_rate",
+    "mean_length",
+    "phase",
+    "mean_pred",
+    "rollout_s",
+    "update_s",
+    *TRAIN_FIELDS,
 )
 TB_DIR = "tb"
 
@@ -53,8 +71,9 @@ def read_rows(path: Path, iterations: int) -> list[dict]:
             break  # half a row from a kill, or a row out of sequence: stop at the last good one
         rows.append(row)
     if len(rows) < iterations:
-        raise ProgressError(f"{path}: holds {len(rows)} complete consecutive rows, but the checkpoint is at "
-                            f"iteration {iterations}")
+        raise ProgressError(
+            f"{path}: holds {len(rows)} complete consecutive rows, but the checkpoint is at iteration {iterations}"
+        )
     return rows
 
 

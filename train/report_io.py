@@ -54,8 +54,9 @@ def write_report(path: str | Path, report: dict) -> Path:
     rows = report.get("results", [])
     data = _rows_bytes(rows)
     rows_file = rows_path(path)
-    summary.update(episodes_file=rows_file.name, episodes_sha256=hashlib.sha256(data).hexdigest(),
-                   episodes_rows=len(rows))
+    summary.update(
+        episodes_file=rows_file.name, episodes_sha256=hashlib.sha256(data).hexdigest(), episodes_rows=len(rows)
+    )
     atomic_write(rows_file, data)
     atomic_write(path, json.dumps(summary, indent=1) + "\n")
     return path
@@ -90,8 +91,10 @@ def read_rows(path: str | Path, summary: dict) -> list[dict]:
     except OSError as exc:
         raise ReportError(f"{rows_file} (the episodes of {path}): cannot read it ({exc.strerror or exc})") from None
     if hashlib.sha256(data).hexdigest() != summary.get("episodes_sha256"):
-        raise ReportError(f"{rows_file}: does not match the SHA-256 recorded in {path} (written by another "
-                          "evaluation, or an evaluation that was stopped between the two files); rerun it")
+        raise ReportError(
+            f"{rows_file}: does not match the SHA-256 recorded in {path} (written by another "
+            "evaluation, or an evaluation that was stopped between the two files); rerun it"
+        )
     rows = []
     for i, line in enumerate(data.decode("utf-8").splitlines(), start=1):
         try:

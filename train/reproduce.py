@@ -49,11 +49,21 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", default="0,1,2", help="comma-separated (default: 0,1,2)")
     p.add_argument("--iterations", type=int, help="PPO iterations per run (default: the paper's 650 / 600)")
     p.add_argument("--out", type=Path, default=Path("reproduce"), help="output directory (default: reproduce)")
-    p.add_argument("--scenarios-root", type=Path, default=Path("scenarios"),
-                   help="scenario sets are ROOT/LAYOUT, generated with the paper's settings if missing")
+    p.add_argument(
+        "--scenarios-root",
+        type=Path,
+        default=Path("scenarios"),
+        help="scenario sets are ROOT/LAYOUT, generated with the paper's settings if missing",
+    )
     p.add_argument("--scenarios", action="append", default=[], metavar="LAYOUT=DIR", help="use this set for LAYOUT")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override the run config, e.g. env.time_out=30 or ppo.batch_size=16384 (repeatable)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override the run config, e.g. env.time_out=30 or ppo.batch_size=16384 (repeatable)",
+    )
     p.add_argument("--address", help="join this Ray cluster ('auto': the one `ray start` made here)")
     p.add_argument("--cpus", type=int, help="CPUs of the local Ray (default: all cores; ignored with --address)")
     p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs and torch threads per training run (default 1)")
@@ -105,16 +115,16 @@ def _write_json(path: Path, data: dict) -> None:
 def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
     """{layout: (set dir, hash)}; default sets are generated with the paper's settings when missing."""
     from generate.sampling import default_settings
-    from generate.scenario import MANIFEST, load_scenario_set
+    from generate.scenario import MANIFEST, load_scenario_set, scenario_set_hash
     from generate.writer import generate_set
-    from generate.scenario import scenario_set_hash
 
     given = {}
     for text in args.scenarios:
         layout, sep, path = text.partition("=")
         if not sep or layout not in PAPER_ITERATIONS:
-            raise UsageError(f"--scenarios expects LAYOUT=DIR with LAYOUT one of {sorted(PAPER_ITERATIONS)}, "
-                             f"got {text!r}")
+            raise UsageError(
+                f"--scenarios expects LAYOUT=DIR with LAYOUT one of {sorted(PAPER_ITERATIONS)}, got {text!r}"
+            )
         given[layout] = Path(path)
     sets = {}
     for layout in layouts:
@@ -171,8 +181,10 @@ def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig
     for layout, (root, digest) in sets.items():
         old = record["scenario_hashes"].get(layout)
         if old is not None and old != digest:
-            raise ReproduceError(f"{path}: its {layout} runs trained on scenario set sha256 {old[:12]}, {root} is "
-                             f"{digest[:12]}; use another --out")
+            raise ReproduceError(
+                f"{path}: its {layout} runs trained on scenario set sha256 {old[:12]}, {root} is "
+                f"{digest[:12]}; use another --out"
+            )
     record["scenario_hashes"].update({k: d for k, (_, d) in sets.items()})
     record.update(config_hash=config_hash(base), overrides=overrides, config=base.to_dict())
     out.mkdir(parents=True, exist_ok=True)
@@ -191,8 +203,10 @@ def prepare_run(run: Run, root: Path, digest: str) -> None:
         if info.get("scenario_hash") != digest:
             raise ReproduceError(f"{info_file}: trained on another scenario set; use another --out")
         return
-    _write_json(info_file, {"scenarios": str(root), "layout": run.layout, "scenario_hash": digest,
-                            "config_hash": config_hash(run.config)})
+    _write_json(
+        info_file,
+        {"scenarios": str(root), "layout": run.layout, "scenario_hash": digest, "config_hash": config_hash(run.config)},
+    )
     _write_json(cfg_file, run.config.to_dict())
 
 
@@ -223,8 +237,12 @@ def missing_work(args, runs: list[Run], sets: dict, base: TrainConfig) -> dict:
     from train.callbacks import checkpoint_dir
     from train.reproduce_tasks import EVAL_FILE
 
-    work = {"reports": {}, "train": [r for r in runs if not (r.run_dir / "COMPLETE").exists()], "eval": [],
-            "baselines": []}
+    work = {
+        "reports": {},
+        "train": [r for r in runs if not (r.run_dir / "COMPLETE").exists()],
+        "eval": [],
+        "baselines": [],
+    }
     for run in runs:
         state = checkpoint_dir(run.run_dir) / "state.json"
         done = None
@@ -265,14 +283,18 @@ def run_reproduce(args: argparse.Namespace) -> int:
     try:
         reports, failures = execute(args, runs, sets, work)  # a ClusterError: one line, by the dispatcher
     except KeyboardInterrupt:
-        print(f"junction reproduce: interrupted; rerun the same command to continue (runs resume from their "
-              f"checkpoints in {args.out / 'runs'})", file=sys.stderr)
+        print(
+            f"junction reproduce: interrupted; rerun the same command to continue (runs resume from their "
+            f"checkpoints in {args.out / 'runs'})",
+            file=sys.stderr,
+        )
         return 130
     if failures:
         for name, err in failures.items():
             print(f"junction reproduce: error: {name} failed: {err}", file=sys.stderr)
-        print(f"junction reproduce: {len(failures)} task(s) failed; rerun the same command to continue",
-              file=sys.stderr)
+        print(
+            f"junction reproduce: {len(failures)} task(s) failed; rerun the same command to continue", file=sys.stderr
+        )
         return 1
     write_outputs(args, runs, grid, sets, reports)
     return 0
@@ -283,22 +305,36 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) 
 
     layouts = {}
     for layout in grid["layouts"]:
-        by_method = {m: [{"seed": r.seed, "run_dir": str(r.run_dir), "report": reports[r.name]}
-                         for r in runs if r.layout == layout and r.method == m] for m in grid["methods"]}
-        layouts[layout] = {"runs": by_method, "baselines": {b: reports[f"{layout}_{b}"] for b in ("ttc", "random")
-                                                                         if f"{layout}_{b}" in reports}}
+        by_method = {
+            m: [
+                {"seed": r.seed, "run_dir": str(r.run_dir), "report": reports[r.name]}
+                for r in runs
+                if r.layout == layout and r.method == m
+            ]
+            for m in grid["methods"]
+        }
+        layouts[layout] = {
+            "runs": by_method,
+            "baselines": {b: reports[f"{layout}_{b}"] for b in ("ttc", "random") if f"{layout}_{b}" in reports},
+        }
     record = read_json(args.out / RECORD)
-    meta = {**grid, "command": shlex.join(["junction", *sys.argv[1:]]), "overrides": record["overrides"],
-            "iterations": {r.layout: r.config.iterations for r in runs},
-            "scenarios": {lay: {"path": str(p), "sha256": d} for lay, (p, d) in sets.items()},
-            "config_hash": record["config_hash"], "config": record["config"]}
+    meta = {
+        **grid,
+        "command": shlex.join(["junction", *sys.argv[1:]]),
+        "overrides": record["overrides"],
+        "iterations": {r.layout: r.config.iterations for r in runs},
+        "scenarios": {lay: {"path": str(p), "sha256": d} for lay, (p, d) in sets.items()},
+        "config_hash": record["config_hash"],
+        "config": record["config"],
+    }
     table = build_table(layouts, meta)
     write_table(table, args.out)
     figures = []
     for layout in grid["layouts"]:
         figures += plot_layout(layout, table["layouts"][layout], layouts[layout]["runs"], args.out / "figures")
-    print(f"wrote {args.out / 'table.md'}, {args.out / 'table.json'} and {len(figures)} figures in "
-          f"{args.out / 'figures'}")
+    print(
+        f"wrote {args.out / 'table.md'}, {args.out / 'table.json'} and {len(figures)} figures in {args.out / 'figures'}"
+    )
     if args.export:
         from train.export import export_agent
 
@@ -324,8 +360,9 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
         lines.append(f"  {run.name:<28} {state}")
         if not (run.run_dir / "COMPLETE").exists():
             unfinished += 1
-            per_it = _median(times) or _median([t for r in runs if r.layout == run.layout
-                                                for t in _progress(r.run_dir)[1]])
+            per_it = _median(times) or _median(
+                [t for r in runs if r.layout == run.layout for t in _progress(r.run_dir)[1]]
+            )
             if per_it is None:
                 unknown += 1
             else:
@@ -348,8 +385,10 @@ def _progress(run_dir: Path) -> tuple[int, list[float]]:
     with path.open(newline="") as f:
         rows = list(csv.DictReader(f))
     try:
-        return (int(rows[-1]["iteration"]) if rows else 0,
-                [float(r["rollout_s"]) + float(r["update_s"]) for r in rows[-20:]])
+        return (
+            int(rows[-1]["iteration"]) if rows else 0,
+            [float(r["rollout_s"]) + float(r["update_s"]) for r in rows[-20:]],
+        )
     except (KeyError, ValueError):  # a row being written
         return 0, []
 
@@ -361,4 +400,3 @@ def _median(xs: list[float]) -> float | None:
 def _hms(seconds: float) -> str:
     s = int(seconds)
     return f"{s // 3600}h{s % 3600 // 60:02d}m{s % 60:02d}s"
-

@@ -12,8 +12,8 @@ import os
 import sys
 import time
 
-from train.reproduce_tasks import EVAL_FILE, evaluate, train_run
 from sumo_net.errors import JunctionError
+from train.reproduce_tasks import EVAL_FILE, evaluate, train_run
 
 
 class ClusterError(JunctionError, RuntimeError):
@@ -30,8 +30,9 @@ def _check_reachable(address: str, timeout: float = 10.0) -> None:
     try:
         socket.create_connection((host, int(port)), timeout=timeout).close()
     except OSError as exc:
-        raise ClusterError(f"cannot join the Ray cluster at {address}: {exc} (is `ray start --head` running "
-                           "there?)") from None
+        raise ClusterError(
+            f"cannot join the Ray cluster at {address}: {exc} (is `ray start --head` running there?)"
+        ) from None
 
 
 def init_ray(args):
@@ -44,8 +45,11 @@ def init_ray(args):
             ray.init(address=args.address, **kw)
         except (ConnectionError, RuntimeError) as exc:
             detail = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-            hint = (" (a cluster with token authentication: set RAY_AUTH_MODE=token and the cluster's token, "
-                    "see README)" if "auth" in str(exc).lower() or "auth" in str(exc.__cause__).lower() else "")
+            hint = (
+                " (a cluster with token authentication: set RAY_AUTH_MODE=token and the cluster's token, see README)"
+                if "auth" in str(exc).lower() or "auth" in str(exc.__cause__).lower()
+                else ""
+            )
             raise ClusterError(f"cannot join the Ray cluster at {args.address}: {detail}{hint}") from None
     else:
         ray.init(num_cpus=args.cpus or os.cpu_count() or 1, **kw)
@@ -62,8 +66,11 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
     if not (todo_train or todo_eval or baselines):
         print(f"all {len(runs)} runs trained and evaluated; nothing to do")
         return reports, failures
-    print(f"{len(todo_train)} run(s) to train, {len(todo_eval)} to evaluate, {len(baselines)} baseline "
-          f"evaluation(s); starting Ray ...", flush=True)
+    print(
+        f"{len(todo_train)} run(s) to train, {len(todo_eval)} to evaluate, {len(baselines)} baseline "
+        f"evaluation(s); starting Ray ...",
+        flush=True,
+    )
     ray = init_ray(args)
     try:
         blobs = {layout: ray.put(pack_set(root)) for layout, (root, _) in sets.items()}
@@ -77,8 +84,14 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
             pending[trained[run.name]] = ("train", run.name)
         for run in todo_eval:
             root, digest = sets[run.layout]
-            ref = eval_task.remote(str(run.run_dir), str(root), digest, blobs[run.layout],
-                                   str(run.run_dir / EVAL_FILE), trained.get(run.name))
+            ref = eval_task.remote(
+                str(run.run_dir),
+                str(root),
+                digest,
+                blobs[run.layout],
+                str(run.run_dir / EVAL_FILE),
+                trained.get(run.name),
+            )
             pending[ref] = ("eval", run.name)
         for layout, name, out, env_config, policy_hash in baselines:
             root, digest = sets[layout]
@@ -117,4 +130,3 @@ def _wait_all(ray, pending: dict, reports: dict, failures: dict, runs: list, slo
             print("\n".join(status_lines(runs, evaluating, slots)), flush=True)
             last = now
     sys.stdout.flush()
-

@@ -122,8 +122,16 @@ def _policy_iteration(spec: str) -> int | None:
     return json.loads(state.read_text())["iteration"] if state.exists() else None
 
 
-def evaluate(spec: str, set_path: str, digest: str, blob: bytes | None, out: str, _after=None,
-             env_config: dict | None = None, policy_hash: str | None = None) -> dict:
+def evaluate(
+    spec: str,
+    set_path: str,
+    digest: str,
+    blob: bytes | None,
+    out: str,
+    _after=None,
+    env_config: dict | None = None,
+    policy_hash: str | None = None,
+) -> dict:
     """Evaluate ``spec`` (a run directory, ``ttc`` or ``random``) on the test split, once per
     scenario; write the report (the shape of ``junction eval``'s: a summary and its rows) to ``out``
     and return the summary.
@@ -138,16 +146,24 @@ def evaluate(spec: str, set_path: str, digest: str, blob: bytes | None, out: str
     iteration = None if spec in ("ttc", "random") else _policy_iteration(spec)
     if out_path.exists():
         old = read_summary(out_path)
-        if old.get("scenario_hash") == digest and old.get("iteration") == iteration and \
-                old.get("policy_hash") == policy_hash:
+        if (
+            old.get("scenario_hash") == digest
+            and old.get("iteration") == iteration
+            and old.get("policy_hash") == policy_hash
+        ):
             return old
     scenarios = materialise_set(set_path, digest, blob)
     sset = load_scenario_set(scenarios)
     ids = [s.id for s in sset.split("test")]
     from env.config import EnvConfig
 
-    results = evaluate_chunk(spec, str(scenarios), ids, seed=0,
-                             env_config=EnvConfig.from_dict(env_config) if env_config is not None else None)
+    results = evaluate_chunk(
+        spec,
+        str(scenarios),
+        ids,
+        seed=0,
+        env_config=EnvConfig.from_dict(env_config) if env_config is not None else None,
+    )
     direction = {s.id: s.goal.direction for s in sset.scenarios}
     for r in results:
         r["goal"] = direction[r["scenario"]]
@@ -155,9 +171,18 @@ def evaluate(spec: str, set_path: str, digest: str, blob: bytes | None, out: str
         curriculum = spec
     else:
         curriculum = json.loads(Path(spec, "config.json").read_text())["curriculum"]
-    report = {"policy": spec, "scenarios": set_path, "layout": sset.layout.kind, "split": "test",
-              "scenario_hash": digest, **summarize(results), "results": results,
-              "curriculum": curriculum, "iteration": iteration, "policy_hash": policy_hash}
+    report = {
+        "policy": spec,
+        "scenarios": set_path,
+        "layout": sset.layout.kind,
+        "split": "test",
+        "scenario_hash": digest,
+        **summarize(results),
+        "results": results,
+        "curriculum": curriculum,
+        "iteration": iteration,
+        "policy_hash": policy_hash,
+    }
     out_path.parent.mkdir(parents=True, exist_ok=True)
     write_report(out_path, report)  # the summary and its .episodes.jsonl
     return read_summary(out_path)

@@ -17,8 +17,8 @@ import sys
 import time
 from pathlib import Path
 
-from train.config import CURRICULA, PAPER_ITERATIONS, VEC_KINDS, ConfigError, PPOConfig, TrainConfig
 from sumo_net.errors import JunctionError, UsageError
+from train.config import CURRICULA, PAPER_ITERATIONS, VEC_KINDS, ConfigError, PPOConfig, TrainConfig
 from train.overrides import apply_overrides, parse_overrides
 
 RESUME_HELP = (
@@ -48,45 +48,89 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train PPO (curriculum c1, c2 or none)")
     pos, nonneg = _whole(1), _whole(0)
     p.add_argument("--scenarios", type=Path, help="scenario set (default: scenarios/LAYOUT, generated if missing)")
-    p.add_argument("--layout", choices=sorted(PAPER_ITERATIONS), default="four-way",
-                   help="layout of the default scenario set (ignored with --scenarios)")
+    p.add_argument(
+        "--layout",
+        choices=sorted(PAPER_ITERATIONS),
+        default="four-way",
+        help="layout of the default scenario set (ignored with --scenarios)",
+    )
     p.add_argument("--curriculum", choices=CURRICULA, help="default: c1")
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--iterations", type=pos, help="PPO iterations (default: the paper's 650 / 600); "
-                                                       "with --resume the new total budget")
+    budget.add_argument(
+        "--iterations",
+        type=pos,
+        help="PPO iterations (default: the paper's 650 / 600); with --resume the new total budget",
+    )
     budget.add_argument("--timesteps", type=pos, help="env steps (rounded up to whole iterations)")
     p.add_argument("--seed", type=nonneg, help="default: 0")
     p.add_argument("--out", type=Path, help="parent directory of run directories (default: runs)")
     p.add_argument("--name", help="run directory name (default: LAYOUT_CURRICULUM_seedS_TIME)")
     p.add_argument("--envs", type=pos, help="parallel envs (default 32)")
     p.add_argument("--n-steps", type=pos, help="steps per env and iteration (default 512)")
-    p.add_argument("--batch-size", type=_whole(2),
-                   help="SB3 minibatch, dividing envs x n-steps (default 2048; >= envs x n-steps: the whole batch)")
+    p.add_argument(
+        "--batch-size",
+        type=_whole(2),
+        help="SB3 minibatch, dividing envs x n-steps (default 2048; >= envs x n-steps: the whole batch)",
+    )
     p.add_argument("--checkpoint-every", type=pos, help="iterations between checkpoints (default 10)")
-    p.add_argument("--vec", choices=VEC_KINDS,
-                   help="batched: all envs in this process (default, fastest); workers: batched envs split over "
-                        "--workers processes; subproc: SB3's SubprocVecEnv, one live SUMO per env")
+    p.add_argument(
+        "--vec",
+        choices=VEC_KINDS,
+        help="batched: all envs in this process (default, fastest); workers: batched envs split over "
+        "--workers processes; subproc: SB3's SubprocVecEnv, one live SUMO per env",
+    )
     p.add_argument("--workers", type=pos, help="processes for --vec workers (envs split evenly)")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help=RESUME_HELP)
-    p.add_argument("--threads", type=pos,
-                   help="torch threads for the PPO update (default 1: with another process busy, 2 threads on 2 "
-                        "cores made updates ~20x slower; rollout inference always runs on 1)")
-    p.add_argument("--split", choices=("train", "fit"),
-                   help="scenarios to train on: train (default), or fit = train without its val part (for tuning)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="overrides",
-                   help="override a config field, e.g. --set env.time_out=30 --set ppo.batch_size=2048 (repeatable)")
+    p.add_argument(
+        "--threads",
+        type=pos,
+        help="torch threads for the PPO update (default 1: with another process busy, 2 threads on 2 "
+        "cores made updates ~20x slower; rollout inference always runs on 1)",
+    )
+    p.add_argument(
+        "--split",
+        choices=("train", "fit"),
+        help="scenarios to train on: train (default), or fit = train without its val part (for tuning)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override a config field, e.g. --set env.time_out=30 --set ppo.batch_size=2048 (repeatable)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
 
 
 #: flags that define a run; with --resume its config.json holds them
-_RUN_FLAGS = ("scenarios", "curriculum", "timesteps", "seed", "out", "name", "envs", "n_steps", "batch_size",
-              "checkpoint_every", "vec", "workers", "split", "overrides")
+_RUN_FLAGS = (
+    "scenarios",
+    "curriculum",
+    "timesteps",
+    "seed",
+    "out",
+    "name",
+    "envs",
+    "n_steps",
+    "batch_size",
+    "checkpoint_every",
+    "vec",
+    "workers",
+    "split",
+    "overrides",
+)
 
 
 def _ppo_from_args(args) -> PPOConfig:
-    return dataclasses.replace(PPOConfig(), **{k: v for k, v in {
-        "n_envs": args.envs, "n_steps": args.n_steps, "batch_size": args.batch_size}.items() if v is not None})
+    return dataclasses.replace(
+        PPOConfig(),
+        **{
+            k: v
+            for k, v in {"n_envs": args.envs, "n_steps": args.n_steps, "batch_size": args.batch_size}.items()
+            if v is not None
+        },
+    )
 
 
 def _config_from_args(args, layout: str) -> TrainConfig:
@@ -97,10 +141,23 @@ def _config_from_args(args, layout: str) -> TrainConfig:
             iterations = max(1, -(-args.timesteps // ppo.samples_per_iteration))
         else:
             iterations = args.iterations or PAPER_ITERATIONS[layout]
-        kw = {k: v for k, v in (("checkpoint_every", args.checkpoint_every), ("vec", args.vec),
-                                ("workers", args.workers), ("split", args.split)) if v is not None}
-        cfg = TrainConfig(curriculum=args.curriculum or "c1", iterations=iterations,
-                          seed=0 if args.seed is None else args.seed, ppo=ppo, **kw)
+        kw = {
+            k: v
+            for k, v in (
+                ("checkpoint_every", args.checkpoint_every),
+                ("vec", args.vec),
+                ("workers", args.workers),
+                ("split", args.split),
+            )
+            if v is not None
+        }
+        cfg = TrainConfig(
+            curriculum=args.curriculum or "c1",
+            iterations=iterations,
+            seed=0 if args.seed is None else args.seed,
+            ppo=ppo,
+            **kw,
+        )
     except ValueError as exc:  # the dataclasses' own checks of the flags' values
         raise UsageError(str(exc)) from None
     return apply_overrides(cfg, parse_overrides(args.overrides))
@@ -149,7 +206,6 @@ def _run_scenarios(run_dir: Path) -> Path:
 
 def _new_run(args) -> tuple[Path, TrainConfig, Path]:
     from generate.scenario import load_scenario_set
-
     from sumo_net.atomic import atomic_write
 
     out = args.out or Path("runs")
@@ -182,8 +238,10 @@ def run_train(args: argparse.Namespace) -> int:
             run_dir = args.resume
             ignored = [f"--{k.replace('_', '-')}" for k in _RUN_FLAGS if getattr(args, k) is not None]
             if ignored:
-                raise UsageError(f"with --resume the run's config.json decides; drop {' '.join(ignored)} "
-                                 "(only --iterations, --threads and --no-progress apply)")
+                raise UsageError(
+                    f"with --resume the run's config.json decides; drop {' '.join(ignored)} "
+                    "(only --iterations, --threads and --no-progress apply)"
+                )
             cfg = TrainConfig.load(run_dir / "config.json")
             if args.iterations is not None:  # a new budget: train() saves it once the checkpoint has loaded
                 cfg = dataclasses.replace(cfg, iterations=args.iterations)
@@ -194,8 +252,7 @@ def run_train(args: argparse.Namespace) -> int:
             f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
     except OSError as exc:  # the run directory cannot be made or written (before any training)
         raise JunctionError(f"cannot set up the run: {exc}") from None
-    return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress,
-                 threads=args.threads)
+    return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress, threads=args.threads)
 
 
 def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
@@ -208,12 +265,27 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
     activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
     arch = [p.hidden_units] * p.hidden_layers
     return PPO(
-        "MlpPolicy", venv, n_steps=p.n_steps, batch_size=p.minibatch,
-        n_epochs=p.n_epochs, gamma=p.gamma,
-        gae_lambda=p.gae_lambda, clip_range=p.clip_range, learning_rate=p.learning_rate, ent_coef=p.ent_coef,
-        vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, seed=cfg.seed, verbose=0, device="cpu",
-        policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": activation,
-                       "log_std_init": p.log_std_init, "ortho_init": p.ortho_init},
+        "MlpPolicy",
+        venv,
+        n_steps=p.n_steps,
+        batch_size=p.minibatch,
+        n_epochs=p.n_epochs,
+        gamma=p.gamma,
+        gae_lambda=p.gae_lambda,
+        clip_range=p.clip_range,
+        learning_rate=p.learning_rate,
+        ent_coef=p.ent_coef,
+        vf_coef=p.vf_coef,
+        max_grad_norm=p.max_grad_norm,
+        seed=cfg.seed,
+        verbose=0,
+        device="cpu",
+        policy_kwargs={
+            "net_arch": {"pi": arch, "vf": arch},
+            "activation_fn": activation,
+            "log_std_init": p.log_std_init,
+            "ortho_init": p.ortho_init,
+        },
     )
 
 
@@ -224,16 +296,26 @@ def _resume_state(run_dir: Path, cfg: TrainConfig) -> dict:
     state = read_state(run_dir)
     done = state["iteration"]
     if state["timesteps"] != done * cfg.ppo.samples_per_iteration:
-        raise CheckpointError(f"{checkpoint_dir(run_dir) / STATE}: {state['timesteps']} timesteps do not make "
-                              f"{done} iterations of {cfg.ppo.samples_per_iteration} samples")
+        raise CheckpointError(
+            f"{checkpoint_dir(run_dir) / STATE}: {state['timesteps']} timesteps do not make "
+            f"{done} iterations of {cfg.ppo.samples_per_iteration} samples"
+        )
     if cfg.iterations < done:
-        raise UsageError(f"{run_dir} has completed {done} iterations; --iterations {cfg.iterations} is below "
-                         f"that (pass {done} or more)")
+        raise UsageError(
+            f"{run_dir} has completed {done} iterations; --iterations {cfg.iterations} is below "
+            f"that (pass {done} or more)"
+        )
     return state
 
 
-def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False, progress: bool = True,
-          threads: int | None = None) -> int:
+def train(
+    run_dir: Path,
+    cfg: TrainConfig,
+    scenarios: Path,
+    resume: bool = False,
+    progress: bool = True,
+    threads: int | None = None,
+) -> int:
     """Train (or resume) the run in ``run_dir``; returns the exit code (0 done, 130/143 stopped).
 
     Args:
@@ -260,8 +342,9 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
     start_iteration = state["iteration"]
     if "torch" not in sys.modules:  # OpenMP reads it once, at load: idle threads sleep instead of spinning
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    venv = make_vec_env(scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, split=cfg.split, vec=cfg.vec,
-                        workers=cfg.workers)
+    venv = make_vec_env(
+        scenarios, p.n_envs, cfg.curriculum, cfg.env, cfg.c2, split=cfg.split, vec=cfg.vec, workers=cfg.workers
+    )
     import torch
 
     torch.set_num_threads(threads)
@@ -286,18 +369,33 @@ def train(run_dir: Path, cfg: TrainConfig, scenarios: Path, resume: bool = False
             venv.env_method("set_phase", phase)
         if not resume:  # iteration 0: a run killed before its first checkpoint can be resumed too
             save_checkpoint(run_dir, model, 0, phase)
-        monitor = TrainingMonitor(run_dir, cfg, start_iteration, progress=progress, start_phase=phase,
-                                  update_threads=threads, rollout_threads=1)
+        monitor = TrainingMonitor(
+            run_dir,
+            cfg,
+            start_iteration,
+            progress=progress,
+            start_phase=phase,
+            update_threads=threads,
+            rollout_threads=1,
+        )
         remaining = (cfg.iterations - start_iteration) * p.samples_per_iteration
         if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=monitor, reset_num_timesteps=not resume,
-                        log_interval=None, progress_bar=False)
+            model.learn(
+                total_timesteps=remaining,
+                callback=monitor,
+                reset_num_timesteps=not resume,
+                log_interval=None,
+                progress_bar=False,
+            )
             monitor.finish()
         model.num_timesteps = monitor.iteration * p.samples_per_iteration  # whole iterations only
         save_checkpoint(run_dir, model, monitor.iteration, monitor.phase)
         if monitor.stop_requested and monitor.iteration < cfg.iterations:
-            print(f"\n{monitor.stop_requested}: saved the checkpoint after iteration {monitor.iteration} in "
-                  f"{run_dir / CHECKPOINT}; continue with: junction train --resume {run_dir}", file=sys.stderr)
+            print(
+                f"\n{monitor.stop_requested}: saved the checkpoint after iteration {monitor.iteration} in "
+                f"{run_dir / CHECKPOINT}; continue with: junction train --resume {run_dir}",
+                file=sys.stderr,
+            )
             return 130 if monitor.stop_requested == "SIGINT" else 143
         atomic_write(run_dir / "COMPLETE", f"{monitor.iteration} iterations\n")
         print(f"finished {monitor.iteration} iterations; run directory {run_dir}")

@@ -21,8 +21,10 @@ BASELINES = ("ttc", "random")
 LABELS = {"none": "PPO", "c1": "Curriculum 1", "c2": "Curriculum 2", "ttc": "TTC", "random": "Random"}
 COLORS = {"none": "tab:blue", "c1": "tab:orange", "c2": "tab:green", "ttc": "tab:purple", "random": "tab:gray"}
 #: The paper's success rates on the test split [%].
-PAPER_SUCCESS = {"t-junction": {"ttc": 90.85, "none": 92.68, "c1": 99.39, "c2": 99.39},
-                 "four-way": {"ttc": 84.33, "none": 81.33, "c1": 92.66, "c2": 93.83}}
+PAPER_SUCCESS = {
+    "t-junction": {"ttc": 90.85, "none": 92.68, "c1": 99.39, "c2": 99.39},
+    "four-way": {"ttc": 84.33, "none": 81.33, "c1": 92.66, "c2": 93.83},
+}
 #: The paper's convergence [env steps].
 PAPER_CONVERGENCE = {"none": "8.25-9.25 M", "c1": "6-7.25 M", "c2": "6-7.25 M"}
 CONVERGENCE_TOLERANCE = 0.05
@@ -40,8 +42,9 @@ def read_curve(run_dir: Path) -> dict[str, list[float]]:
     return cols
 
 
-def convergence(iterations: list[int], timesteps: list[int], reward10: list[float],
-                tolerance: float = CONVERGENCE_TOLERANCE) -> tuple[int | None, int | None]:
+def convergence(
+    iterations: list[int], timesteps: list[int], reward10: list[float], tolerance: float = CONVERGENCE_TOLERANCE
+) -> tuple[int | None, int | None]:
     """(iteration, env steps) after which ``reward10`` stays within ``tolerance * |final|`` of its
     final value; (None, None) for an empty curve or a NaN final value."""
     if not reward10 or math.isnan(reward10[-1]):
@@ -58,14 +61,21 @@ def convergence(iterations: list[int], timesteps: list[int], reward10: list[floa
 
 def _stats(values: list[float]) -> dict:
     a = np.asarray(values, dtype=float)
-    return {"best": float(a.max()), "mean": float(a.mean()), "sd": float(a.std(ddof=1)) if len(a) > 1 else 0.0,
-            "min": float(a.min()), "n": len(a)}
+    return {
+        "best": float(a.max()),
+        "mean": float(a.mean()),
+        "sd": float(a.std(ddof=1)) if len(a) > 1 else 0.0,
+        "min": float(a.min()),
+        "n": len(a),
+    }
 
 
 def _by_goal_mean(reports: list[dict]) -> dict[str, float]:
     goals = sorted({g for r in reports for g in r.get("by_goal", {})})
-    return {g: float(np.mean([r["by_goal"][g]["success_rate"] for r in reports if g in r.get("by_goal", {})]))
-            for g in goals}
+    return {
+        g: float(np.mean([r["by_goal"][g]["success_rate"] for r in reports if g in r.get("by_goal", {})]))
+        for g in goals
+    }
 
 
 def method_entry(runs: list[dict]) -> dict:
@@ -74,34 +84,57 @@ def method_entry(runs: list[dict]) -> dict:
     for r in runs:
         curve = read_curve(Path(r["run_dir"]))
         it, steps = convergence(curve["iteration"], curve["timesteps"], curve["reward10"])
-        seeds.append({"seed": r["seed"], "run": Path(r["run_dir"]).name, "success_rate": r["report"]["success_rate"],
-                      "by_goal": {g: v["success_rate"] for g, v in r["report"].get("by_goal", {}).items()},
-                      "convergence_iteration": it, "convergence_timesteps": steps,
-                      "iterations": curve["iteration"][-1] if curve["iteration"] else 0})
-    entry = {"success": _stats([s["success_rate"] for s in seeds]),
-             "by_goal": _by_goal_mean([r["report"] for r in runs]), "seeds": seeds}
+        seeds.append(
+            {
+                "seed": r["seed"],
+                "run": Path(r["run_dir"]).name,
+                "success_rate": r["report"]["success_rate"],
+                "by_goal": {g: v["success_rate"] for g, v in r["report"].get("by_goal", {}).items()},
+                "convergence_iteration": it,
+                "convergence_timesteps": steps,
+                "iterations": curve["iteration"][-1] if curve["iteration"] else 0,
+            }
+        )
+    entry = {
+        "success": _stats([s["success_rate"] for s in seeds]),
+        "by_goal": _by_goal_mean([r["report"] for r in runs]),
+        "seeds": seeds,
+    }
     preds = [r["report"]["pred"] for r in runs if "pred" in r["report"]]
     if preds:
         outcomes = sorted({o for p in preds for o in p["by_outcome"]})
-        entry["pred"] = {"mean": float(np.mean([p["mean"] for p in preds])),
-                         "std": float(np.mean([p["std"] for p in preds])),
-                         "by_outcome": {o: float(np.mean([p["by_outcome"][o] for p in preds if o in p["by_outcome"]]))
-                                        for o in outcomes}}
+        entry["pred"] = {
+            "mean": float(np.mean([p["mean"] for p in preds])),
+            "std": float(np.mean([p["std"] for p in preds])),
+            "by_outcome": {
+                o: float(np.mean([p["by_outcome"][o] for p in preds if o in p["by_outcome"]])) for o in outcomes
+            },
+        }
     return entry
 
 
 def build_table(layouts: dict[str, dict], meta: dict) -> dict:
     """``layouts``: {layout: {"runs": {method: [run dicts]}, "baselines": {name: report}}}."""
-    out = {**meta, "convergence_definition": f"first iteration after which mean_reward_10 stays within "
-                                             f"{CONVERGENCE_TOLERANCE:.0%} of |final value|", "layouts": {}}
+    out = {
+        **meta,
+        "convergence_definition": f"first iteration after which mean_reward_10 stays within "
+        f"{CONVERGENCE_TOLERANCE:.0%} of |final value|",
+        "layouts": {},
+    }
     for layout, parts in layouts.items():
         rows = {}
         for name, report in parts["baselines"].items():
-            rows[name] = {"success": _stats([report["success_rate"]]), "by_goal": _by_goal_mean([report]),
-                          "paper": PAPER_SUCCESS.get(layout, {}).get(name)}
+            rows[name] = {
+                "success": _stats([report["success_rate"]]),
+                "by_goal": _by_goal_mean([report]),
+                "paper": PAPER_SUCCESS.get(layout, {}).get(name),
+            }
         for method, runs in parts["runs"].items():
-            rows[method] = {**method_entry(runs), "paper": PAPER_SUCCESS.get(layout, {}).get(method),
-                            "paper_convergence": PAPER_CONVERGENCE.get(method)}
+            rows[method] = {
+                **method_entry(runs),
+                "paper": PAPER_SUCCESS.get(layout, {}).get(method),
+                "paper_convergence": PAPER_CONVERGENCE.get(method),
+            }
         out["layouts"][layout] = rows
     return out
 
@@ -111,28 +144,42 @@ def _pct(x: float | None) -> str:
 
 
 def render_markdown(table: dict) -> str:
-    lines = ["# Reproduction of the paper's table", "",
-             f"Success rate on the test split [%]; best / mean ± sd / min over seeds {table.get('seeds')}. "
-             f"Convergence: {table['convergence_definition']}.", ""]
+    lines = [
+        "# Reproduction of the paper's table",
+        "",
+        f"Success rate on the test split [%]; best / mean ± sd / min over seeds {table.get('seeds')}. "
+        f"Convergence: {table['convergence_definition']}.",
+        "",
+    ]
     if table.get("overrides"):
         lines += ["Overrides: " + ", ".join(f"`{k}={v}`" for k, v in table["overrides"].items()), ""]
     for layout, rows in table["layouts"].items():
         goals = sorted({g for r in rows.values() for g in r["by_goal"]})
-        lines += [f"## {layout}", "",
-                  "| method | best | mean ± sd | min | paper | " + " | ".join(f"goal {g}" for g in goals)
-                  + " | convergence [iteration / M steps] | paper convergence |",
-                  "|---" * (7 + len(goals)) + "|"]
+        lines += [
+            f"## {layout}",
+            "",
+            "| method | best | mean ± sd | min | paper | "
+            + " | ".join(f"goal {g}" for g in goals)
+            + " | convergence [iteration / M steps] | paper convergence |",
+            "|---" * (7 + len(goals)) + "|",
+        ]
         for name in (*BASELINES, *METHODS):
             if name not in rows:
                 continue
             r, s = rows[name], rows[name]["success"]
-            conv = "; ".join(f"{x['convergence_iteration']} / {x['convergence_timesteps'] / 1e6:.2f}"
-                             if x["convergence_iteration"] is not None else "n/a" for x in r.get("seeds", []))
+            conv = "; ".join(
+                f"{x['convergence_iteration']} / {x['convergence_timesteps'] / 1e6:.2f}"
+                if x["convergence_iteration"] is not None
+                else "n/a"
+                for x in r.get("seeds", [])
+            )
             paper = "" if r["paper"] is None else f"{r['paper']:.2f}"
             spread = f"{_pct(s['mean'])} ± {_pct(s['sd'])}" if s["n"] > 1 else _pct(s["mean"])
-            lines.append(f"| {LABELS[name]} | {_pct(s['best'])} | {spread} | {_pct(s['min'])} | {paper} | "
-                         + " | ".join(_pct(r["by_goal"].get(g)) for g in goals)
-                         + f" | {conv} | {r.get('paper_convergence') or ''} |")
+            lines.append(
+                f"| {LABELS[name]} | {_pct(s['best'])} | {spread} | {_pct(s['min'])} | {paper} | "
+                + " | ".join(_pct(r["by_goal"].get(g)) for g in goals)
+                + f" | {conv} | {r.get('paper_convergence') or ''} |"
+            )
         if "pred" in rows.get("c2", {}):
             p = rows["c2"]["pred"]
             by = ", ".join(f"{o} {v:.3f}" for o, v in p["by_outcome"].items())

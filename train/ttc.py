@@ -52,8 +52,12 @@ class TTCConfig:
 class TTCPolicy:
     """Deterministic rule-based driver over batches of raw (unnormalised) observations."""
 
-    def __init__(self, config: TTCConfig | None = None, params=VEHICLE1,
-                 waypoint_offsets: tuple[float, ...] = EnvConfig().waypoint_offsets):
+    def __init__(
+        self,
+        config: TTCConfig | None = None,
+        params=VEHICLE1,
+        waypoint_offsets: tuple[float, ...] = EnvConfig().waypoint_offsets,
+    ):
         self.cfg = config or TTCConfig()
         self.params = params
         self._times = np.arange(0.0, self.cfg.horizon + 1e-9, self.cfg.time_step)

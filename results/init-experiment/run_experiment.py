@@ -5,6 +5,7 @@ with SB3's orthogonal init ("ortho") or PyTorch's default init ("default"):
 
     python results/init-experiment/run_experiment.py {ortho,default}
 """
+
 import dataclasses
 import sys
 from pathlib import Path
@@ -13,8 +14,13 @@ from train.config import PPOConfig, TrainConfig
 from train.run import train
 
 ortho = sys.argv[1] == "ortho"
-cfg = TrainConfig(curriculum="c1", iterations=100, seed=0, c1_phase_shares=(1.0, 0.0, 0.0, 0.0, 0.0),
-                  ppo=dataclasses.replace(PPOConfig(), ortho_init=ortho))
+cfg = TrainConfig(
+    curriculum="c1",
+    iterations=100,
+    seed=0,
+    c1_phase_shares=(1.0, 0.0, 0.0, 0.0, 0.0),
+    ppo=dataclasses.replace(PPOConfig(), ortho_init=ortho),
+)
 run = Path(f"runs/init-experiment/{sys.argv[1]}")
 run.mkdir(parents=True, exist_ok=True)
 cfg.save(run / "config.json")

@@ -128,8 +128,10 @@ def make_sets(root: Path) -> dict[str, Path]:
     from generate.sampling import default_settings
     from generate.writer import generate_set
 
-    return {lay: generate_set(default_settings(kind, count=SET_COUNT, seed=SET_SEED), root / lay)
-            for lay, kind in LAYOUTS.items()}
+    return {
+        lay: generate_set(default_settings(kind, count=SET_COUNT, seed=SET_SEED), root / lay)
+        for lay, kind in LAYOUTS.items()
+    }
 
 
 def _config(time_out):
@@ -154,8 +156,14 @@ def run_live(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.
                 if other_key != key:
                     other.close()  # safe twice; a later reset() starts SUMO again
             if key not in envs:
-                envs[key] = JunctionEnv(sets[case.layout], split=None, curriculum=case.curriculum,
-                                        evaluation=case.evaluation, config=_config(case.time_out), targets="live")
+                envs[key] = JunctionEnv(
+                    sets[case.layout],
+                    split=None,
+                    curriculum=case.curriculum,
+                    evaluation=case.evaluation,
+                    config=_config(case.time_out),
+                    targets="live",
+                )
             env = envs[key]
             if case.curriculum == "c1":
                 env.set_phase(case.phase)
@@ -174,8 +182,9 @@ def _live_episode(env, case: LiveCase, scenario_id: str, actions: np.ndarray | N
 
     rng = np.random.default_rng(case.seed)
     obs, _ = env.reset(seed=case.seed, options={"scenario": scenario_id})
-    rec: dict[str, list] = {k: [] for k in ("actions", "obs", "terms", "reward", "code", "terminated", "truncated",
-                                            "ego")}
+    rec: dict[str, list] = {
+        k: [] for k in ("actions", "obs", "terms", "reward", "code", "terminated", "truncated", "ego")
+    }
     first, ego0 = obs.copy(), env.ego_state
     n = case.max_steps if actions is None else len(actions)
     for t in range(n):
@@ -192,12 +201,19 @@ def _live_episode(env, case: LiveCase, scenario_id: str, actions: np.ndarray | N
         if terminated or truncated:
             break
     p = case.name
-    return {f"{p}.first_obs": first, f"{p}.first_ego": ego0, f"{p}.scenario": np.array(scenario_id),
-            f"{p}.actions": np.array(rec["actions"], dtype=np.float32),
-            f"{p}.obs": np.array(rec["obs"], dtype=np.float32), f"{p}.terms": np.array(rec["terms"]),
-            f"{p}.reward": np.array(rec["reward"], dtype=np.float32), f"{p}.code": np.array(rec["code"], np.int8),
-            f"{p}.terminated": np.array(rec["terminated"]), f"{p}.truncated": np.array(rec["truncated"]),
-            f"{p}.ego": np.array(rec["ego"])}
+    return {
+        f"{p}.first_obs": first,
+        f"{p}.first_ego": ego0,
+        f"{p}.scenario": np.array(scenario_id),
+        f"{p}.actions": np.array(rec["actions"], dtype=np.float32),
+        f"{p}.obs": np.array(rec["obs"], dtype=np.float32),
+        f"{p}.terms": np.array(rec["terms"]),
+        f"{p}.reward": np.array(rec["reward"], dtype=np.float32),
+        f"{p}.code": np.array(rec["code"], np.int8),
+        f"{p}.terminated": np.array(rec["terminated"]),
+        f"{p}.truncated": np.array(rec["truncated"]),
+        f"{p}.ego": np.array(rec["ego"]),
+    }
 
 
 def run_vec(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.ndarray]:
@@ -208,8 +224,9 @@ def run_vec(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.n
 
     out: dict[str, np.ndarray] = {}
     for case in vec_cases():
-        vec = BatchedJunctionVecEnv(sets[case.layout], case.n_envs, split=None, curriculum=case.curriculum,
-                                    config=_config(case.time_out))
+        vec = BatchedJunctionVecEnv(
+            sets[case.layout], case.n_envs, split=None, curriculum=case.curriculum, config=_config(case.time_out)
+        )
         try:
             if case.curriculum == "c1":
                 vec.env_method("set_phase", case.phase)
@@ -217,13 +234,17 @@ def run_vec(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.n
             rng = np.random.default_rng(case.seed)
             obs = vec.reset()
             p = case.name
-            rec: dict[str, list] = {k: [] for k in ("actions", "obs", "terms", "reward", "code", "done", "ego",
-                                                    "terminal_obs", "ended")}
+            rec: dict[str, list] = {
+                k: [] for k in ("actions", "obs", "terms", "reward", "code", "done", "ego", "terminal_obs", "ended")
+            }
             out[f"{p}.first_obs"], out[f"{p}.first_ego"] = obs.copy(), vec.core.x.copy()
             out[f"{p}.first_scenarios"] = np.array([i["scenario"] for i in vec.reset_infos])
             for t in range(case.steps):
-                a = drive(case.driver, obs, vec.action_space.shape[0], rng, t) if golden is None \
+                a = (
+                    drive(case.driver, obs, vec.action_space.shape[0], rng, t)
+                    if golden is None
                     else golden[f"{p}.actions"][t]
+                )
                 obs, reward, done, infos = vec.step(a)
                 rec["actions"].append(a)
                 rec["obs"].append(obs.copy())
@@ -237,13 +258,19 @@ def run_vec(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.n
                     rec["ended"].append(infos[e]["scenario"])
         finally:
             vec.close()
-        out.update({f"{p}.actions": np.array(rec["actions"], dtype=np.float32),
-                    f"{p}.obs": np.array(rec["obs"], dtype=np.float32), f"{p}.terms": np.array(rec["terms"]),
-                    f"{p}.reward": np.array(rec["reward"], dtype=np.float32),
-                    f"{p}.code": np.array(rec["code"], np.int8), f"{p}.done": np.array(rec["done"]),
-                    f"{p}.ego": np.array(rec["ego"]),
-                    f"{p}.terminal_obs": np.array(rec["terminal_obs"], dtype=np.float32).reshape(-1, obs.shape[1]),
-                    f"{p}.ended": np.array(rec["ended"], dtype=str)})
+        out.update(
+            {
+                f"{p}.actions": np.array(rec["actions"], dtype=np.float32),
+                f"{p}.obs": np.array(rec["obs"], dtype=np.float32),
+                f"{p}.terms": np.array(rec["terms"]),
+                f"{p}.reward": np.array(rec["reward"], dtype=np.float32),
+                f"{p}.code": np.array(rec["code"], np.int8),
+                f"{p}.done": np.array(rec["done"]),
+                f"{p}.ego": np.array(rec["ego"]),
+                f"{p}.terminal_obs": np.array(rec["terminal_obs"], dtype=np.float32).reshape(-1, obs.shape[1]),
+                f"{p}.ended": np.array(rec["ended"], dtype=str),
+            }
+        )
     return out
 
 
