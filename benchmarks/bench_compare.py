@@ -36,7 +36,7 @@ def measure(root: Path, n_envs: list[int], env_steps: int, single_steps: int) ->
     import gymnasium as gym
     import numpy as np
 
-    from env.vector import BatchedJunctionVecEnv
+    from env.adapters.vector import BatchedJunctionVecEnv
 
     out: dict = {"vec_step_s": {}, "vec_step_cpu_s": {}}
     rng = np.random.default_rng(0)
@@ -54,7 +54,7 @@ def measure(root: Path, n_envs: list[int], env_steps: int, single_steps: int) ->
         out["vec_step_cpu_s"][str(e)] = (time.process_time() - c) / steps
         out["vec_step_s"][str(e)] = (time.perf_counter() - t) / steps
         venv.close()
-    from env.registration import register_envs
+    from env.adapters.registration import register_envs
 
     register_envs()
 

@@ -17,9 +17,9 @@ import time
 import numpy as np
 import shapely
 
-from env.config import EnvConfig
-from env.core import JunctionCore
-from env.road import RoadGeometry
+from env.physics.road import RoadGeometry
+from env.task.config import EnvConfig
+from env.task.core import JunctionCore
 
 
 def straight_road(length: float = 80.0, ds: float = 0.25) -> RoadGeometry:

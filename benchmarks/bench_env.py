@@ -35,7 +35,7 @@ def main() -> int:
     ap.add_argument("--profile", action="store_true", help="print a cProfile of one repeat")
     args = ap.parse_args()
 
-    from env.junction_env import JunctionEnv
+    from env.adapters.junction_env import JunctionEnv
     from generate.sampling import default_settings
     from generate.writer import generate_set
 

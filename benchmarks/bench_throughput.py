@@ -47,7 +47,7 @@ def vec_stepper(venv, seed: int = 0):
 
 
 def single_env(root: Path):
-    from env.junction_env import JunctionEnv
+    from env.adapters.junction_env import JunctionEnv
 
     env = JunctionEnv(root)
     env.reset(seed=0)
@@ -172,8 +172,8 @@ def main() -> int:
     lib, run = bare_sumo(root, 32)
     report("floor: bare libsumo step, 32 tiles", rate(run, args.steps, args.repeats), 1)
     lib.close()
-    from env.vector import BatchedJunctionVecEnv
-    from env.vector_workers import WorkerVecEnv
+    from env.adapters.vector import BatchedJunctionVecEnv
+    from env.adapters.vector_workers import WorkerVecEnv
 
     v = BatchedJunctionVecEnv(root, 32)
     report("batched, 32 envs, 1 process", rate(vec_stepper(v), args.steps, args.repeats), 1)
@@ -182,7 +182,7 @@ def main() -> int:
     report("batched, 32 envs, 2 worker processes", rate(vec_stepper(v), args.steps, args.repeats), 2)
     v.close()
     if not args.skip_subproc:
-        from env.config import EnvConfig
+        from env.task.config import EnvConfig
         from train.envs import make_vec_env
 
         t = time.perf_counter()

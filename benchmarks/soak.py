@@ -31,8 +31,8 @@ def rss_mb(pid: int | str = "self") -> float:
 
 
 def soak_env(scenarios: Path, steps: int, n_envs: int, samples: int) -> list[tuple[int, float]]:
-    from env.curriculum import make_curriculum
-    from env.vector import BatchedJunctionVecEnv
+    from env.adapters.vector import BatchedJunctionVecEnv
+    from env.task.curriculum import make_curriculum
 
     venv = BatchedJunctionVecEnv(scenarios, n_envs, split="train", curriculum=make_curriculum("none"))
     venv.seed(0)

@@ -4,6 +4,6 @@ Importing this package registers the Gymnasium ids ``junction/FourWay-v0`` and
 ``junction/TJunction-v0``; nothing is started at import.
 """
 
-from env.registration import register_envs
+from env.adapters.registration import register_envs
 
 register_envs()

@@ -24,8 +24,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from env.junction_env import JunctionEnv
-from env.observation import LAYOUT
+from env.adapters.junction_env import JunctionEnv
+from env.task.observation import LAYOUT
 from generate.scenario import load_scenario_set
 from train.policies import load_policy
 

@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from env.config import EnvConfig
-from env.junction_env import JunctionEnv
+from env.adapters.junction_env import JunctionEnv
+from env.task.config import EnvConfig
 from generate.scenario import load_scenario_set
 from train.ttc import TTCConfig, TTCPolicy
 

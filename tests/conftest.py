@@ -110,6 +110,6 @@ def closing():
 @pytest.fixture
 def fw_env(fourway_set, closing):
     """A four-way JunctionEnv over all 60 scenarios of ``fourway_set`` (train and test)."""
-    from env.junction_env import JunctionEnv
+    from env.adapters.junction_env import JunctionEnv
 
     return closing(JunctionEnv(fourway_set, split=None))

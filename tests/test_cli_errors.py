@@ -18,9 +18,9 @@ from train.cli import main
 
 
 def test_project_errors_derive_from_one_base_and_keep_their_old_base():
-    from env.recording import EpisodeFormatError
-    from env.replay import ReplayError
-    from env.traffic import SimulationAlreadyRunning
+    from env.playback.recording import EpisodeFormatError
+    from env.playback.replay import ReplayError
+    from env.targets.traffic import SimulationAlreadyRunning
     from generate.paths import OutputPathError
     from generate.scenario import ScenarioError
     from generate.writer import OutputExistsError

@@ -187,8 +187,8 @@ def test_plot_refuses_bad_inputs_by_name(tmp_path, two_sets):
 @pytest.fixture(scope="module")
 def episode_a(two_sets, tmp_path_factory) -> Path:
     """A short episode recorded on set a (real SUMO)."""
-    from env.junction_env import JunctionEnv
-    from env.recording import EpisodeRecorder
+    from env.adapters.junction_env import JunctionEnv
+    from env.playback.recording import EpisodeRecorder
 
     env = EpisodeRecorder(JunctionEnv(two_sets[0], split=None), tmp_path_factory.mktemp("eps"))
     try:

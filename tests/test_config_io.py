@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from env.config import EnvConfig
+from env.task.config import EnvConfig
 from sumo_net.config_io import from_dict
 from train.config import ConfigError, TrainConfig
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import shapely
 
-from env.collision import corners, outside
-from env.config import EnvConfig
-from env.core import _BOUND, JunctionCore
-from env.observation import LAYOUT
-from env.road import RoadGeometry, scenario_road
+from env.physics.collision import corners, outside
+from env.physics.road import RoadGeometry, scenario_road
+from env.task.config import EnvConfig
+from env.task.core import _BOUND, JunctionCore
+from env.task.observation import LAYOUT
 from generate.scenario import load_scenario_set
 from sumo_net.geometry import drivable_area
 

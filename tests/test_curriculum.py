@@ -1,4 +1,4 @@
-"""Pure unit tests (no SUMO, no scenario files) of :mod:`env.curriculum`: Algorithm 1's phases,
+"""Pure unit tests (no SUMO, no scenario files) of :mod:`env.task.curriculum`: Algorithm 1's phases,
 Algorithm 2's thresholds and bonuses, evaluation mode and the registry. The curricula through
 a real env are in ``tests/test_env.py`` and ``tests/test_env_checkers.py``."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from env.curriculum import (
+from env.task.curriculum import (
     CURRICULA,
     C2Config,
     N,

@@ -1,4 +1,4 @@
-"""Unit tests for ``env.dynamics`` (pure numpy/scipy unit tests: no SUMO, no Gym needed).
+"""Unit tests for ``env.physics.dynamics`` (pure numpy/scipy unit tests: no SUMO, no Gym needed).
 
 The reference is CommonRoad's ``vehicle_dynamics_ks`` with ``parameters_vehicle1``, integrated
 over each 0.1 s step with the input held constant by scipy's DOP853 at rtol = atol = 1e-13.
@@ -18,7 +18,7 @@ from vehiclemodels.utils.acceleration_constraints import acceleration_constraint
 from vehiclemodels.utils.steering_constraints import steering_constraints
 from vehiclemodels.vehicle_dynamics_ks import vehicle_dynamics_ks
 
-from env.dynamics import (
+from env.physics.dynamics import (
     VEHICLE1,
     VehicleParams,
     center_pose,
@@ -272,7 +272,7 @@ def test_fused_apply_kernel_matches_reference_over_episode(n_envs: int) -> None:
     """JunctionCore.apply's kernel (action scaling, constraints, KS step, clock) at E = 1 and
     E = 5 against CommonRoad's KS model integrated by scipy: the same kernel for every E."""
     from env import kernels
-    from env.dynamics import TABLES
+    from env.physics.dynamics import TABLES
 
     rng = np.random.default_rng(11 + n_envs)
     x = np.array(INITIAL_STATES[:n_envs], dtype=float)

@@ -22,15 +22,15 @@ import shapely
 import sumolib.geomhelper as gh
 from shapely.geometry import Polygon
 
-from env.collision import corners
-from env.config import EnvConfig
-from env.coordinates import to_frame, wrap_angle
-from env.dynamics import VEHICLE1, center_pose
-from env.junction_env import JunctionEnv
-from env.observation import LAYOUT
-from env.registration import IDS, register_envs
-from env.reward import TERMS
-from env.road import scenario_road
+from env.adapters.junction_env import JunctionEnv
+from env.adapters.registration import IDS, register_envs
+from env.physics.collision import corners
+from env.physics.coordinates import to_frame, wrap_angle
+from env.physics.dynamics import VEHICLE1, center_pose
+from env.physics.road import scenario_road
+from env.task.config import EnvConfig
+from env.task.observation import LAYOUT
+from env.task.reward import TERMS
 from generate.scenario import load_scenario_set
 from sumo_net.geometry import drivable_area, read_net
 
@@ -324,7 +324,7 @@ def test_scripted_drive_reaches_the_goal(fw_env, direction, v_target, look):
 EPISODE_SCRIPT = textwrap.dedent("""
     import sys
     import numpy as np
-    from env.junction_env import JunctionEnv
+    from env.adapters.junction_env import JunctionEnv
 
     def episode(set_dir, seed, steps=60):
         env = JunctionEnv(set_dir, split=None, curriculum="c1")

@@ -7,11 +7,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from env.curriculum import C2Config
-from env.junction_env import JunctionEnv
-from env.observation import LAYOUT
-from env.registration import register_envs
-from env.reward import TERMS
+from env.adapters.junction_env import JunctionEnv
+from env.adapters.registration import register_envs
+from env.task.curriculum import C2Config
+from env.task.observation import LAYOUT
+from env.task.reward import TERMS
 
 register_envs()
 

@@ -11,9 +11,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from env.config import EnvConfig
-from env.junction_env import JunctionEnv
-from env.registration import register_envs
+from env.adapters.junction_env import JunctionEnv
+from env.adapters.registration import register_envs
+from env.task.config import EnvConfig
 from generate.scenario import ScenarioError, load_scenario_set
 
 register_envs()

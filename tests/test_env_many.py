@@ -7,8 +7,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from env.junction_env import JunctionEnv
-from env.registration import register_envs
+from env.adapters.junction_env import JunctionEnv
+from env.adapters.registration import register_envs
 
 register_envs()
 
@@ -93,7 +93,7 @@ def test_sb3_dummy_vec_env_with_two_envs(fourway_set):
     from stable_baselines3.common.env_checker import check_env
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from env.config import EnvConfig
+    from env.task.config import EnvConfig
     from train.envs import make_vec_env
 
     venv = make_vec_env(fourway_set, 2, "c1", EnvConfig(), vec="dummy")

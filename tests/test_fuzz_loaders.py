@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from env.recording import EpisodeFormatError, load_episode
+from env.playback.recording import EpisodeFormatError, load_episode
 from generate.sampling import default_settings
 from generate.scenario import MANIFEST, ScenarioError, load_scenario_set
 from generate.writer import generate_set
@@ -200,8 +200,8 @@ def test_fuzz_routes_attributes(work_set, tag, attr, value, drop):
 
 @pytest.fixture(scope="module")
 def episode_file(base_set, tmp_path_factory) -> Path:
-    from env.junction_env import JunctionEnv
-    from env.recording import EpisodeRecorder
+    from env.adapters.junction_env import JunctionEnv
+    from env.playback.recording import EpisodeRecorder
 
     env = EpisodeRecorder(JunctionEnv(base_set, split=None), tmp_path_factory.mktemp("ep"))
     try:
@@ -320,7 +320,7 @@ def actions(draw):
 
 @pytest.fixture(scope="module")
 def one_env(base_set):
-    from env.junction_env import JunctionEnv
+    from env.adapters.junction_env import JunctionEnv
 
     env = JunctionEnv(base_set, split=None)
     yield env

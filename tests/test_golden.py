@@ -5,7 +5,7 @@ Float32 rewards, outcome codes, terminated/truncated/done flags, scenario ids an
 env's observations must be equal exactly; float64 ego states to 1e-12 [m, rad, m/s], reward
 terms to 1e-9 and the live env's observations to 1e-9 absolute. The tolerances date from when
 the one-env path was a Python-float copy of the batched one; since issue 13 one compiled
-implementation (env/kernels.py) serves every E, and it sums the KS1 step in another order than
+implementation (env/physics/kernels.py) serves every E, and it sums the KS1 step in another order than
 the old numpy matrix products (ego states differ by at most about 7e-15). The "live" cases run
 ``JunctionEnv(targets="live")`` (libsumo every step); the vector cases read the trajectory bank.
 ``tests/golden/README.md`` says when regenerating is legitimate.
@@ -81,7 +81,7 @@ def test_golden_batched_vec_env(golden, golden_sets):
 
 def test_golden_covers_every_outcome(golden):
     """The recorded scripts end episodes in every outcome, both envs (else the file pins too little)."""
-    from env.termination import OUTCOMES
+    from env.task.termination import OUTCOMES
 
     for kind in ("live.", "vec."):
         codes = np.concatenate([golden[k].ravel() for k in golden if k.startswith(kind) and k.endswith(".code")])

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from env.gym_vector import JunctionVectorEnv
-from env.registration import register_envs
+from env.adapters.gym_vector import JunctionVectorEnv
+from env.adapters.registration import register_envs
 
 register_envs()
 
@@ -44,7 +44,7 @@ def test_make_vec_equals_sync_vector_env_of_junction_envs(fourway_set, curriculu
             a = fast.action_space.sample()
             r1 = fast.step(a)
             r2 = sync.step(a)
-            # as env/vector.py documents: the batched KS1 step sums in another order than the one-env
+            # as env/adapters/vector.py documents: the batched KS1 step sums in another order than the one-env
             # path (float64 differs by ~1e-15), so rewards agree as float32, float64 terms to 1e-9
             for x, y, name in zip(r1[:4], r2[:4], ("obs", "reward", "terminated", "truncated"), strict=True):
                 if name == "reward":

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from env.recording import PARTIAL, load_episode
+from env.playback.recording import PARTIAL, load_episode
 from generate.scenario import MANIFEST, load_scenario_set
 from train.report_io import read_report
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 
-from env.config import EnvConfig
-from env.observation import LAYOUT
+from env.task.config import EnvConfig
+from env.task.observation import LAYOUT
 from train.config import TrainConfig
 from train.normalize import MaskedRunningMeanStd, normalize_observation
 from train.overrides import apply_overrides, parse_overrides

@@ -1,9 +1,9 @@
 """Pure unit tests (no SUMO, no scenario files) of the env's batched math.
 
-Covers :mod:`env.observation` (layout, target blocks), :mod:`env.collision` (corners,
-separating-axis overlap against shapely, off-road), :mod:`env.termination` (outcome priority,
-goal region), :mod:`env.reward` and
-:class:`env.road.PathBatch` on synthetic straight and circular paths.
+Covers :mod:`env.task.observation` (layout, target blocks), :mod:`env.physics.collision` (corners,
+separating-axis overlap against shapely, off-road), :mod:`env.task.termination` (outcome priority,
+goal region), :mod:`env.task.reward` and
+:class:`env.physics.road.PathBatch` on synthetic straight and circular paths.
 """
 
 from __future__ import annotations
@@ -17,9 +17,8 @@ import shapely
 from shapely.geometry import Polygon, box
 
 from env import kernels
-from env.collision import corners, outside, rectangles_overlap
-from env.config import RewardConfig
-from env.coordinates import (
+from env.physics.collision import corners, outside, rectangles_overlap
+from env.physics.coordinates import (
     centre_to_front,
     front_to_centre,
     heading_to_sumo_angle,
@@ -28,10 +27,11 @@ from env.coordinates import (
     to_frame,
     wrap_angle,
 )
-from env.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
-from env.reward import BONUS, REWARD_TERMS, TERMS, info, reward_terms, terminal_table, total
-from env.road import PathBatch, RoadGeometry
-from env.termination import CODE, OUTCOMES, dynamics_violated, goal_reached, outcome, timed_out
+from env.physics.road import PathBatch, RoadGeometry
+from env.task.config import RewardConfig
+from env.task.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
+from env.task.reward import BONUS, REWARD_TERMS, TERMS, info, reward_terms, terminal_table, total
+from env.task.termination import CODE, OUTCOMES, dynamics_violated, goal_reached, outcome, timed_out
 
 # ---------------------------------------------------------------- layout
 
@@ -94,7 +94,7 @@ def test_coordinates_round_trip():
 
 
 def test_sumo_float_conversion_equals_the_array_one_bit_for_bit():
-    """The per-vehicle float conversion of live SUMO frames (env/traffic.py's fast path) performs
+    """The per-vehicle float conversion of live SUMO frames (env/targets/traffic.py's fast path) performs
     the array functions' IEEE operations: equal results, not merely close."""
     rng = np.random.default_rng(1)
     angle, length = rng.uniform(0, 360, 2000), rng.uniform(1, 15, 2000)
@@ -229,7 +229,7 @@ def test_timed_out_fires_at_the_limit_and_never_at_reset():
 
 def test_dynamics_violated_is_the_friction_circle():
     """a_max 11.5 m/s^2 (VEHICLE1): 121 + 0 < 132.25, but 121 + 17.6 (10 m/s, 0.1 rad) and 134.6 exceed it."""
-    from env.dynamics import VEHICLE1, friction_violation
+    from env.physics.dynamics import VEHICLE1, friction_violation
 
     accel = np.array([11.0, 11.0, -11.6, 0.0])
     v = np.array([0.0, 10.0, 0.0, 10.0])

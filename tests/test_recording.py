@@ -16,10 +16,18 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from env.dynamics import VEHICLE1, center_pose
-from env.junction_env import JunctionEnv
-from env.recording import FIELDS, FORMAT, REWARD_TERMS, VERSION, EpisodeFormatError, EpisodeRecorder, load_episode
-from env.registration import register_envs
+from env.adapters.junction_env import JunctionEnv
+from env.adapters.registration import register_envs
+from env.physics.dynamics import VEHICLE1, center_pose
+from env.playback.recording import (
+    FIELDS,
+    FORMAT,
+    REWARD_TERMS,
+    VERSION,
+    EpisodeFormatError,
+    EpisodeRecorder,
+    load_episode,
+)
 
 register_envs()
 
@@ -127,7 +135,7 @@ def test_files_are_written_atomically_one_per_episode(small_set, tmp_path, monke
         assert ep.outcome == "unfinished" and ep.steps == 5
 
         rec.step(scripted(0))
-        import env.recording as recording
+        import env.playback.recording as recording
 
         def broken(*args, **kwargs):
             raise OSError("disk full")

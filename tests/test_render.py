@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from env.dynamics import center_pose
-from env.junction_env import JunctionEnv
-from env.recording import EpisodeRecorder, load_episode
-from env.render import EGO_COLOUR, TARGET_COLOUR, FrameRenderer, episode_frames, junction_centre
-from env.replay import ReplayError, write_video
+from env.adapters.junction_env import JunctionEnv
+from env.physics.dynamics import center_pose
+from env.playback.recording import EpisodeRecorder, load_episode
+from env.playback.render import EGO_COLOUR, TARGET_COLOUR, FrameRenderer, episode_frames, junction_centre
+from env.playback.replay import ReplayError, write_video
 
 SCENARIO = "fw-00003"
 STEPS = 25
@@ -133,7 +133,7 @@ def test_gif_of_an_episode(rendered, tmp_path, monkeypatch):
     assert not list(tmp_path.glob(".*"))  # no partial file left
     with pytest.raises(ReplayError, match=r"\.gif or \.mp4"):
         write_video(ep, tmp_path / "ep.avi")
-    import env.replay as replay
+    import env.playback.replay as replay
 
     monkeypatch.setattr(replay.shutil, "which", lambda name: None)
     with pytest.raises(ReplayError, match="ffmpeg"):

@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from env.coordinates import centre_to_front, heading_to_sumo_angle
-from env.junction_env import JunctionEnv
-from env.recording import EpisodeRecorder, load_episode
-from env.replay import EGO_ID, ReplayError, SumoGuiReplay, virtual_display, write_fcd
+from env.adapters.junction_env import JunctionEnv
+from env.physics.coordinates import centre_to_front, heading_to_sumo_angle
+from env.playback.recording import EpisodeRecorder, load_episode
+from env.playback.replay import EGO_ID, ReplayError, SumoGuiReplay, virtual_display, write_fcd
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = "fw-00001"
@@ -61,7 +61,7 @@ def episode_file(tmp_path_factory) -> Path:
 
 
 def expected_sumo_poses(ep, k: int) -> dict[str, tuple[float, float, float]]:
-    """Row k in SUMO's frame, converted here with env.coordinates (not with env.replay)."""
+    """Row k in SUMO's frame, converted here with env.physics.coordinates (not with env.playback.replay)."""
     x, y, yaw = ep.ego_pose[k]
     out = {EGO_ID: (*centre_to_front(x, y, yaw, ep.header["ego"]["length"]), heading_to_sumo_angle(yaw))}
     for i in np.flatnonzero(ep.target_present[k]):
@@ -184,7 +184,7 @@ def test_junction_replay_refuses_a_bad_file(episode_file, tmp_path, capsys):
 
 
 def test_no_display_and_no_xvfb_is_a_clear_error(monkeypatch):
-    import env.replay as replay
+    import env.playback.replay as replay
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.setattr(replay.shutil, "which", lambda name: None)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from env.road import road_geometry
+from env.physics.road import road_geometry
 from sumo_net.build import build_net
 from sumo_net.geometry import GeometryError, read_net
 from sumo_net.layout import Layout

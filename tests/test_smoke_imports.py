@@ -21,7 +21,7 @@ def test_import_is_light():
     import subprocess
 
     code = (
-        "import sys, env.junction_env, env.replay_cli, generate.cli; "
+        "import sys, env.adapters.junction_env, env.playback.replay_cli, generate.cli; "
         "print(sorted({'torch', 'stable_baselines3', 'train'} & set(sys.modules)))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

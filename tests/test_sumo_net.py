@@ -16,7 +16,7 @@ import shapely
 import sumolib.geomhelper as gh
 
 import sumo_net.build as build
-from env.road import road_geometry
+from env.physics.road import road_geometry
 from sumo_net.build import NetBuildError, build_net, tile_origin
 from sumo_net.geometry import (
     GeometryError,

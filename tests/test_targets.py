@@ -14,10 +14,10 @@ import warnings
 import numpy as np
 import pytest
 
-import env.trajectories as trajectories
-from env.config import EnvConfig
+import env.targets.trajectories as trajectories
 from env.targets import BankSource, LiveSource, make_source
-from env.trajectories import BankCacheError, TrajectoryBank, bank_key, cache_file, frames_needed
+from env.targets.trajectories import BankCacheError, TrajectoryBank, bank_key, cache_file, frames_needed
+from env.task.config import EnvConfig
 from generate.scenario import load_scenario_set, scenario_set_hash
 
 

@@ -1,4 +1,4 @@
-"""``env.traffic.SumoTraffic`` against the real SUMO (libsumo): frame conversion, the look-ahead
+"""``env.targets.traffic.SumoTraffic`` against the real SUMO (libsumo): frame conversion, the look-ahead
 ring buffer, absent targets and the one-simulation-per-process lifecycle.
 
 libsumo runs one simulation per process: every test closes what it starts (fixtures with
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from env.coordinates import wrap_angle
-from env.junction_env import JunctionEnv
-from env.observation import LAYOUT
-from env.traffic import SimulationAlreadyRunning, SumoTraffic
+from env.adapters.junction_env import JunctionEnv
+from env.physics.coordinates import wrap_angle
+from env.targets.traffic import SimulationAlreadyRunning, SumoTraffic
+from env.task.observation import LAYOUT
 from generate.scenario import load_scenario_set
 
 N = 4  # look-ahead [steps]

@@ -7,8 +7,8 @@ import re
 import numpy as np
 import pytest
 
-from env.junction_env import JunctionEnv
-from env.vector import BatchedJunctionVecEnv
+from env.adapters.junction_env import JunctionEnv
+from env.adapters.vector import BatchedJunctionVecEnv
 
 
 @pytest.mark.parametrize("curriculum", ["none", "c1", "c2"])
@@ -78,7 +78,7 @@ def test_vector_env_errors(fourway_set):
 
 
 def test_worker_processes_give_the_same_as_one_batched_env(fourway_set):
-    from env.vector_workers import WorkerVecEnv
+    from env.adapters.vector_workers import WorkerVecEnv
 
     workers = WorkerVecEnv(2, 2, scenarios=fourway_set, split="train", curriculum="c2")
     single = BatchedJunctionVecEnv(fourway_set, 4, curriculum="c2")
@@ -97,7 +97,7 @@ def test_worker_processes_give_the_same_as_one_batched_env(fourway_set):
 
 
 def test_worker_errors_reach_the_parent_with_their_traceback(tmp_path):
-    from env.vector_workers import WorkerError, WorkerVecEnv
+    from env.adapters.vector_workers import WorkerError, WorkerVecEnv
 
     with pytest.raises(WorkerError, match=r"manifest\.json"):
         WorkerVecEnv(1, 2, scenarios=tmp_path / "missing", split="train")

@@ -16,7 +16,14 @@ from sumo_net.errors import EXIT_USAGE, JunctionError
 
 #: Modules whose ``add_parsers`` registers their subcommands, in help order. Each is light to
 #: import: torch, SUMO and friends are imported only when a command runs.
-SUBCOMMANDS = ("generate.cli", "train.run", "train.evaluate", "train.plot", "env.replay_cli", "train.reproduce")
+SUBCOMMANDS = (
+    "generate.cli",
+    "train.run",
+    "train.evaluate",
+    "train.plot",
+    "env.playback.replay_cli",
+    "train.reproduce",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -6,8 +6,8 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from env.config import EnvConfig
-from env.curriculum import C2Config
+from env.task.config import EnvConfig
+from env.task.curriculum import C2Config
 from sumo_net.atomic import atomic_write
 from sumo_net.config_io import from_dict
 from sumo_net.errors import JunctionError

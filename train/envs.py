@@ -6,14 +6,14 @@ import functools
 import multiprocessing as mp
 from pathlib import Path
 
-from env.config import EnvConfig
+from env.task.config import EnvConfig
 
 
 def _make(scenarios: str, split: str, curriculum: str, evaluation: bool, config: EnvConfig, c2):
     import signal
 
-    from env.curriculum import make_curriculum
-    from env.junction_env import JunctionEnv
+    from env.adapters.junction_env import JunctionEnv
+    from env.task.curriculum import make_curriculum
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the trainer's to handle, not each worker's
 
@@ -43,16 +43,16 @@ def make_vec_env(
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     if vec == "batched":
-        from env.curriculum import make_curriculum
-        from env.vector import BatchedJunctionVecEnv
+        from env.adapters.vector import BatchedJunctionVecEnv
+        from env.task.curriculum import make_curriculum
 
         venv = BatchedJunctionVecEnv(
             scenarios, n_envs, split=split, curriculum=make_curriculum(curriculum, c2=c2), config=config
         )
         return VecMonitor(venv, info_keywords=("outcome",))
     if vec == "workers":
-        from env.curriculum import make_curriculum
-        from env.vector_workers import WorkerVecEnv
+        from env.adapters.vector_workers import WorkerVecEnv
+        from env.task.curriculum import make_curriculum
 
         if n_envs % workers:
             raise ValueError(f"{n_envs} envs do not split evenly over {workers} workers")

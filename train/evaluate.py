@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from env.termination import OUTCOMES
+from env.task.termination import OUTCOMES
 from sumo_net.errors import UsageError
 from train.report_io import rows_path, write_report
 
@@ -58,7 +58,7 @@ def evaluate_chunk(
     ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines."""
     import torch
 
-    from env.junction_env import JunctionEnv
+    from env.adapters.junction_env import JunctionEnv
     from train.policies import load_policy
 
     torch.set_num_threads(1)
@@ -66,7 +66,7 @@ def evaluate_chunk(
     env = JunctionEnv(scenarios, split=None, curriculum=curriculum, evaluation=True, config=config)
     recorder = None
     if record:
-        from env.recording import EpisodeRecorder
+        from env.playback.recording import EpisodeRecorder
 
         recorder = EpisodeRecorder(env, Path(record))
     results = []

@@ -1,12 +1,12 @@
 """Observation normalisation in which "no information" stays exactly 0.
 
 An empty target slot or a dropped future state is written as zeros by the env (see
-:mod:`env.observation`). SB3's ``VecNormalize`` would hand it to the network as
+:mod:`env.task.observation`). SB3's ``VecNormalize`` would hand it to the network as
 ``(0 - mean) / std`` of the live values: for a target's speed (mean 10.4 m/s, std 3.4) that is
 -3.05, a fake "fast target" reading, and one that drifts as the statistics change. Here:
 
 - the statistics of each entry are updated only from the observations in which it is observed
-  (:meth:`env.observation.ObservationLayout.observed`), each entry with its own count;
+  (:meth:`env.task.observation.ObservationLayout.observed`), each entry with its own count;
 - an unobserved entry reaches the network as exactly 0, the value it has at its running mean.
 
 Chosen over a presence flag per block because it keeps the paper's 129 inputs, and because 0
@@ -20,7 +20,7 @@ import numpy as np
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
-from env.observation import LAYOUT
+from env.task.observation import LAYOUT
 
 
 class MaskedRunningMeanStd(RunningMeanStd):

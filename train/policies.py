@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from env.config import EnvConfig
+from env.task.config import EnvConfig
 from train.callbacks import checkpoint_dir
 from train.config import TrainConfig
 

@@ -155,7 +155,7 @@ def evaluate(
     scenarios = materialise_set(set_path, digest, blob)
     sset = load_scenario_set(scenarios)
     ids = [s.id for s in sset.split("test")]
-    from env.config import EnvConfig
+    from env.task.config import EnvConfig
 
     results = evaluate_chunk(
         spec,

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from env.config import EnvConfig
-from env.dynamics import VEHICLE1
-from env.observation import LAYOUT, N_TARGETS
+from env.physics.dynamics import VEHICLE1
+from env.task.config import EnvConfig
+from env.task.observation import LAYOUT, N_TARGETS
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ class TTCPolicy:
         self.cfg = config or TTCConfig()
         self.params = params
         self._times = np.arange(0.0, self.cfg.horizon + 1e-9, self.cfg.time_step)
-        # which observed waypoints the driver uses (by their offset along the path, env.config): those
+        # which observed waypoints the driver uses (by their offset along the path, env.task.config): those
         # ahead (offset >= 0) to extrapolate the ego, those at most ``near_waypoints`` m ahead to steer
         # and to see a turn coming (the 100 m waypoint shows the goal direction, not the next turn)
         off = np.asarray(waypoint_offsets, dtype=float)

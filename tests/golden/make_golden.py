@@ -1,8 +1,8 @@
 """Record the golden file that pins the environment's behaviour: ``python tests/golden/make_golden.py``.
 
 Fixed seeded action scripts over two small generated sets of 10 scenarios (both layouts),
-run through the live :class:`env.junction_env.JunctionEnv` (libsumo) and the batched
-:class:`env.vector.BatchedJunctionVecEnv` (trajectory bank). Every step's observation, reward
+run through the live :class:`env.adapters.junction_env.JunctionEnv` (libsumo) and the batched
+:class:`env.adapters.vector.BatchedJunctionVecEnv` (trajectory bank). Every step's observation, reward
 terms, float32 total reward, outcome code, terminated/truncated flags and float64 ego state go
 to ``tests/golden/golden.npz`` (``allow_pickle=False``), together with the actions that produced
 them. ``tests/test_golden.py`` regenerates the scenario sets, feeds the stored actions and
@@ -100,8 +100,8 @@ def vec_cases() -> list[VecCase]:
 # ------------------------------------------------------------ drivers
 def drive(driver: str, obs: np.ndarray, action_dim: int, rng: np.random.Generator, t: int) -> np.ndarray:
     """Actions (E, A) float32 of ``driver`` for observations (E, 129) at step ``t``."""
-    from env.dynamics import VEHICLE1
-    from env.observation import LAYOUT
+    from env.physics.dynamics import VEHICLE1
+    from env.task.observation import LAYOUT
 
     n = len(obs)
     if driver == "random":
@@ -135,7 +135,7 @@ def make_sets(root: Path) -> dict[str, Path]:
 
 
 def _config(time_out):
-    from env.config import EnvConfig
+    from env.task.config import EnvConfig
 
     return EnvConfig() if time_out is None else EnvConfig(time_out=time_out)
 
@@ -144,7 +144,7 @@ def run_live(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.
     """Every live case; with ``golden``, the stored actions are fed instead of the drivers'.
     One env per (layout, curriculum, evaluation, time-out), reused across its cases (which
     :func:`live_cases` lists together: each switch restarts SUMO)."""
-    from env.junction_env import JunctionEnv
+    from env.adapters.junction_env import JunctionEnv
     from generate.scenario import load_scenario_set
 
     out: dict[str, np.ndarray] = {}
@@ -177,8 +177,8 @@ def run_live(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.
 
 
 def _live_episode(env, case: LiveCase, scenario_id: str, actions: np.ndarray | None) -> dict[str, np.ndarray]:
-    from env.reward import TERMS
-    from env.termination import CODE
+    from env.task.reward import TERMS
+    from env.task.termination import CODE
 
     rng = np.random.default_rng(case.seed)
     obs, _ = env.reset(seed=case.seed, options={"scenario": scenario_id})
@@ -218,9 +218,9 @@ def _live_episode(env, case: LiveCase, scenario_id: str, actions: np.ndarray | N
 
 def run_vec(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.ndarray]:
     """Every vector case; with ``golden``, the stored actions are fed instead of the drivers'."""
-    from env.reward import TERMS
-    from env.termination import CODE
-    from env.vector import BatchedJunctionVecEnv
+    from env.adapters.vector import BatchedJunctionVecEnv
+    from env.task.reward import TERMS
+    from env.task.termination import CODE
 
     out: dict[str, np.ndarray] = {}
     for case in vec_cases():

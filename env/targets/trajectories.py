@@ -3,7 +3,7 @@
 Targets never react to the ego (it is not a SUMO vehicle), and with ``sigma = 0`` SUMO is
 deterministic, so the states a scenario's targets go through are a fixed function of the
 scenario. :class:`TrajectoryBank` runs each scenario once in libsumo, through the very code path
-:class:`env.traffic.SumoTraffic` uses for a live episode, and keeps every frame an episode can
+:class:`env.targets.traffic.SumoTraffic` uses for a live episode, and keeps every frame an episode can
 observe (up to the time-out plus the look-ahead). Envs then read look-ahead windows out of the
 bank with one fancy index for all their environments; tests check that this is bit for bit what
 live SUMO gives.
@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from env.config import EnvConfig
-from env.traffic import SumoTraffic
+from env.targets.traffic import SumoTraffic
+from env.task.config import EnvConfig
 from generate.scenario import ScenarioSet, scenario_set_hash
 from sumo_net.atomic import atomic_path
 

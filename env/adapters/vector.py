@@ -1,6 +1,6 @@
 """Many environments in one process, batched: a stable-baselines3 ``VecEnv``.
 
-The E-env adapter of the engine (:mod:`env.adapter`) that :class:`env.junction_env.JunctionEnv`
+The E-env adapter of the engine (:mod:`env.adapters.adapter`) that :class:`env.adapters.junction_env.JunctionEnv`
 runs with E = 1: dynamics, observation, reward and termination run once per step for all E
 envs, with no per-env Python work except the ``info`` dicts. Target states come from the set's
 trajectory bank (:class:`env.targets.BankSource`), filled for the pool at construction (or
@@ -8,7 +8,7 @@ loaded from its disk cache), which is exact because targets never react to the e
 resets on its own when its episode ends (SB3 auto-reset, ``terminal_observation`` in its info).
 
 Given the same seeds and actions it returns exactly what E separate :class:`JunctionEnv` give
-(the same compiled kernels, env/kernels.py, run for every E): tests compare the observations,
+(the same compiled kernels, env/physics/kernels.py, run for every E): tests compare the observations,
 float32 rewards and outcomes bit for bit.
 """
 
@@ -21,11 +21,11 @@ from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from env import reward
-from env.actions import check_actions
-from env.adapter import Engine
-from env.config import EnvConfig
-from env.curriculum import Curriculum, resolve_curriculum
+from env.adapters.adapter import Engine
 from env.targets import BankSource
+from env.task.actions import check_actions
+from env.task.config import EnvConfig
+from env.task.curriculum import Curriculum, resolve_curriculum
 from generate.scenario import ScenarioError, load_scenario_set
 
 
@@ -93,7 +93,7 @@ class BatchedJunctionVecEnv(VecEnv):
 
     # ------------------------------------------------------------ stepping
     def step_async(self, actions: np.ndarray) -> None:
-        """Actions of shape (E, A), real and finite (see :mod:`env.actions`); checked here, before any
+        """Actions of shape (E, A), real and finite (see :mod:`env.task.actions`); checked here, before any
         env moves."""
         if self._closed:
             raise RuntimeError(f"{type(self).__name__}: step on a closed VecEnv; make a new one")

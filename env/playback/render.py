@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from env.collision import corners
-from env.dynamics import VEHICLE1, center_pose
+from env.physics.collision import corners
+from env.physics.dynamics import VEHICLE1, center_pose
 
 EGO_COLOUR = "#d62728"
 TARGET_COLOUR = "#1f5fbf"
@@ -57,7 +57,7 @@ def goal_polygon(road, samples: int = 24) -> np.ndarray:
 
 def scenario_geometry(net_file: Path, scenario, ds: float) -> tuple[np.ndarray, np.ndarray]:
     """Reference path (n, 2) and goal outline (K, 2) of a scenario."""
-    from env.road import scenario_road
+    from env.physics.road import scenario_road
 
     road = scenario_road(Path(net_file), scenario, ds)
     return road.xy, goal_polygon(road)
@@ -229,7 +229,7 @@ class FrameRenderer:
 
 
 class EnvRenderer:
-    """Frames of a live :class:`env.junction_env.JunctionEnv` (what ``env.render()`` returns)."""
+    """Frames of a live :class:`env.adapters.junction_env.JunctionEnv` (what ``env.render()`` returns)."""
 
     def __init__(self, env, width: int = 640, height: int = 640):
         self.env = env
@@ -270,12 +270,12 @@ class EnvRenderer:
 def episode_frames(
     episode, scenarios: str | Path | None = None, width: int = 640, height: int = 640, show_future: bool = True
 ) -> Iterator[np.ndarray]:
-    """The frames (one per row, reset first) of a recorded :class:`env.recording.Episode`.
+    """The frames (one per row, reset first) of a recorded :class:`env.playback.recording.Episode`.
 
     Future states are drawn where the observation kept them (``episode.dropped``).
     """
-    from env.config import EnvConfig
-    from env.recording import check_episode_set
+    from env.playback.recording import check_episode_set
+    from env.task.config import EnvConfig
     from generate.scenario import load_scenario_set
 
     sset = load_scenario_set(scenarios or episode.header["scenarios_dir"])

@@ -1,4 +1,4 @@
-"""Replaying a recorded episode (:mod:`env.recording`): in sumo-gui, as SUMO FCD XML, as a video.
+"""Replaying a recorded episode (:mod:`env.playback.recording`): in sumo-gui, as SUMO FCD XML, as a video.
 
 - :class:`SumoGuiReplay` opens sumo-gui through TraCI on the scenario's net and puts the ego
   and the targets at their recorded poses, row by row (``vehicle.moveToXY`` with
@@ -11,7 +11,7 @@
   by sumolib and SUMO's tools; :func:`write_video` a GIF (Pillow) or an mp4 (ffmpeg) of the
   env's top-down frames.
 
-Poses go to SUMO's frame only through :mod:`env.coordinates` (front bumper, compass degrees).
+Poses go to SUMO's frame only through :mod:`env.physics.coordinates` (front bumper, compass degrees).
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from env.coordinates import centre_to_front, heading_to_sumo_angle
-from env.recording import Episode, check_episode_set
+from env.physics.coordinates import centre_to_front, heading_to_sumo_angle
+from env.playback.recording import Episode, check_episode_set
 from sumo_net.atomic import atomic_path
 from sumo_net.errors import JunctionError
 
@@ -179,7 +179,7 @@ class SumoGuiReplay:
         keep_open: bool = False,
         extra_args: tuple[str, ...] = (),
     ):
-        from env.render import junction_centre, scenario_geometry
+        from env.playback.render import junction_centre, scenario_geometry
         from generate.scenario import load_scenario_set
 
         self.episode = episode
@@ -399,7 +399,7 @@ def write_video(
 ) -> Path:
     """Render the episode with the env's top-down renderer into a ``.gif`` (Pillow) or an
     ``.mp4`` (needs ``ffmpeg`` on PATH)."""
-    from env.render import episode_frames
+    from env.playback.render import episode_frames
 
     path = Path(path)
     suffix = path.suffix.lower()

@@ -12,7 +12,7 @@ def register_envs() -> None:
         if env_id not in gym.registry:
             gym.register(
                 id=env_id,
-                entry_point="env.junction_env:JunctionEnv",
-                vector_entry_point="env.gym_vector:JunctionVectorEnv",
+                entry_point="env.adapters.junction_env:JunctionEnv",
+                vector_entry_point="env.adapters.gym_vector:JunctionVectorEnv",
                 kwargs={"layout": layout},
             )

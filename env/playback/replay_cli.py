@@ -1,6 +1,6 @@
 """``junction replay``: watch a recorded episode in sumo-gui; export it as FCD XML or a video.
 
-Episodes come from :class:`env.recording.EpisodeRecorder` (e.g. ``junction eval --record DIR``).
+Episodes come from :class:`env.playback.recording.EpisodeRecorder` (e.g. ``junction eval --record DIR``).
 Without a ``DISPLAY`` sumo-gui runs under a private Xvfb (for ``--screenshot``).
 """
 
@@ -82,8 +82,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def run_replay(args: argparse.Namespace) -> int:
     from traci.exceptions import FatalTraCIError, TraCIException
 
-    from env.recording import EpisodeFormatError, check_episode_set, load_episode
-    from env.replay import ReplayError, SumoGuiReplay, virtual_display, write_fcd, write_video
+    from env.playback.recording import EpisodeFormatError, check_episode_set, load_episode
+    from env.playback.replay import ReplayError, SumoGuiReplay, virtual_display, write_fcd, write_video
     from generate.paths import OutputPathError
     from generate.scenario import ScenarioError, load_scenario_set
 

@@ -4,7 +4,7 @@ A :class:`RoadGeometry` is everything the observation needs of one route (ego la
 lane): centreline samples every ``ds`` metres with heading, curvature, lane half-width and the
 lateral clearance to the road boundary on each side, plus the goal stretch in path arc length.
 :class:`PathBatch` stacks several (padded to one length) so that projection and look-ups run
-over a leading environment axis, on the compiled kernels of ``env/kernels.py``.
+over a leading environment axis, on the compiled kernels of ``env/physics/kernels.py``.
 """
 
 from __future__ import annotations

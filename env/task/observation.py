@@ -120,7 +120,7 @@ assert LAYOUT.size == 129, LAYOUT.size
 
 
 def target_blocks(ego_xy: np.ndarray, ego_yaw: np.ndarray, states: np.ndarray, present: np.ndarray) -> np.ndarray:
-    """The 100 target values for each env (the kernel :func:`env.kernels.target_block_one`).
+    """The 100 target values for each env (the kernel :func:`env.physics.kernels.target_block_one`).
 
     Args:
         ego_xy: (E, 2) ego centre [m]; ego_yaw: (E,) [rad].

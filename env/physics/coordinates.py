@@ -43,7 +43,7 @@ def centre_to_front(x, y, heading, length):
 
 
 def wrap_angle(a):
-    """Wrap to (-pi, pi] (arrays of any shape; the kernels' scalar form is :func:`env.kernels.wrap`)."""
+    """Wrap to (-pi, pi] (arrays of any shape; the kernels' scalar form is :func:`env.physics.kernels.wrap`)."""
     return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 

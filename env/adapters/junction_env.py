@@ -1,4 +1,4 @@
-"""The Gymnasium env: the E = 1 adapter of the engine (:mod:`env.adapter`)."""
+"""The Gymnasium env: the E = 1 adapter of the engine (:mod:`env.adapters.adapter`)."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from env.actions import check_actions
-from env.adapter import Engine, check_reset_args
-from env.config import EnvConfig
-from env.curriculum import Curriculum, resolve_curriculum
+from env.adapters.adapter import Engine, check_reset_args
 from env.targets import LiveSource, make_source
+from env.task.actions import check_actions
+from env.task.config import EnvConfig
+from env.task.curriculum import Curriculum, resolve_curriculum
 from generate.scenario import ScenarioError, load_scenario_set
 
 
@@ -22,18 +22,18 @@ class JunctionEnv(gym.Env):
         scenarios: a scenario directory made by ``junction generate``.
         split: ``"train"``, ``"test"`` or None (all).
         layout: if given, the set's layout kind must match (``four-way`` / ``t-junction``).
-        curriculum: ``none`` | ``c1`` | ``c2`` (see :mod:`env.curriculum`), or an instance.
+        curriculum: ``none`` | ``c1`` | ``c2`` (see :mod:`env.task.curriculum`), or an instance.
         evaluation: no future state is ever observed.
         config: :class:`EnvConfig`.
         sumo_api: ``libsumo`` or ``traci`` (what runs SUMO: live, or to fill the bank).
-        render_mode: None or ``"rgb_array"`` (a top-down frame, see :mod:`env.render`).
+        render_mode: None or ``"rgb_array"`` (a top-down frame, see :mod:`env.playback.render`).
         targets: ``"bank"`` (default: the set's trajectory bank, see :mod:`env.targets`; any number
             of envs per process) or ``"live"`` (a running SUMO simulation; libsumo allows one per
             process).
 
     ``reset(options={"scenario": id})`` starts scenario ``id`` of this env's split (another
     split's id is refused unless ``options["any_split"]`` is true). ``step`` accepts what
-    :mod:`env.actions` documents: a real array of shape ``(A,)``. After ``close()``, ``step``
+    :mod:`env.task.actions` documents: a real array of shape ``(A,)``. After ``close()``, ``step``
     is refused and ``reset`` starts again.
     """
 
@@ -106,7 +106,7 @@ class JunctionEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; make the env with render_mode='rgb_array'")
             return None
         if self._renderer is None:
-            from env.render import EnvRenderer
+            from env.playback.render import EnvRenderer
 
             self._renderer = EnvRenderer(self)
         return self._renderer.frame()

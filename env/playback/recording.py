@@ -1,6 +1,6 @@
 """Whole episodes saved to compact ``.npz`` files, for replay in sumo-gui, FCD export and video.
 
-:class:`EpisodeRecorder` wraps any :class:`env.junction_env.JunctionEnv` (directly or under
+:class:`EpisodeRecorder` wraps any :class:`env.adapters.junction_env.JunctionEnv` (directly or under
 other wrappers) and writes one file per episode into a directory when the episode ends.
 :func:`load_episode` reads one back and refuses a truncated, corrupt or foreign file with an
 :class:`EpisodeFormatError` that names the file.
@@ -12,7 +12,7 @@ length, outcome, the content hash of the scenario set (``scenario_set_hash``, se
 :data:`FIELDS`. With T steps, rows ``0..T`` are the states after ``reset`` and after each
 step; ``n`` is the scenario's number of targets; N the look-ahead. All poses are in our frame:
 metres in the net's coordinates, headings in radians counter-clockwise from +x, target
-positions at the vehicle centre (:mod:`env.coordinates` converts to SUMO's frame).
+positions at the vehicle centre (:mod:`env.physics.coordinates` converts to SUMO's frame).
 Version 1 files (before the scenario-set hash) are refused with a message to re-record them:
 without the hash a replay cannot tell whether a scenario set is the one recorded.
 Files are written atomically (a temporary file in the same directory, then a link/rename),
@@ -33,8 +33,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from env.dynamics import VEHICLE1, center_pose
-from env.reward import REWARD_TERMS
+from env.physics.dynamics import VEHICLE1, center_pose
+from env.task.reward import REWARD_TERMS
 from generate.paths import pid_alive
 from generate.scenario import scenario_set_hash
 from sumo_net.errors import JunctionError
@@ -47,7 +47,11 @@ PARTIAL = ".partial-"  # temporaries: .partial-PID-SCENARIO-XXXX.npz.tmp, rename
 FIELDS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "time": ("f", ("T+1",), "ego clock [s]: 0 after reset, then k * step_length"),
     "ego_state": ("f", ("T+1", 5), "KS1 state [x, y, steer, v, yaw] at the rear axle [m, m, rad, m/s, rad]"),
-    "ego_pose": ("f", ("T+1", 3), "ego centre pose [x, y, yaw] (centre of gravity, see env.dynamics.center_pose)"),
+    "ego_pose": (
+        "f",
+        ("T+1", 3),
+        "ego centre pose [x, y, yaw] (centre of gravity, see env.physics.dynamics.center_pose)",
+    ),
     "action": ("f", ("T", "A"), "the action passed to step k+1, as given (the env clips it to [-1, 1])"),
     "reward": ("f", ("T",), "reward of step k+1"),
     "reward_terms": ("f", ("T", len(REWARD_TERMS)), "reward terms of step k+1, columns header['reward_terms']"),

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from env.config import RewardConfig
-from env.termination import OUTCOMES
+from env.task.config import RewardConfig
+from env.task.termination import OUTCOMES
 
-#: The terms :class:`env.core.JunctionCore` computes, in this order.
+#: The terms :class:`env.task.core.JunctionCore` computes, in this order.
 TERMS = ("advance_long", "advance_lat", "terminal")
 #: The curriculum's term (curriculum 2's psi; zero otherwise).
 BONUS = "dropout_bonus"

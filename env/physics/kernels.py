@@ -1,8 +1,8 @@
 """The step's hot math, written once as compiled scalar kernels (numba) and looped over envs.
 
-One implementation serves E = 1 and E = 512: the public functions of ``env/dynamics.py``,
-``env/road.py`` (:class:`~env.road.PathBatch`), ``env/observation.py`` and ``env/collision.py``
-call these kernels, and :class:`env.core.JunctionCore` calls the two fused ones
+One implementation serves E = 1 and E = 512: the public functions of ``env/physics/dynamics.py``,
+``env/physics/road.py`` (:class:`~env.physics.road.PathBatch`), ``env/task/observation.py`` and
+``env/physics/collision.py`` call these kernels, and :class:`env.task.core.JunctionCore` calls the two fused ones
 (:func:`apply_actions`, :func:`observe_geometry`) once per vector step. The kernels perform the
 IEEE operations of the numpy code they replace, in the same order where numpy's order is
 defined (element-wise operations, sequential sums of a few terms), so observations compare
@@ -24,7 +24,7 @@ from numba import njit
 
 TWO_PI = 2.0 * math.pi
 #: Lower end of the range target headings relative to the ego are reported in (see
-#: env/coordinates.py, which re-exports it as RELATIVE_HEADING_MIN).
+#: env/physics/coordinates.py, which re-exports it as RELATIVE_HEADING_MIN).
 RELATIVE_HEADING_MIN = -0.75 * math.pi
 
 # indices of params_vector()
@@ -56,7 +56,7 @@ TARGET_FIELDS = 4
 
 
 def params_vector(p) -> np.ndarray:
-    """The float64 vector the kernels read a :class:`env.dynamics.VehicleParams` from (the
+    """The float64 vector the kernels read a :class:`env.physics.dynamics.VehicleParams` from (the
     derived constants computed as the numpy code computed them)."""
     return np.array(
         [
@@ -455,7 +455,7 @@ def observe_geometry(
 ):
     """The geometry of one observation of the envs ``idx``: the centre pose, its projection on
     the path (updates ``last``, ``prev_s``, ``prev_lat``), the 129 observation values into
-    ``obs`` (E', 129) float32 in the order of env/observation.py's LAYOUT (ego 0, path 4, goal
+    ``obs`` (E', 129) float32 in the order of env/task/observation.py's LAYOUT (ego 0, path 4, goal
     19, road 23, targets 29), the advancement, collision with a present target, and the
     footprint corners of the envs near the road boundary (``near_edge``) for the off-road test.
     """

@@ -13,8 +13,8 @@ a step into <= 4 smooth segments, on each of which yaw, x, y are integrated by 6
 Gauss-Legendre collocation (spectral integration matrix for yaw at the nodes, Gauss weights for
 the totals). Error < 1e-10 for ``dt = 0.1`` s even at extreme yaw rates.
 
-The maths is written once, as the scalar kernels of ``env/kernels.py`` (:func:`env.kernels.step_one`,
-:func:`~env.kernels.constrain`, :func:`~env.kernels.scale`); the functions here broadcast arrays
+The maths is written once, as the scalar kernels of ``env/physics/kernels.py`` (:func:`env.physics.kernels.step_one`,
+:func:`~env.physics.kernels.constrain`, :func:`~env.physics.kernels.scale`); the functions here broadcast arrays
 over them. ``tests/test_dynamics.py`` checks them against CommonRoad's ``vehiclemodels``.
 """
 
@@ -56,7 +56,7 @@ class VehicleParams:
 
     @functools.cached_property
     def vector(self) -> np.ndarray:
-        """The parameters as the kernels of ``env/kernels.py`` read them."""
+        """The parameters as the kernels of ``env/physics/kernels.py`` read them."""
         return kernels.params_vector(self)
 
 
@@ -77,7 +77,7 @@ def _gauss_tables(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 # 6 nodes per smooth segment: error < 1e-10 [m] even at 25 rad/s yaw rate over dt = 0.1 s.
 _NODES, _WEIGHTS, _SMAT = _gauss_tables(6)
 _SMAT = np.ascontiguousarray(_SMAT)
-#: what env/kernels.py's KS step reads: nodes, weights, integration matrix
+#: what env/physics/kernels.py's KS step reads: nodes, weights, integration matrix
 TABLES = (_NODES, _WEIGHTS, _SMAT)
 
 

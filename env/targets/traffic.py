@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from env.coordinates import sumo_to_centre
+from env.physics.coordinates import sumo_to_centre
 from generate.scenario import Scenario
 from sumo_net.errors import JunctionError
 

@@ -1,14 +1,14 @@
 """Where target states come from: one interface, two sources.
 
-The engine (:mod:`env.adapter`) reads targets only through :class:`TargetSource`; scenarios
+The engine (:mod:`env.adapters.adapter`) reads targets only through :class:`TargetSource`; scenarios
 are named by their index in the set's ``scenarios`` list and time by the ego's step count in
 the episode:
 
-- :class:`BankSource`: the trajectory bank (:mod:`env.trajectories`), which SUMO fills once per
+- :class:`BankSource`: the trajectory bank (:mod:`env.targets.trajectories`), which SUMO fills once per
   scenario, lazily on the scenario's first episode, through the code path of a live episode, and
   which is cached on disk beside the set. Any number of envs, in any number of objects, in one
   process.
-- :class:`LiveSource`: a running SUMO simulation (:class:`env.traffic.SumoTraffic`), one episode
+- :class:`LiveSource`: a running SUMO simulation (:class:`env.targets.traffic.SumoTraffic`), one episode
   at a time and stepping forwards only; for replay in sumo-gui, and for a later mode in which
   targets react to the ego. libsumo allows one such source per process.
 
@@ -21,9 +21,9 @@ from typing import Protocol
 
 import numpy as np
 
-from env.config import EnvConfig
-from env.traffic import SumoTraffic
-from env.trajectories import TrajectoryBank, shared_bank
+from env.targets.traffic import SumoTraffic
+from env.targets.trajectories import TrajectoryBank, shared_bank
+from env.task.config import EnvConfig
 from generate.scenario import ScenarioSet
 
 
@@ -50,7 +50,7 @@ class BankSource:
     Args:
         scenario_set: the set.
         config: the env's config.
-        cache: keep the bank on disk in ``<set>/.cache`` (see :mod:`env.trajectories`).
+        cache: keep the bank on disk in ``<set>/.cache`` (see :mod:`env.targets.trajectories`).
         api: the SUMO API that fills the bank.
     """
 

@@ -1,6 +1,6 @@
 """Footprints, separating-axis collision and the off-road test, batched over environments.
 
-The overlap test is the kernel :func:`env.kernels.overlap_one`; the off-road test is shapely's
+The overlap test is the kernel :func:`env.physics.kernels.overlap_one`; the off-road test is shapely's
 point-in-polygon against the drivable area.
 """
 
@@ -26,7 +26,7 @@ def corners(cx, cy, yaw, length, width) -> np.ndarray:
 
 
 def rectangles_overlap(a_pose: np.ndarray, a_size: np.ndarray, b_pose: np.ndarray, b_size: np.ndarray) -> np.ndarray:
-    """Separating-axis test of rectangle a against rectangles b (:func:`env.kernels.overlap_one`).
+    """Separating-axis test of rectangle a against rectangles b (:func:`env.physics.kernels.overlap_one`).
 
     Args:
         a_pose: (E, 3) [x, y, yaw]; a_size: (2,) or (E, 2) [length, width].

@@ -1,4 +1,4 @@
-"""Several :class:`env.vector.BatchedJunctionVecEnv` workers in subprocesses behind one VecEnv.
+"""Several :class:`env.adapters.vector.BatchedJunctionVecEnv` workers in subprocesses behind one VecEnv.
 
 Each worker steps K environments batched; one message per worker and step crosses a pipe
 (SB3's SubprocVecEnv sends one per environment). Worker ``w`` holds envs ``w*K .. w*K+K-1``, and
@@ -31,7 +31,7 @@ def _worker(conn: Connection, kwargs: dict) -> None:
 
 
 def _serve(conn: Connection, kwargs: dict) -> None:
-    from env.vector import BatchedJunctionVecEnv
+    from env.adapters.vector import BatchedJunctionVecEnv
 
     venv = BatchedJunctionVecEnv(**kwargs)
     conn.send((venv.observation_space, venv.action_space))
@@ -84,7 +84,7 @@ class WorkerVecEnv(VecEnv):
         return np.concatenate([o for o, _ in out])
 
     def step_async(self, actions: np.ndarray) -> None:
-        from env.actions import check_actions
+        from env.task.actions import check_actions
 
         # checked here, before the slicing below could split a wrongly shaped array across workers
         actions = check_actions(actions, (self.num_envs, self.action_space.shape[0]), what="actions")

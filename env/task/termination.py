@@ -2,7 +2,7 @@
 
 This module owns the outcomes, their order and every test that decides one: the goal test, the
 time-out, the friction check (collision and off-road are geometry, decided by their overlap
-tests in ``env/kernels.py`` and ``env/collision.py``). The helpers take Python floats or numpy
+tests in ``env/physics/kernels.py`` and ``env/physics/collision.py``). The helpers take Python floats or numpy
 arrays alike.
 """
 
@@ -40,7 +40,7 @@ def timed_out(t, time_out: float, first: bool):
 
 def dynamics_violated(accel, v, steer, params):
     """Friction circle: ``accel**2 + (v * yaw_rate)**2 > a_max**2`` with the KS yaw rate
-    ``v / wheelbase * tan(steer)`` (as :func:`env.dynamics.friction_violation`); floats or arrays.
+    ``v / wheelbase * tan(steer)`` (as :func:`env.physics.dynamics.friction_violation`); floats or arrays.
 
     numpy's tan for floats too, so that a float and an array give the same answer.
     """

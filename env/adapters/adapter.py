@@ -1,9 +1,9 @@
 """The engine every env runs, and what its adapters share.
 
 :class:`Engine` steps E environments of one scenario set: the batched
-:class:`env.core.JunctionCore`, a target source (:mod:`env.targets`) and the curriculum's
-dropout. :class:`env.junction_env.JunctionEnv` is its E = 1 adapter (Gymnasium),
-:class:`env.vector.BatchedJunctionVecEnv` its E-env adapter (stable-baselines3). Written once,
+:class:`env.task.core.JunctionCore`, a target source (:mod:`env.targets`) and the curriculum's
+dropout. :class:`env.adapters.junction_env.JunctionEnv` is its E = 1 adapter (Gymnasium),
+:class:`env.adapters.vector.BatchedJunctionVecEnv` its E-env adapter (stable-baselines3). Written once,
 here: the spaces, the info dicts, the curriculum hooks and
 the reset arguments (seed, ``options={"scenario": id, "any_split": bool}``).
 """
@@ -14,12 +14,12 @@ import gymnasium as gym
 import numpy as np
 
 from env import reward
-from env.config import EnvConfig
-from env.core import JunctionCore
-from env.curriculum import Curriculum, N
-from env.observation import LAYOUT
-from env.road import scenario_road
-from env.termination import OUTCOMES
+from env.physics.road import scenario_road
+from env.task.config import EnvConfig
+from env.task.core import JunctionCore
+from env.task.curriculum import Curriculum, N
+from env.task.observation import LAYOUT
+from env.task.termination import OUTCOMES
 from generate.scenario import Scenario, ScenarioError, ScenarioSet
 from sumo_net.geometry import GeometryError, drivable_area
 

@@ -5,11 +5,11 @@ targets' look-ahead windows it computes observation, reward and termination for 
 environments at once. The Gymnasium adapter uses it with E = 1; a vector env with many.
 
 One implementation serves every E: ``apply`` is one call of the compiled kernel
-:func:`env.kernels.apply_actions` (action scaling, CommonRoad constraints, KS1 step), and
-``observe`` one call of :func:`env.kernels.observe_geometry` (centre pose, projection on the
+:func:`env.physics.kernels.apply_actions` (action scaling, CommonRoad constraints, KS1 step), and
+``observe`` one call of :func:`env.physics.kernels.observe_geometry` (centre pose, projection on the
 reference path, the 129 observation values, collision, the footprints near the road edge),
-then the off-road test (shapely), the decisions and their order of ``env/termination.py`` and
-the reward of ``env/reward.py``; it returns a :class:`StepResult`.
+then the off-road test (shapely), the decisions and their order of ``env/task/termination.py`` and
+the reward of ``env/task/reward.py``; it returns a :class:`StepResult`.
 """
 
 from __future__ import annotations
@@ -20,17 +20,17 @@ import numpy as np
 import shapely
 
 from env import kernels
-from env.collision import outside
-from env.config import EnvConfig
-from env.dynamics import TABLES, VEHICLE1
-from env.observation import LAYOUT
-from env.reward import terminal_table, total
-from env.reward import terms as reward_values
-from env.road import PathBatch, RoadGeometry
-from env.termination import dynamics_violated, goal_reached, outcome, timed_out
+from env.physics.collision import outside
+from env.physics.dynamics import TABLES, VEHICLE1
+from env.physics.road import PathBatch, RoadGeometry
+from env.task.config import EnvConfig
+from env.task.observation import LAYOUT
+from env.task.reward import terminal_table, total
+from env.task.reward import terms as reward_values
+from env.task.termination import dynamics_violated, goal_reached, outcome, timed_out
 
 _X, _Y, _HEAD, _CURV, _HALF, _CL, _CR, _BOUND = range(8)  # PathBatch.FIELDS
-# where each observation block starts (the layout is declared once, in env/observation.py; the
+# where each observation block starts (the layout is declared once, in env/task/observation.py; the
 # kernel writes it in this order)
 assert [LAYOUT.slices[name].start for name in ("ego", "path", "goal", "road", "targets_now")] == [0, 4, 19, 23, 29]
 assert [LAYOUT.slices[f"targets_future_{i}"].start for i in range(1, 5)] == [29 + 20 * i for i in range(1, 5)]
@@ -40,9 +40,9 @@ class StepResult(NamedTuple):
     """What :meth:`JunctionCore.observe` returns for E' envs."""
 
     obs: np.ndarray  #: (E', 129) float32, every future state present
-    code: np.ndarray  #: (E',) outcome codes (:data:`env.termination.OUTCOMES`)
-    terms: np.ndarray  #: (E', 3) float64 reward terms (:data:`env.reward.TERMS`)
-    total: np.ndarray  #: (E',) float64 reward: :func:`env.reward.total` of the terms and the bonus
+    code: np.ndarray  #: (E',) outcome codes (:data:`env.task.termination.OUTCOMES`)
+    terms: np.ndarray  #: (E', 3) float64 reward terms (:data:`env.task.reward.TERMS`)
+    total: np.ndarray  #: (E',) float64 reward: :func:`env.task.reward.total` of the terms and the bonus
 
 
 class JunctionCore:
@@ -168,7 +168,7 @@ class JunctionCore:
             near_edge,
             corners,
         )
-        # termination: the geometry above, the decisions and their order in env/termination.py
+        # termination: the geometry above, the decisions and their order in env/task/termination.py
         off_road = np.zeros(n_e, dtype=bool)
         if near_edge.any():
             off_road[near_edge] = np.any(outside(self.area, corners[near_edge]), axis=1)

@@ -1,8 +1,8 @@
 """Gymnasium's vector API on the engine: ``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``.
 
-:class:`JunctionVectorEnv` is a ``gymnasium.vector.VectorEnv`` adapter of :class:`env.adapter.Engine`,
+:class:`JunctionVectorEnv` is a ``gymnasium.vector.VectorEnv`` adapter of :class:`env.adapters.adapter.Engine`,
 batched in one process and reading the set's trajectory bank, as
-:class:`env.vector.BatchedJunctionVecEnv` does for SB3. Autoreset is Gymnasium 1.x's
+:class:`env.adapters.vector.BatchedJunctionVecEnv` does for SB3. Autoreset is Gymnasium 1.x's
 ``NEXT_STEP``: the step after an env terminates returns its reset observation with reward 0,
 ``terminated = truncated = False`` and that reset's info, and ignores its action. Given the same
 seeds and actions it returns what ``gymnasium.vector.SyncVectorEnv`` of :class:`JunctionEnv` gives.
@@ -18,16 +18,16 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 from gymnasium.vector.vector_env import AutoresetMode
 
-from env.actions import check_actions
-from env.adapter import Engine, check_reset_args
-from env.config import EnvConfig
-from env.curriculum import Curriculum, resolve_curriculum
+from env.adapters.adapter import Engine, check_reset_args
 from env.targets import BankSource
+from env.task.actions import check_actions
+from env.task.config import EnvConfig
+from env.task.curriculum import Curriculum, resolve_curriculum
 from generate.scenario import ScenarioError, load_scenario_set
 
 
 class JunctionVectorEnv(VectorEnv):
-    """``num_envs`` junction envs stepped together (arguments as :class:`env.junction_env.JunctionEnv`)."""
+    """``num_envs`` junction envs stepped together (arguments as :class:`env.adapters.junction_env.JunctionEnv`)."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}  # noqa: RUF012
 

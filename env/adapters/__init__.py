@@ -1,0 +1,1 @@
+"""The Gymnasium adapters: the single env, the vector envs and their workers, the engine adapter and registration."""

@@ -1,0 +1,1 @@
+"""Episode playback: recording, replay in sumo-gui, rendering and the replay command."""

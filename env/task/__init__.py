@@ -1,0 +1,1 @@
+"""The task: observation, reward, termination, curricula, the batched core, its config and action checks."""
