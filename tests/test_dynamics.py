@@ -271,7 +271,7 @@ def test_center_pose() -> None:
 def test_fused_apply_kernel_matches_reference_over_episode(n_envs: int) -> None:
     """JunctionCore.apply's kernel (action scaling, constraints, KS step, clock) at E = 1 and
     E = 5 against CommonRoad's KS model integrated by scipy: the same kernel for every E."""
-    from env import kernels
+    from env.physics import kernels
     from env.physics.dynamics import TABLES
 
     rng = np.random.default_rng(11 + n_envs)

@@ -39,7 +39,10 @@ SIM_STEPS = 300
 
 
 def _files(root: Path) -> list[str]:
-    return sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file())
+    """The set's files; not the trajectory-bank cache (``.cache/``) that envs write beside them."""
+    return sorted(
+        str(p.relative_to(root)) for p in root.rglob("*") if p.is_file() and ".cache" not in p.relative_to(root).parts
+    )
 
 
 def _footprint(shape, s_centre: float, length: float, width: float) -> Polygon:

@@ -16,7 +16,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon, box
 
-from env import kernels
+from env.physics import kernels
 from env.physics.collision import corners, outside, rectangles_overlap
 from env.physics.coordinates import (
     centre_to_front,

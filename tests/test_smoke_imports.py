@@ -10,7 +10,7 @@ def test_import_registers_ids_without_starting_sumo():
     importlib.import_module("env")
     assert "junction/FourWay-v0" in gym.registry
     assert "junction/TJunction-v0" in gym.registry
-    from env import traffic
+    from env.targets import traffic
 
     assert traffic._ACTIVE_LIBSUMO is None
 

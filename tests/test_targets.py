@@ -23,15 +23,17 @@ from generate.scenario import load_scenario_set, scenario_set_hash
 
 @pytest.fixture
 def set_copy(fourway_set, tmp_path):
-    """A private copy of the four-way set (the cache is written into the set's directory)."""
+    """A private copy of the four-way set without the bank cache that other tests may have written
+    into the shared fixture set (the cache lives in the set's directory)."""
     out = tmp_path / "set"
-    shutil.copytree(fourway_set, out)
+    shutil.copytree(fourway_set, out, ignore=shutil.ignore_patterns(".cache"))
     return out
 
 
 @pytest.mark.parametrize("set_name", ["fourway_set", "tjunction_set"])
 def test_bank_and_live_sources_give_the_same_windows_over_whole_episodes(request, set_name, tmp_path, closing):
-    sset = load_scenario_set(shutil.copytree(request.getfixturevalue(set_name), tmp_path / "set"))
+    src = request.getfixturevalue(set_name)
+    sset = load_scenario_set(shutil.copytree(src, tmp_path / "set", ignore=shutil.ignore_patterns(".cache")))
     cfg = EnvConfig()
     rows = np.array([0, 7, 3, len(sset.scenarios) - 1])  # out of order: a bank row must not depend on the last
     bank = make_source("bank", sset, cfg)

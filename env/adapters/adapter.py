@@ -13,8 +13,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from env import reward
 from env.physics.road import scenario_road
+from env.task import reward
 from env.task.config import EnvConfig
 from env.task.core import JunctionCore
 from env.task.curriculum import Curriculum, N

@@ -51,6 +51,9 @@ class JunctionEnv(gym.Env):
         render_mode: str | None = None,
         targets: str = "bank",
     ):
+        # an instance copy: gymnasium's SyncVectorEnv adopts its first env's metadata dict and writes
+        # "autoreset_mode" into it, which would otherwise change the class attribute for every env
+        self.metadata = dict(type(self).metadata)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode

@@ -20,9 +20,9 @@ import numpy as np
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from env import reward
 from env.adapters.adapter import Engine
 from env.targets import BankSource
+from env.task import reward
 from env.task.actions import check_actions
 from env.task.config import EnvConfig
 from env.task.curriculum import Curriculum, resolve_curriculum

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from env import kernels
+from env.physics import kernels
 
 
 def corners(cx, cy, yaw, length, width) -> np.ndarray:

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from env import kernels
+from env.physics import kernels
 
 
 def sumo_angle_to_heading(angle_deg: np.ndarray | float) -> np.ndarray | float:

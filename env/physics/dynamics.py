@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import legendre as _leg
 
-from env import kernels
+from env.physics import kernels
 
 __all__ = ["VEHICLE1", "VehicleParams", "center_pose", "constrain_input", "friction_violation"]
 __all__ += ["scale_action", "step_ks", "yaw_rate"]

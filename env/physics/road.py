@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from env import kernels
+from env.physics import kernels
 from generate.scenario import Scenario
 from sumo_net.geometry import GeometryError, drivable_area, lateral_clearance, route_lanes, route_path
 

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import shapely
 
-from env import kernels
+from env.physics import kernels
 from env.physics.collision import outside
 from env.physics.dynamics import TABLES, VEHICLE1
 from env.physics.road import PathBatch, RoadGeometry

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from env import kernels
+from env.physics import kernels
 
 
 @dataclass(frozen=True)
