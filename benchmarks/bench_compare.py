@@ -36,7 +36,10 @@ def measure(root: Path, n_envs: list[int], env_steps: int, single_steps: int) ->
     import gymnasium as gym
     import numpy as np
 
-    from env.adapters.vector import BatchedJunctionVecEnv
+    try:
+        from env.adapters.vector import BatchedJunctionVecEnv
+    except ImportError:  # a commit before env/ had sub-packages
+        from env.vector import BatchedJunctionVecEnv
 
     out: dict = {"vec_step_s": {}, "vec_step_cpu_s": {}}
     rng = np.random.default_rng(0)
