@@ -107,9 +107,9 @@ def read_json(path: Path) -> dict:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    tmp.replace(path)
+    from sumo_net.atomic import atomic_write
+
+    atomic_write(path, json.dumps(data, indent=2) + "\n")
 
 
 def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:

@@ -237,15 +237,18 @@ def plot_layout(layout: str, rows: dict, runs: dict[str, list[dict]], out_dir: P
 def _save(fig, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    tmp.replace(path)
+    from sumo_net.atomic import atomic_path
+
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=120, format=path.suffix.lstrip(".") or "png")
+    finally:
+        plt.close(fig)
 
 
 def write_table(table: dict, out_dir: Path) -> None:
     """``table.json`` and ``table.md`` in ``out_dir``, each written atomically."""
+    from sumo_net.atomic import atomic_write
+
     for name, text in (("table.json", json.dumps(table, indent=1) + "\n"), ("table.md", render_markdown(table))):
-        tmp = out_dir / f".{name}.tmp"
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(out_dir / name)
+        atomic_write(out_dir / name, text)
