@@ -45,3 +45,27 @@ def test_a_group_that_is_not_an_object_is_named():
 def test_values_are_still_checked_by_the_dataclass():
     with pytest.raises(ValueError, match="waypoint_offsets needs 5 values"):
         from_dict(EnvConfig, {"waypoint_offsets": [1.0, 2.0]})
+
+
+def test_settings_added_later_keep_an_older_tables_hash():
+    """``junction reproduce`` compares config hashes: gSDE's settings (added after the table started)
+    are left out of the hash while they are off, and count as soon as they change anything."""
+    import hashlib
+    import json
+
+    from train.config import TrainConfig
+    from train.reproduce import config_hash
+
+    old = TrainConfig().to_dict()
+    del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
+    assert config_hash(TrainConfig()) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
+    sde = from_dict(TrainConfig, {"ppo": {"use_sde": True}})
+    assert config_hash(sde) != config_hash(TrainConfig())
+
+
+@pytest.mark.parametrize("bad", [{"use_sde": "yes"}, {"sde_sample_freq": 0}, {"sde_sample_freq": 2.5}])
+def test_bad_gsde_settings_are_refused_by_name(bad):
+    from train.config import PPOConfig
+
+    with pytest.raises(ValueError, match=r"ppo\.(use_sde|sde_sample_freq)"):
+        PPOConfig(**bad)

@@ -59,8 +59,22 @@ class PPOConfig:
     mask_unobserved: bool = True
     norm_reward: bool = True
     clip_obs: float = 10.0
+    # generalised state-dependent exploration (SB3's gSDE, Raffin et al. 2022): the action noise is a
+    # linear function of the policy's last hidden layer, with weights redrawn every ``sde_sample_freq``
+    # steps (-1: once per rollout), so the noise is consistent over consecutive steps. Off in the paper
+    # and in CommonRoad-RL's ppo2.yml.
+    use_sde: bool = False
+    sde_sample_freq: int = -1
 
     def __post_init__(self) -> None:
+        if not isinstance(self.use_sde, bool):
+            raise ValueError(f"ppo.use_sde must be true or false, got {self.use_sde!r}")
+        if (
+            isinstance(self.sde_sample_freq, bool)
+            or not isinstance(self.sde_sample_freq, int)
+            or (self.sde_sample_freq < 1 and self.sde_sample_freq != -1)
+        ):
+            raise ValueError(f"ppo.sde_sample_freq must be -1 or a whole number >= 1, got {self.sde_sample_freq!r}")
         for name in ("n_envs", "n_steps", "n_epochs", "hidden_layers", "hidden_units"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:

@@ -147,6 +147,7 @@ class ExportedPolicy:
             activation_fn=activation,
             log_std_init=p.log_std_init,
             ortho_init=False,
+            use_sde=p.use_sde,
         )
         expected = self.policy.state_dict()
         given = {k[len("policy/") :]: v for k, v in arrays.items() if k.startswith("policy/")}

@@ -91,8 +91,18 @@ def _csv(text: str, kind=str) -> list:
     return [kind(x.strip()) for x in text.split(",") if x.strip()]
 
 
+#: Settings added after tables were started, with the value that reproduces the old behaviour: left out
+#: of the hash while they hold it, so that an older table's record and runs still match.
+_ADDED_SETTINGS = {"ppo": {"use_sde": False, "sde_sample_freq": -1}}
+
+
 def config_hash(cfg: TrainConfig) -> str:
-    return hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()
+    data = cfg.to_dict()
+    for section, added in _ADDED_SETTINGS.items():
+        for key, old in added.items():
+            if data[section].get(key) == old:
+                del data[section][key]
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
 def read_json(path: Path) -> dict:
