@@ -48,7 +48,7 @@ def test_values_are_still_checked_by_the_dataclass():
 
 
 def test_settings_added_later_keep_an_older_tables_hash():
-    """``junction reproduce`` compares config hashes: gSDE's settings (added after the table started)
+    """``junction reproduce`` compares config hashes: gSDE's and the ramp's settings (added after the table started)
     are left out of the hash while they are off, and count as soon as they change anything."""
     import hashlib
     import json
@@ -57,10 +57,11 @@ def test_settings_added_later_keep_an_older_tables_hash():
     from train.reproduce import config_hash
 
     old = TrainConfig().to_dict()
-    del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
+    del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"], old["c1_ramp"]
     assert config_hash(TrainConfig()) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
     sde = from_dict(TrainConfig, {"ppo": {"use_sde": True}})
     assert config_hash(sde) != config_hash(TrainConfig())
+    assert config_hash(from_dict(TrainConfig, {"c1_ramp": 5})) != config_hash(TrainConfig())
 
 
 @pytest.mark.parametrize("bad", [{"use_sde": "yes"}, {"sde_sample_freq": 0}, {"sde_sample_freq": 2.5}])

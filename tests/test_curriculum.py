@@ -38,6 +38,37 @@ def test_c1_phase_drops_the_last_p_future_states():
     assert PhasedDropout.phases == N + 1
 
 
+def test_c1_lead_drops_the_next_future_state_in_that_share_of_steps_only():
+    """The ramp before a phase change (``c1_ramp``): in phase p with lead q, future states N-p+1..N
+    stay dropped, N-p is dropped in about q of the (env, step) draws, the rest are kept; the draws
+    repeat with the seed."""
+    c = PhasedDropout()
+    c.set_phase(1, lead=0.3, seed=7)
+    masks = np.concatenate([c.drop(np.zeros((50, 2)))[0] for _ in range(40)])
+    assert masks[:, N - 1].all() and not masks[:, : N - 2].any()
+    assert abs(masks[:, N - 2].mean() - 0.3) < 0.03
+    c.set_phase(1, lead=0.3, seed=7)
+    again = np.concatenate([c.drop(np.zeros((50, 2)))[0] for _ in range(40)])
+    np.testing.assert_array_equal(masks, again)
+    c.set_phase(1)  # lead 0: Algorithm 1 exactly
+    assert (c.drop(np.zeros((4, 2)))[0] == (np.arange(1, N + 1) >= N)).all()
+    for bad in ({"lead": 1.0}, {"lead": -0.1}):
+        with pytest.raises(ValueError, match="lead"):
+            c.set_phase(1, **bad)
+    with pytest.raises(ValueError, match="last phase"):
+        c.set_phase(N, lead=0.5)
+
+
+def test_c1_ramp_schedule_rises_before_each_change_and_is_zero_elsewhere():
+    from train.config import c1_lead, c1_phase
+
+    shares = (0.2,) * 5
+    leads = {i: c1_lead(i, 100, shares, 4, c1_phase(i, 100, shares)) for i in range(100)}
+    assert [leads[i] for i in range(15, 21)] == [0.0, 0.2, 0.4, 0.6, 0.8, 0.0]  # phase 1 starts at 20
+    assert [i for i, q in leads.items() if q] == [*range(16, 20), *range(36, 40), *range(56, 60), *range(76, 80)]
+    assert all(c1_lead(i, 100, shares, 0, c1_phase(i, 100, shares)) == 0.0 for i in range(100))
+
+
 def test_c2_drops_where_pred_reaches_kappa_and_adds_psi():
     """Algorithm 2: future state i is dropped iff pred >= kappa_i; each drop adds psi_i."""
     cfg = C2Config()

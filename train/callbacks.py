@@ -11,7 +11,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from train.checkpoint import CHECKPOINT, checkpoint_dir, save_checkpoint
-from train.config import TrainConfig, c1_phase
+from train.config import TrainConfig, c1_lead, c1_phase
 from train.progress import CSV_FIELDS, TRAIN_FIELDS, ProgressLog
 
 __all__ = ["CHECKPOINT", "CSV_FIELDS", "TrainingMonitor", "checkpoint_dir", "save_checkpoint"]
@@ -144,10 +144,14 @@ class TrainingMonitor(BaseCallback):
     def _set_phase(self) -> None:
         if self.cfg.curriculum != "c1":
             return
-        phase = c1_phase(self.iteration, self.cfg.iterations, self.cfg.c1_phase_shares, floor=self.phase)
-        if phase != self.phase:
+        cfg = self.cfg
+        phase = c1_phase(self.iteration, cfg.iterations, cfg.c1_phase_shares, floor=self.phase)
+        if cfg.c1_ramp:  # every iteration: the ramp's share, and draws seeded by (seed, iteration)
+            lead = c1_lead(self.iteration, cfg.iterations, cfg.c1_phase_shares, cfg.c1_ramp, phase)
+            self.training_env.env_method("set_phase", phase, lead=lead, seed=cfg.seed * 1_000_003 + self.iteration)
+        elif phase != self.phase:
             self.training_env.env_method("set_phase", phase)
-            self.phase = phase
+        self.phase = phase
 
     def finish(self) -> None:
         """After ``learn`` returns: the row of the last iteration, whose update has now run."""

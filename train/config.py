@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -110,6 +111,10 @@ class TrainConfig:
     split: str = "train"  # scenarios trained on: train, or fit (train without the val split) when tuning
     checkpoint_every: int = 10  # [iterations]
     c1_phase_shares: tuple[float, ...] = (0.2, 0.2, 0.2, 0.2, 0.2)  # share of the budget per phase 0..N
+    # curriculum 1's ramp [iterations]: over the last c1_ramp iterations before each phase change, the future
+    # state the change drops is dropped already in k / (c1_ramp + 1) of the steps (k = 1..c1_ramp), so the
+    # change itself moves little. 0: the paper's hard switch (Algorithm 1)
+    c1_ramp: int = 0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     c2: C2Config = field(default_factory=C2Config)
@@ -118,7 +123,7 @@ class TrainConfig:
         shares = self.c1_phase_shares
         if len(shares) != 5 or abs(sum(shares) - 1.0) > 1e-6 or min(shares) < 0:
             raise ValueError(f"c1_phase_shares needs 5 shares summing to 1, got {self.c1_phase_shares}")
-        for name, low in (("iterations", 1), ("checkpoint_every", 1), ("workers", 1), ("seed", 0)):
+        for name, low in (("iterations", 1), ("checkpoint_every", 1), ("workers", 1), ("seed", 0), ("c1_ramp", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
@@ -162,14 +167,30 @@ class TrainConfig:
         return from_dict(cls, data, where=str(path), error=ConfigError)
 
 
+def _c1_bounds(iterations: int, shares: tuple[float, ...]) -> list[float]:
+    """The (0-based, fractional) iterations at which phases 1..N start."""
+    bounds, acc = [], 0.0
+    for share in shares[:-1]:
+        acc += share
+        bounds.append(acc * iterations)
+    return bounds
+
+
+def c1_lead(iteration: int, iterations: int, shares: tuple[float, ...], ramp: int, phase: int) -> float:
+    """The share of steps in which curriculum 1 drops the next phase's future state early, at a
+    (0-based) iteration of ``phase``: k / (ramp + 1) in the k-th of the ``ramp`` iterations before
+    the change (whole iterations at or after ``change - ramp``), else 0."""
+    bounds = _c1_bounds(iterations, shares)
+    if ramp <= 0 or phase >= len(bounds):
+        return 0.0
+    k = iteration - math.ceil(bounds[phase] - 1e-9 - ramp) + 1
+    return k / (ramp + 1) if 1 <= k <= ramp else 0.0
+
+
 def c1_phase(iteration: int, iterations: int, shares: tuple[float, ...], floor: int = 0) -> int:
     """Curriculum-1 phase at a (0-based) iteration: phases 0..N take consecutive shares of the budget.
 
     ``floor`` is the phase already reached (a resumed run's checkpoint): the phase never goes below
     it, so extending a run's budget stretches the phases still to come and never re-runs one.
     """
-    bounds, acc = [], 0.0
-    for share in shares[:-1]:
-        acc += share
-        bounds.append(acc * iterations)
-    return max(floor, sum(iteration >= b - 1e-9 for b in bounds))
+    return max(floor, sum(iteration >= b - 1e-9 for b in _c1_bounds(iterations, shares)))

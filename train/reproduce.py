@@ -93,15 +93,17 @@ def _csv(text: str, kind=str) -> list:
 
 #: Settings added after tables were started, with the value that reproduces the old behaviour: left out
 #: of the hash while they hold it, so that an older table's record and runs still match.
-_ADDED_SETTINGS = {"ppo": {"use_sde": False, "sde_sample_freq": -1}}
+_ADDED_SETTINGS = {("ppo", "use_sde"): False, ("ppo", "sde_sample_freq"): -1, ("c1_ramp",): 0}
 
 
 def config_hash(cfg: TrainConfig) -> str:
     data = cfg.to_dict()
-    for section, added in _ADDED_SETTINGS.items():
-        for key, old in added.items():
-            if data[section].get(key) == old:
-                del data[section][key]
+    for (*path, key), old in _ADDED_SETTINGS.items():
+        group = data
+        for name in path:
+            group = group[name]
+        if group.get(key) == old:
+            del group[key]
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 

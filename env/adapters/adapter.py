@@ -163,6 +163,6 @@ class Engine:
         return obs, res.total, code, infos
 
     # ------------------------------------------------------------ curriculum hooks
-    def set_phase(self, phase: int) -> None:
-        """Curriculum 1's phase (shared by the E envs)."""
-        self.curriculum.set_phase(phase)
+    def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
+        """Curriculum 1's phase (shared by the E envs); see :meth:`PhasedDropout.set_phase`."""
+        self.curriculum.set_phase(phase, lead, seed)

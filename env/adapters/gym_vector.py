@@ -123,9 +123,9 @@ class JunctionVectorEnv(VectorEnv):
         self._obs = obs
         return obs.copy(), rewards, terminated, np.zeros(self.num_envs, dtype=bool), infos
 
-    def set_phase(self, phase: int) -> None:
-        """Curriculum 1's phase (shared by the envs)."""
-        self.engine.set_phase(phase)
+    def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
+        """Curriculum 1's phase (shared by the envs); see :meth:`PhasedDropout.set_phase`."""
+        self.engine.set_phase(phase, lead, seed)
 
     def close_extras(self, **kwargs) -> None:
         if not self._closed:

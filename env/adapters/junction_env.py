@@ -124,9 +124,9 @@ class JunctionEnv(gym.Env):
         super().close()
 
     # ------------------------------------------------------------ curriculum hooks
-    def set_phase(self, phase: int) -> None:
-        """Curriculum 1's phase (for ``VecEnv.env_method``)."""
-        self._engine.set_phase(phase)
+    def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
+        """Curriculum 1's phase (for ``VecEnv.env_method``); see :meth:`PhasedDropout.set_phase`."""
+        self._engine.set_phase(phase, lead, seed)
 
     # ------------------------------------------------------------ the state, for recording and rendering
     @property

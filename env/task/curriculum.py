@@ -53,7 +53,7 @@ class Curriculum:
         None at reset."""
         raise NotImplementedError
 
-    def set_phase(self, phase: int) -> None:
+    def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
         """Only curriculum 1 has phases."""
         raise TypeError(f"curriculum {self.name!r} has no phases")
 
@@ -76,21 +76,29 @@ class PhasedDropout(Curriculum):
 
     def __init__(self, evaluation: bool = False, phase: int = 0):
         super().__init__(evaluation)
-        self.phase = 0
+        self.phase, self.lead, self._rng = 0, 0.0, None
         self.set_phase(phase)
 
-    def set_phase(self, phase: int) -> None:
+    def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
+        """Phase ``phase``; with ``lead`` > 0 (the ramp before a phase change, ``c1_ramp``), the next
+        future state to go (``N - phase``) is dropped already in that share of the steps, drawn
+        per env and step from a generator seeded with ``seed``."""
         if not 0 <= int(phase) <= N:
             raise ValueError(f"curriculum 1 phase must be in [0, {N}], got {phase}")
-        self.phase = int(phase)
+        if not 0.0 <= float(lead) < 1.0 or (lead > 0 and int(phase) == N):
+            raise ValueError(f"curriculum 1 lead must be in [0, 1) and 0 in the last phase, got {lead} in {phase}")
+        self.phase, self.lead = int(phase), float(lead)
+        self._rng = np.random.default_rng(seed) if self.lead > 0 else None
 
     def drop(self, action):
         e = 1 if action is None else len(action)
         if self.evaluation:
             return self._all(e)
         i = np.arange(1, N + 1)
-        mask = i >= N - self.phase + 1  # Algorithm 1: drop i = N - phase + 1 .. N
-        return np.broadcast_to(mask, (e, N)).copy(), np.zeros(e)
+        mask = np.broadcast_to(i >= N - self.phase + 1, (e, N)).copy()  # Algorithm 1: drop N - phase + 1 .. N
+        if self._rng is not None:
+            mask[:, N - self.phase - 1] = self._rng.random(e) < self.lead  # future state N - phase, early
+        return mask, np.zeros(e)
 
 
 class PredictedDropout(Curriculum):
