@@ -56,7 +56,7 @@ def test_vector_env_errors(fourway_set):
     vec.reset()
     with pytest.raises(ValueError, match="NaN"):
         vec.step(np.array([[0.0, np.nan], [0.0, 0.0]]))
-    with pytest.raises(AttributeError, match="set_phase"):
+    with pytest.raises(AttributeError, match="set_phase' or 'set_weights"):
         vec.env_method("render")
     with pytest.raises(TypeError):
         vec.env_method("set_phase", 1)  # curriculum "none" has no phases
@@ -75,6 +75,50 @@ def test_vector_env_errors(fourway_set):
     vec.close()
     with pytest.raises(RuntimeError, match="closed"):
         vec.step(np.zeros((2, 2)))
+
+
+def test_scenario_weights_steer_the_draws_and_infos_name_the_finished_episode(fourway_set):
+    """``oversample_failures``' hook: ``env_method("set_weights", w)`` draws new episodes from the
+    weighted scenarios only, and the terminal info names the scenario of the episode that ended."""
+    vec = BatchedJunctionVecEnv(fourway_set, 4, split="train")
+    pool = [sc.id for sc in vec.engine.pool]
+    chosen = set(pool[:2])
+    vec.env_method("set_weights", {sid: 1.0 for sid in chosen})
+    vec.seed(3)
+    vec.reset()
+    started = [vec.engine.scenario_of(e).id for e in range(4)]
+    assert set(started) <= chosen
+    ended = []
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        _, _, dones, infos = vec.step(rng.uniform(-1, 1, (4, 2)))
+        for e in np.flatnonzero(dones):
+            ended.append(infos[e]["scenario"])
+            assert infos[e]["scenario"] == started[e]
+            started[e] = vec.engine.scenario_of(e).id
+    assert ended and set(ended) <= chosen
+    with pytest.raises(ValueError, match="weights"):
+        vec.env_method("set_weights", {pool[0]: float("nan")})
+    vec.env_method("set_weights", None)
+    assert vec.engine.pool_p is None
+    vec.close()
+
+
+def test_failure_sampler_weighs_failing_scenarios_up_and_keeps_a_uniform_share():
+    """Pure unit test of train/prioritize.py (no SUMO)."""
+    from train.prioritize import FailureSampler
+
+    s = FailureSampler(["a", "b", "c", "d"], share=0.5)
+    assert s.weights() == pytest.approx(dict.fromkeys("abcd", 0.25))  # nothing seen: all count as failed
+    for sid in "abc":
+        for _ in range(20):
+            s.record(sid, True)
+    w = s.weights()
+    assert sum(w.values()) == pytest.approx(1.0)
+    assert w["d"] == pytest.approx(0.5 / 4 + 0.5, abs=1e-5) and w["a"] == pytest.approx(0.125, abs=1e-5)
+    s.record("unknown", False)  # another split's scenario: ignored
+    with pytest.raises(ValueError, match="oversample_failures"):
+        FailureSampler(["a"], share=1.0)
 
 
 def test_worker_processes_give_the_same_as_one_batched_env(fourway_set):

@@ -58,6 +58,7 @@ class TrainingMonitor(BaseCallback):
         self._t_rollout = self._t_update = time.perf_counter()
         self._rollout_s = 0.0
         self.log = ProgressLog(run_dir, start_iteration)
+        self.sampler = None  # train.prioritize.FailureSampler with cfg.oversample_failures (set by train())
         self.csv_path = self.log.csv_path
         self._rewards10: deque[float] = deque(maxlen=10)
         for r in self.log.rows[-10:]:
@@ -114,6 +115,8 @@ class TrainingMonitor(BaseCallback):
             if self.iteration % self.cfg.checkpoint_every == 0:
                 save_checkpoint(self.run_dir, self.model, self.iteration, self.phase)
         self._set_phase()
+        if self.sampler is not None:
+            self.training_env.env_method("set_weights", self.sampler.weights())
         self._set_threads(self.rollout_threads)
         self._t_rollout = time.perf_counter()
 
@@ -124,6 +127,8 @@ class TrainingMonitor(BaseCallback):
                 self._ep_rewards.append(ep["r"])
                 self._ep_lengths.append(ep["l"])
                 self._ep_success.append(bool(info.get("is_success", False)))
+                if self.sampler is not None:
+                    self.sampler.record(info["scenario"], bool(info.get("is_success", False)))
             if "pred" in info:
                 self._preds.append(info["pred"])
         return self.stop_requested is None

@@ -115,6 +115,9 @@ class TrainConfig:
     # state the change drops is dropped already in k / (c1_ramp + 1) of the steps (k = 1..c1_ramp), so the
     # change itself moves little. 0: the paper's hard switch (Algorithm 1)
     c1_ramp: int = 0
+    # share of training episodes whose scenario is drawn in proportion to its recent failure rate
+    # (train/prioritize.py); 0: uniformly, as the paper. A deviation, for the lost-direction mode
+    oversample_failures: float = 0.0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     c2: C2Config = field(default_factory=C2Config)
@@ -127,6 +130,8 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
+        if isinstance(self.oversample_failures, bool) or not 0.0 <= self.oversample_failures < 1.0:
+            raise ValueError(f"oversample_failures must be in [0, 1), got {self.oversample_failures!r}")
         if self.curriculum not in CURRICULA:
             raise ValueError(f"curriculum must be one of {', '.join(CURRICULA)}, got {self.curriculum!r}")
         if self.split not in ("train", "fit"):

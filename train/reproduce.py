@@ -93,7 +93,12 @@ def _csv(text: str, kind=str) -> list:
 
 #: Settings added after tables were started, with the value that reproduces the old behaviour: left out
 #: of the hash while they hold it, so that an older table's record and runs still match.
-_ADDED_SETTINGS = {("ppo", "use_sde"): False, ("ppo", "sde_sample_freq"): -1, ("c1_ramp",): 0}
+_ADDED_SETTINGS = {
+    ("ppo", "use_sde"): False,
+    ("ppo", "sde_sample_freq"): -1,
+    ("c1_ramp",): 0,
+    ("oversample_failures",): 0.0,
+}
 
 
 def config_hash(cfg: TrainConfig) -> str:

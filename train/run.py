@@ -380,6 +380,12 @@ def train(
             update_threads=threads,
             rollout_threads=1,
         )
+        if cfg.oversample_failures > 0:  # its averages start afresh on resume
+            from generate.scenario import load_scenario_set
+            from train.prioritize import FailureSampler
+
+            pool = [sc.id for sc in load_scenario_set(scenarios).split(cfg.split)]
+            monitor.sampler = FailureSampler(pool, cfg.oversample_failures)
         remaining = (cfg.iterations - start_iteration) * p.samples_per_iteration
         if remaining > 0:
             model.learn(

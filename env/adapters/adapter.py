@@ -74,6 +74,7 @@ class Engine:
         self._core: JunctionCore | None = None
         self._roads: dict[int, object] = {}
         self._pred = curriculum.action_dim == 3
+        self.pool_p: np.ndarray | None = None  # drawing probabilities over the pool; None: uniform
 
     # ------------------------------------------------------------ parts
     @property
@@ -106,6 +107,8 @@ class Engine:
         """The scenario (set index) of a new episode: ``options["scenario"]`` (of the pool; of another
         split only with ``options["any_split"]``), else one drawn from the pool with ``rng``."""
         if "scenario" not in options:
+            if self.pool_p is not None:
+                return int(self.pool_index[int(rng.choice(len(self.pool), p=self.pool_p))])
             return int(self.pool_index[int(rng.integers(len(self.pool)))])
         sc = self.scenario_set.by_id(options["scenario"])
         if not options.get("any_split", False) and sc not in self.pool:
@@ -163,6 +166,18 @@ class Engine:
         return obs, res.total, code, infos
 
     # ------------------------------------------------------------ curriculum hooks
+    def set_weights(self, weights: dict[str, float] | None) -> None:
+        """Draw new episodes' scenarios in proportion to ``weights`` (scenario id -> weight >= 0;
+        ids missing from it weigh 0) instead of uniformly; None: uniformly again. Explicit
+        ``options["scenario"]`` resets are unaffected."""
+        if weights is None:
+            self.pool_p = None
+            return
+        w = np.array([float(weights.get(sc.id, 0.0)) for sc in self.pool])
+        if not np.all(np.isfinite(w)) or (w < 0).any() or w.sum() <= 0:
+            raise ValueError("scenario weights must be finite, >= 0 and not all 0 over the pool")
+        self.pool_p = w / w.sum()
+
     def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
         """Curriculum 1's phase (shared by the E envs); see :meth:`PhasedDropout.set_phase`."""
         self.curriculum.set_phase(phase, lead, seed)

@@ -123,6 +123,10 @@ class JunctionVectorEnv(VectorEnv):
         self._obs = obs
         return obs.copy(), rewards, terminated, np.zeros(self.num_envs, dtype=bool), infos
 
+    def set_weights(self, weights: dict[str, float] | None) -> None:
+        """Scenario drawing weights; see :meth:`Engine.set_weights`."""
+        self.engine.set_weights(weights)
+
     def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
         """Curriculum 1's phase (shared by the envs); see :meth:`PhasedDropout.set_phase`."""
         self.engine.set_phase(phase, lead, seed)

@@ -124,6 +124,10 @@ class JunctionEnv(gym.Env):
         super().close()
 
     # ------------------------------------------------------------ curriculum hooks
+    def set_weights(self, weights: dict[str, float] | None) -> None:
+        """Scenario drawing weights (for ``VecEnv.env_method``); see :meth:`Engine.set_weights`."""
+        self._engine.set_weights(weights)
+
     def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
         """Curriculum 1's phase (for ``VecEnv.env_method``); see :meth:`PhasedDropout.set_phase`."""
         self._engine.set_phase(phase, lead, seed)

@@ -116,9 +116,11 @@ class BatchedJunctionVecEnv(VecEnv):
 
     # ------------------------------------------------------------ VecEnv plumbing
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
-        if method_name != "set_phase":
-            raise AttributeError(f"{type(self).__name__} supports env_method('set_phase') only, not {method_name!r}")
-        self.engine.set_phase(*args, **kwargs)  # the curriculum is shared by all envs
+        if method_name not in ("set_phase", "set_weights"):
+            raise AttributeError(
+                f"{type(self).__name__} supports env_method('set_phase' or 'set_weights') only, not {method_name!r}"
+            )
+        getattr(self.engine, method_name)(*args, **kwargs)  # the curriculum and the pool are shared by all envs
         return [None] * len(self._get_indices(indices))
 
     def get_attr(self, attr_name: str, indices=None) -> list:
