@@ -2,11 +2,14 @@
 (8 tanh layers of 64), with PyTorch's default initialisation and with SB3's orthogonal one.
 
 It builds the policy exactly as ``train.run.build_model`` does (SB3's ActorCriticPolicy, ``net_arch``
-8 x 64 for pi and vf) and feeds it standard-normal observations, which is what the normaliser makes
-of live inputs. Printed per hidden layer: the std of each unit across the inputs, averaged over the
-units; and the share of saturated units (|tanh| > 0.95) at the last layer. Medians over seeds.
+8 x 64 for pi and vf) and feeds it standard-normal observations (what the normaliser makes of live
+inputs) or, with ``--scenarios``, real ones: curriculum 1 in phase 0 (every future state live), the
+ego driven by random actions in 32 batched envs, normalised by ``train.normalize`` (masked) with
+statistics fitted to those same steps. Printed per hidden layer: the std of each unit across the
+inputs, averaged over the units; and the share of saturated units (|tanh| > 0.95) at the last
+layer. Medians over seeds.
 
-    python benchmarks/signal_propagation.py [--seeds 5] [--inputs 4096]
+    python benchmarks/signal_propagation.py [--seeds 5] [--inputs 4096] [--scenarios DIR]
 """
 
 from __future__ import annotations
@@ -17,7 +20,25 @@ import os
 import numpy as np
 
 
-def measure(ortho: bool, seed: int, inputs: int) -> tuple[list[float], float]:
+def real_observations(scenarios: str, count: int) -> np.ndarray:
+    """``count`` normalised observations of curriculum 1's phase 0 under random actions."""
+    from env.adapters.vector import BatchedJunctionVecEnv
+    from train.normalize import MaskedRunningMeanStd, normalize_observation
+
+    vec = BatchedJunctionVecEnv(scenarios, 32, split="fit", curriculum="c1")
+    vec.seed(0)
+    obs, rows, rng = vec.reset(), [], np.random.default_rng(0)
+    while sum(len(r) for r in rows) < count:
+        rows.append(obs.copy())
+        obs, *_ = vec.step(rng.uniform(-1, 1, (32, 2)).astype(np.float32))
+    vec.close()
+    raw = np.concatenate(rows)[:count]
+    rms = MaskedRunningMeanStd(shape=raw.shape[1:])
+    rms.update(raw)
+    return normalize_observation(raw, rms.mean, rms.var, 10.0, 1e-8)
+
+
+def measure(ortho: bool, seed: int, inputs: int, real: np.ndarray | None = None) -> tuple[list[float], float]:
     import gymnasium as gym
     import torch
     from stable_baselines3.common.policies import ActorCriticPolicy
@@ -36,7 +57,10 @@ def measure(ortho: bool, seed: int, inputs: int) -> tuple[list[float], float]:
         activation_fn=torch.nn.Tanh,
         ortho_init=ortho,
     )
-    x = torch.randn(inputs, LAYOUT.size, generator=torch.Generator().manual_seed(seed + 1000))
+    if real is None:
+        x = torch.randn(inputs, LAYOUT.size, generator=torch.Generator().manual_seed(seed + 1000))
+    else:
+        x = torch.as_tensor(real, dtype=torch.float32)
     stds, h = [], x
     with torch.no_grad():
         for module in policy.mlp_extractor.policy_net:
@@ -50,10 +74,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--inputs", type=int, default=4096)
+    ap.add_argument("--scenarios", help="a scenario set: real observations instead of standard-normal ones")
     args = ap.parse_args()
-    print(f"cores: {os.cpu_count()}; {args.seeds} seeds, {args.inputs} standard-normal inputs each")
+    real = real_observations(args.scenarios, args.inputs) if args.scenarios else None
+    kind = f"curriculum-1 phase-0 observations of {args.scenarios}" if real is not None else "standard-normal inputs"
+    print(f"cores: {os.cpu_count()}; {args.seeds} seeds, {args.inputs} {kind}")
+    if real is not None:
+        live = real != 0
+        print(f"  inputs: {live.mean():.1%} non-zero; |x| > 3 in {(np.abs(real) > 3).mean():.2%} of all values")
     for ortho in (False, True):
-        runs = [measure(ortho, s, args.inputs) for s in range(args.seeds)]
+        runs = [measure(ortho, s, args.inputs, real) for s in range(args.seeds)]
         stds = np.median([r[0] for r in runs], axis=0)
         sat = float(np.median([r[1] for r in runs]))
         name = "orthogonal (SB3, gain sqrt 2)" if ortho else "PyTorch default (ortho_init=false)"
