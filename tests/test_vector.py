@@ -104,6 +104,34 @@ def test_scenario_weights_steer_the_draws_and_infos_name_the_finished_episode(fo
     vec.close()
 
 
+def test_mid_route_starts_are_drawn_episodes_only_and_put_ego_and_targets_at_one_time(fourway_set):
+    """``mid_start``: drawn episodes start part-way along the route, moving, with the ego clock and
+    the targets' time advanced together; ``options["scenario"]`` resets and share 0 start as the paper."""
+    vec = BatchedJunctionVecEnv(fourway_set, 8, split="train")
+    vec.seed(5)
+    vec.reset()
+    assert (vec.engine.step_index == 0).all() and (vec.engine.core.x[:, 3] == 0).all()
+    vec.env_method("set_mid_start", 0.9)
+    vec.seed(5)
+    vec.reset()
+    eng = vec.engine
+    moved = np.flatnonzero(eng.step_index > 0)
+    assert len(moved) >= 4
+    np.testing.assert_allclose(eng.core.t[moved], eng.step_index[moved] * eng.config.step_length)
+    for e in moved:
+        sc, road = eng.scenario_of(e), eng.road(int(eng.scenario[e]))
+        s = float(eng.core.prev_s[e])
+        assert sc.ego.s < s < road.goal_s[0] and 0 <= eng.core.x[e, 3] <= eng.MID_START_SPEED
+    obs, *_ = vec.step(np.zeros((8, 2)))
+    assert np.isfinite(obs).all()
+    vec.set_options({"scenario": eng.pool[0].id})
+    vec.reset()
+    assert (eng.step_index == 0).all()
+    with pytest.raises(ValueError, match="mid_start"):
+        vec.env_method("set_mid_start", 1.0)
+    vec.close()
+
+
 def test_failure_sampler_weighs_failing_scenarios_up_and_keeps_a_uniform_share():
     """Pure unit test of train/prioritize.py (no SUMO)."""
     from train.prioritize import FailureSampler

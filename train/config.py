@@ -118,6 +118,10 @@ class TrainConfig:
     # share of training episodes whose scenario is drawn in proportion to its recent failure rate
     # (train/prioritize.py); 0: uniformly, as the paper. A deviation, for the lost-direction mode
     oversample_failures: float = 0.0
+    # share of training episodes that start part-way along the route, moving, with the targets at that time
+    # (env.adapters.adapter.Engine.set_mid_start); 0: every ego starts at rest in its start lane, as the paper.
+    # A deviation, for the lost-direction mode: it puts the ego into turns it would otherwise stop before
+    mid_start: float = 0.0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     c2: C2Config = field(default_factory=C2Config)
@@ -130,8 +134,10 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
-        if isinstance(self.oversample_failures, bool) or not 0.0 <= self.oversample_failures < 1.0:
-            raise ValueError(f"oversample_failures must be in [0, 1), got {self.oversample_failures!r}")
+        for name in ("oversample_failures", "mid_start"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value < 1.0:
+                raise ValueError(f"{name} must be in [0, 1), got {value!r}")
         if self.curriculum not in CURRICULA:
             raise ValueError(f"curriculum must be one of {', '.join(CURRICULA)}, got {self.curriculum!r}")
         if self.split not in ("train", "fit"):

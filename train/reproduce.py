@@ -98,6 +98,7 @@ _ADDED_SETTINGS = {
     ("ppo", "sde_sample_freq"): -1,
     ("c1_ramp",): 0,
     ("oversample_failures",): 0.0,
+    ("mid_start",): 0.0,
 }
 
 

@@ -380,6 +380,8 @@ def train(
             update_threads=threads,
             rollout_threads=1,
         )
+        if cfg.mid_start > 0:
+            venv.env_method("set_mid_start", cfg.mid_start)
         if cfg.oversample_failures > 0:  # its averages start afresh on resume
             from generate.scenario import load_scenario_set
             from train.prioritize import FailureSampler

@@ -75,6 +75,7 @@ class Engine:
         self._roads: dict[int, object] = {}
         self._pred = curriculum.action_dim == 3
         self.pool_p: np.ndarray | None = None  # drawing probabilities over the pool; None: uniform
+        self.mid_start = 0.0  # share of drawn episodes that start part-way along the route (training only)
 
     # ------------------------------------------------------------ parts
     @property
@@ -119,14 +120,46 @@ class Engine:
             )
         return self.index[sc.id]
 
-    def start(self, e: int, i: int) -> None:
-        """Env ``e`` begins an episode of scenario ``i`` (set index)."""
+    def start(self, e: int, i: int, rng: np.random.Generator | None = None) -> None:
+        """Env ``e`` begins an episode of scenario ``i`` (set index). With ``rng`` (a drawn scenario)
+        and :attr:`mid_start` > 0, that share of episodes starts part-way along the route
+        (:meth:`set_mid_start`)."""
         sc = self.scenario_set.scenarios[i]
         road = self.road(i)
         self.source.start(np.array([i]))
         self.core.reset(e, road, sc.ego.s, sc.ego.speed, sc.goal.heading_tolerance)
         self.scenario[e] = i
         self.step_index[e] = 0
+        if rng is not None and self.mid_start > 0 and rng.random() < self.mid_start:
+            self._start_midway(e, sc, road, rng)
+
+    #: a mid-route start's speed is at most this [m/s], and at most what keeps v^2 * curvature below
+    #: :attr:`MID_START_LATERAL` [m/s^2]
+    MID_START_SPEED, MID_START_LATERAL = 10.0, 4.0
+
+    def _start_midway(self, e: int, sc: Scenario, road, rng: np.random.Generator) -> None:
+        """Put env ``e``'s ego at a uniform arc length between its start and the goal stretch, moving
+        along the path (speed, steering from the path's curvature) at the time an average speed of
+        3-8 m/s would have brought it there; the targets are at that time too. The heading
+        observation keeps the start lane's heading."""
+        s0, s1 = float(sc.ego.s), float(road.goal_s[0]) - 1.0
+        if s1 <= s0 + 1.0:
+            return
+        s = rng.uniform(s0, s1)
+        step = int((s - s0) / rng.uniform(3.0, 8.0) / self.config.step_length)
+        step = min(step, int(self.config.time_out / self.config.step_length) - 100)
+        if step <= 0:
+            return
+        core = self.core
+        kappa = float(np.interp(s, np.arange(len(road.curvature)) * road.ds, road.curvature))
+        v_max = min(self.MID_START_SPEED, np.sqrt(self.MID_START_LATERAL / max(abs(kappa), 1e-6)))
+        yaw0 = core.yaw0[e]
+        core.reset(e, road, s, rng.uniform(0.0, v_max), sc.goal.heading_tolerance)
+        p = core.params
+        core.x[e, 2] = np.clip(np.arctan(p.wheelbase * kappa), -p.steer_max, p.steer_max)
+        core.yaw0[e] = yaw0
+        core.t[e] = step * self.config.step_length
+        self.step_index[e] = step
 
     def first_obs(self, idx: np.ndarray) -> np.ndarray:
         """(E', 129) observations of the envs ``idx`` at the start of their episodes."""
@@ -166,6 +199,14 @@ class Engine:
         return obs, res.total, code, infos
 
     # ------------------------------------------------------------ curriculum hooks
+    def set_mid_start(self, share: float) -> None:
+        """The share of drawn episodes (not ``options["scenario"]`` resets) that start part-way
+        along the route, for training only (``TrainConfig.mid_start``; a deviation from the
+        paper, whose ego always starts at rest in its start lane)."""
+        if not 0.0 <= float(share) < 1.0:
+            raise ValueError(f"mid_start must be in [0, 1), got {share}")
+        self.mid_start = float(share)
+
     def set_weights(self, weights: dict[str, float] | None) -> None:
         """Draw new episodes' scenarios in proportion to ``weights`` (scenario id -> weight >= 0;
         ids missing from it weigh 0) instead of uniformly; None: uniformly again. Explicit

@@ -79,7 +79,9 @@ class BatchedJunctionVecEnv(VecEnv):
 
     # ------------------------------------------------------------ episodes
     def _start(self, e: int, options: dict | None = None) -> None:
-        self.engine.start(e, self.engine.choose(options or {}, self.rngs[e]))
+        options = options or {}
+        rng = self.rngs[e]
+        self.engine.start(e, self.engine.choose(options, rng), None if "scenario" in options else rng)
 
     def reset(self) -> np.ndarray:
         for e in range(self.num_envs):
@@ -116,9 +118,10 @@ class BatchedJunctionVecEnv(VecEnv):
 
     # ------------------------------------------------------------ VecEnv plumbing
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
-        if method_name not in ("set_phase", "set_weights"):
+        if method_name not in ("set_phase", "set_weights", "set_mid_start"):
             raise AttributeError(
-                f"{type(self).__name__} supports env_method('set_phase' or 'set_weights') only, not {method_name!r}"
+                f"{type(self).__name__} supports env_method('set_phase', 'set_weights' or 'set_mid_start') only, "
+                f"not {method_name!r}"
             )
         getattr(self.engine, method_name)(*args, **kwargs)  # the curriculum and the pool are shared by all envs
         return [None] * len(self._get_indices(indices))
