@@ -25,10 +25,12 @@ def phase_dips(rows: list[dict]) -> list[float]:
     return dips
 
 
-def pooled_dips(rows: list[dict], window: int = 10) -> list[float]:
+def pooled_dips(rows: list[dict], window: int = 10, ramp: int = 0) -> list[float]:
     """Train success (percentage points) lost after each phase change, pooled over episodes: the
     success rate of every episode finished in the ``window`` iterations before the change minus
-    that of the ``window`` after. A single iteration's rate rests on 30-150 episodes, so the
+    that of the ``window`` after. With a ramp (``c1_ramp`` = K > 0), "before" ends where the ramp
+    begins, K iterations before the change, so that what the ramp loses counts too. A single
+    iteration's rate rests on 30-150 episodes, so the
     least of 10 such rates (:func:`phase_dips`) sits several points below their mean even where
     nothing changed; pooling compares like with like."""
 
@@ -39,7 +41,8 @@ def pooled_dips(rows: list[dict], window: int = 10) -> list[float]:
     dips = []
     for i in range(1, len(rows)):
         if rows[i]["phase"] != rows[i - 1]["phase"]:
-            dips.append(100 * (rate(rows[max(0, i - window) : i]) - rate(rows[i : i + window])))
+            start = i - ramp
+            dips.append(100 * (rate(rows[max(0, start - window) : start]) - rate(rows[i : i + window])))
     return dips
 
 
@@ -50,13 +53,15 @@ def summarise(out: Path) -> list[dict]:
         ev = out / f"{run.name}-val.json"
         rep = json.loads(ev.read_text()) if ev.exists() else None
         last = rows[-10:]
+        cfg = json.loads((run / "config.json").read_text()) if (run / "config.json").exists() else {}
+        ramp = int(cfg.get("c1_ramp", 0))
         entry = {
             "run": run.name,
             "iterations": len(rows),
             "steps_M": int(rows[-1]["timesteps"]) / 1e6,
             "train_success_last10": 100 * sum(float(r["success_rate"]) for r in last) / len(last),
             "dips": phase_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
-            "pooled_dips": pooled_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
+            "pooled_dips": pooled_dips(rows, ramp=ramp) if rows and rows[0].get("phase") not in (None, "") else [],
         }
         if rep:
             entry["val"] = 100 * rep["success_rate"]
