@@ -48,7 +48,7 @@ def test_values_are_still_checked_by_the_dataclass():
 
 
 def test_settings_added_later_keep_an_older_tables_hash():
-    """``junction reproduce`` compares config hashes: gSDE's and the ramp's settings (added after the table started)
+    """``junction reproduce`` compares config hashes: the settings added after the table started
     are left out of the hash while they are off, and count as soon as they change anything."""
     import hashlib
     import json
@@ -57,11 +57,13 @@ def test_settings_added_later_keep_an_older_tables_hash():
     from train.reproduce import config_hash
 
     old = TrainConfig().to_dict()
-    del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"], old["c1_ramp"]
+    del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
+    del old["c1_ramp"], old["oversample_failures"], old["mid_start"]
     assert config_hash(TrainConfig()) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
     sde = from_dict(TrainConfig, {"ppo": {"use_sde": True}})
     assert config_hash(sde) != config_hash(TrainConfig())
-    assert config_hash(from_dict(TrainConfig, {"c1_ramp": 5})) != config_hash(TrainConfig())
+    for changed in ({"c1_ramp": 5}, {"oversample_failures": 0.5}, {"mid_start": 0.25}):
+        assert config_hash(from_dict(TrainConfig, changed)) != config_hash(TrainConfig())
 
 
 @pytest.mark.parametrize("bad", [{"use_sde": "yes"}, {"sde_sample_freq": 0}, {"sde_sample_freq": 2.5}])

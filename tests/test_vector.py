@@ -56,7 +56,7 @@ def test_vector_env_errors(fourway_set):
     vec.reset()
     with pytest.raises(ValueError, match="NaN"):
         vec.step(np.array([[0.0, np.nan], [0.0, 0.0]]))
-    with pytest.raises(AttributeError, match="set_phase' or 'set_weights"):
+    with pytest.raises(AttributeError, match="'set_phase', 'set_weights' or 'set_mid_start'"):
         vec.env_method("render")
     with pytest.raises(TypeError):
         vec.env_method("set_phase", 1)  # curriculum "none" has no phases
