@@ -73,8 +73,11 @@ def _routes_written(parent: Path, name: str, k: int):
             routes = tmp / "routes"
             if k == -1 and (tmp / MANIFEST).exists():
                 return True
-            if k >= 0 and routes.is_dir() and sum(1 for _ in routes.iterdir()) >= k:
-                return True
+            try:  # the writer renames the partial directory into place at any moment
+                if k >= 0 and routes.is_dir() and sum(1 for _ in routes.iterdir()) >= k:
+                    return True
+            except FileNotFoundError:
+                continue
         return False
 
     return reached
