@@ -65,7 +65,7 @@ def reproduced(tmp_path_factory, fourway_set) -> dict:
     out = tmp_path_factory.mktemp("reproduce") / "out"
     cmd = [sys.executable, "-m", "train.cli", *reproduce_args(fourway_set, out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 180
+    deadline = time.monotonic() + 400  # a hang guard, not a timing: the other xdist worker shares the cores
     first = None
     while time.monotonic() < deadline and proc.poll() is None and first is None:
         first = next((n for n in RUNS if (out / "runs" / n / "COMPLETE").exists()), None)
@@ -81,7 +81,7 @@ def reproduced(tmp_path_factory, fourway_set) -> dict:
         n: (out / "runs" / n / "progress.csv").read_bytes() for n in RUNS if (out / "runs" / n / "COMPLETE").exists()
     }
     mtimes = {n: (out / "runs" / n / "progress.csv").stat().st_mtime_ns for n in finished}
-    rerun = junction(*reproduce_args(fourway_set, out, "--export", str(out / "agents")))
+    rerun = junction(*reproduce_args(fourway_set, out, "--export", str(out / "agents")), timeout=600)
     assert rerun.returncode == 0, rerun.stderr
     return {"out": out, "finished": finished, "mtimes": mtimes, "rerun": rerun, "scenarios": fourway_set}
 
@@ -199,14 +199,14 @@ def test_a_worker_killed_mid_run_is_retried_and_resumes_from_its_checkpoint(repr
     proc = subprocess.Popen(
         [sys.executable, "-m", "train.cli", *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
-    state, killed, deadline = run / "checkpoint" / "state.json", None, time.monotonic() + 180
+    state, killed, deadline = run / "checkpoint" / "state.json", None, time.monotonic() + 400
     while killed is None and time.monotonic() < deadline and proc.poll() is None:
         if state.exists() and not (run / "COMPLETE").exists():
             killed = int((run / ".lock").read_text())
             checkpoint = json.loads(state.read_text())["iteration"]
             os.kill(killed, signal.SIGKILL)
         time.sleep(0.02)
-    _, stderr = proc.communicate(timeout=240)
+    _, stderr = proc.communicate(timeout=600)
     assert killed is not None and proc.returncode == 0, stderr
     assert int((run / ".lock").read_text()) != killed  # another worker finished the run
     rows = stable_rows(run)
