@@ -112,6 +112,9 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
     assert table["overrides"] == {"ppo.n_envs": "2", "ppo.n_steps": "32", "ppo.batch_size": "64"}
     assert table["scenarios"]["four-way"]["sha256"] == scenario_set_hash(reproduced["scenarios"])
     rows = table["layouts"]["four-way"]
+    # the paper's four-way numbers beside ours (its T-junction ones differ: 6 M / 8.25 M)
+    assert (rows["c2"]["paper"], rows["c2"]["paper_convergence"]) == (93.83, "8.5 M")
+    assert (rows["none"]["paper"], rows["none"]["paper_convergence"]) == (81.33, "9.25 M")
     name = "four-way_c2_seed1"
     r = junction(
         "eval", str(out / "runs" / name), "--scenarios", str(reproduced["scenarios"]), "--out", str(tmp_path / "e.json")
@@ -314,3 +317,28 @@ def test_an_address_where_no_cluster_listens_is_one_line(fourway_set, tmp_path):
         .startswith(f"junction reproduce: error: cannot join the Ray cluster at 127.0.0.1:{port}: ")
     )
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+def test_a_finished_run_without_its_checkpoint_stands_on_its_report_and_exported_agent(reproduced, tmp_path):
+    """The issue's "remove the checkpoints once a run has finished; the exported agent stays"."""
+    out = tmp_path / "out"
+    shutil.copytree(reproduced["out"], out)
+    name = "four-way_none_seed0"
+    agent = out / "agents" / name / "agent.json"
+    before = agent.read_bytes()
+    shutil.rmtree(out / "runs" / name / "checkpoint")
+    r = junction(*reproduce_args(reproduced["scenarios"], out, "--export", str(out / "agents")))
+    assert r.returncode == 0, r.stderr
+    assert "nothing to do" in r.stdout and "exported 3 agents" in r.stdout and "(1 kept: no checkpoint)" in r.stdout
+    assert agent.read_bytes() == before  # the agent of the final policy is kept, not rewritten
+    table = json.loads((out / "table.json").read_text())
+    seed = next(s for s in table["layouts"]["four-way"]["none"]["seeds"] if s["run"] == name)
+    assert seed["success_rate"] == read_report(out / "runs" / name / "eval-test.json")["success_rate"]
+    r = junction(*reproduce_args(reproduced["scenarios"], out, "--export", str(tmp_path / "elsewhere")))
+    assert r.returncode != 0 and f"{name} has no checkpoint to export" in r.stderr, r.stderr
+    assert str(tmp_path / "elsewhere" / name / "agent.json") in r.stderr
+    (out / "runs" / name / "eval-test.json").unlink()
+    r = junction(*reproduce_args(reproduced["scenarios"], out))
+    assert r.returncode != 0 and "finished (COMPLETE) but has neither its checkpoint" in r.stderr, r.stderr
+    assert str(out / "runs" / name) in r.stderr

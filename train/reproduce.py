@@ -264,8 +264,17 @@ def missing_work(args, runs: list[Run], sets: dict, base: TrainConfig) -> dict:
     for run in runs:
         state = checkpoint_dir(run.run_dir) / "state.json"
         done = None
-        if run not in work["train"] and state.exists():
-            done = _eval_done(run.run_dir / EVAL_FILE, sets[run.layout][1], read_json(state)["iteration"])
+        if run not in work["train"]:
+            # a finished run's checkpoint may be deleted once its agent is exported (README): its
+            # report then stands for it
+            iteration = read_json(state)["iteration"] if state.exists() else run.config.iterations
+            done = _eval_done(run.run_dir / EVAL_FILE, sets[run.layout][1], iteration)
+            if done is None and not state.exists():
+                raise ReproduceError(
+                    f"{run.run_dir}: finished (COMPLETE) but has neither its checkpoint nor a current "
+                    f"{EVAL_FILE} to evaluate or tabulate; restore the checkpoint (e.g. `git checkout -- "
+                    f"{checkpoint_dir(run.run_dir)}`) or delete the run directory to train it again"
+                )
         if done is None:
             work["eval"].append(run)
         else:
@@ -354,11 +363,34 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) 
         f"wrote {args.out / 'table.md'}, {args.out / 'table.json'} and {len(figures)} figures in {args.out / 'figures'}"
     )
     if args.export:
+        from train.callbacks import checkpoint_dir
         from train.export import export_agent
 
+        kept = 0
         for run in runs:
+            if not checkpoint_dir(run.run_dir).exists():  # pruned after an earlier export: keep that agent
+                _check_kept_agent(args.export / run.name, run)
+                kept += 1
+                continue
             export_agent(run.run_dir, args.export / run.name, layout=run.layout)
-        print(f"exported {len(runs)} agents to {args.export}")
+        kept_note = f" ({kept} kept: no checkpoint)" if kept else ""
+        print(f"exported {len(runs) - kept} agents to {args.export}{kept_note}")
+
+
+def _check_kept_agent(dest: Path, run: Run) -> None:
+    """A finished run without its checkpoint: its agent in the export directory must exist and be
+    the run's final policy."""
+    meta = dest / "agent.json"
+    try:
+        it = read_json(meta).get("iteration")
+    except (OSError, ValueError):
+        it = None
+    if it != run.config.iterations:
+        raise ReproduceError(
+            f"{run.run_dir} has no checkpoint to export, and {meta} is "
+            + ("missing or unreadable" if it is None else f"of iteration {it}, not {run.config.iterations}")
+            + "; restore the run's checkpoint or export to the directory that holds its agent"
+        )
 
 
 def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]:

@@ -2,8 +2,8 @@
 
 Convergence iteration of a run: the first iteration after which the 10-update average reward
 (``mean_reward_10`` of ``progress.csv``) stays within 5 % of its final value (of ``|final|``) up
-to the end of training. The paper reports convergence in env steps (curricula ~6-7.25 M, PPO
-8.25-9.25 M); the table gives both.
+to the end of training. The paper reports convergence in env steps (T-junction: curricula 6 M,
+PPO 8.25 M; four-way: curriculum 1 7.25 M, curriculum 2 8.5 M, PPO 9.25 M); the table gives both.
 """
 
 from __future__ import annotations
@@ -25,8 +25,12 @@ PAPER_SUCCESS = {
     "t-junction": {"ttc": 90.85, "none": 92.68, "c1": 99.39, "c2": 99.39},
     "four-way": {"ttc": 84.33, "none": 81.33, "c1": 92.66, "c2": 93.83},
 }
-#: The paper's convergence [env steps].
-PAPER_CONVERGENCE = {"none": "8.25-9.25 M", "c1": "6-7.25 M", "c2": "6-7.25 M"}
+#: The paper's convergence [env steps] ("start converging around"), per layout: its T-junction and
+#: four-way training-curve paragraphs.
+PAPER_CONVERGENCE = {
+    "t-junction": {"none": "8.25 M", "c1": "6 M", "c2": "6 M"},
+    "four-way": {"none": "9.25 M", "c1": "7.25 M", "c2": "8.5 M"},
+}
 CONVERGENCE_TOLERANCE = 0.05
 
 
@@ -133,7 +137,7 @@ def build_table(layouts: dict[str, dict], meta: dict) -> dict:
             rows[method] = {
                 **method_entry(runs),
                 "paper": PAPER_SUCCESS.get(layout, {}).get(method),
-                "paper_convergence": PAPER_CONVERGENCE.get(method),
+                "paper_convergence": PAPER_CONVERGENCE.get(layout, {}).get(method),
             }
         out["layouts"][layout] = rows
     return out
