@@ -1,10 +1,12 @@
 """Issue 12, round 15: can a run that lost a turn at the full budget get it back by exploring again?
 
 Copies a finished run (its checkpoint taken from a git commit, since finished runs' checkpoints
-are removed once exported), as ``OUT/control``, ``OUT/stdreset`` and ``OUT/mid50``; in
+are removed once exported), as ``OUT/control``, ``OUT/stdreset``, ``OUT/mid50`` and
+``OUT/sigma100``; in
 ``stdreset`` the policy's log-std is set back to ``log(--std)`` (SB3's initial 0.36 by default;
 the checkpoint's sha256 in ``state.json`` is updated), in ``mid50`` the config's ``mid_start`` is
-0.5 (half the training episodes start at a uniform point of the route, moving along it). Then
+0.5 (half the training episodes start at a uniform point of the route, moving along it), in
+``sigma100`` a collision, leaving the road and a dynamics violation cost -100 instead of -1000. Then
 resume each with ``junction train --resume RUN --iterations N+EXTRA`` and evaluate it on ``val``;
 the commands are printed.
 
@@ -66,7 +68,7 @@ def main() -> None:
     p.add_argument("--scenarios", default="scenarios/four-way")
     args = p.parse_args()
     iterations = json.loads((args.run / "config.json").read_text())["iterations"] + args.extra
-    variants = ("control", "stdreset", "mid50")
+    variants = ("control", "stdreset", "mid50", "sigma100")
     for variant in variants:
         copy_run(args.run, args.commit, args.out / variant)
     before, after = reset_std(args.out / "stdreset", args.std)
@@ -74,6 +76,9 @@ def main() -> None:
     config = json.loads((args.out / "mid50" / "config.json").read_text())
     config["mid_start"] = 0.5
     (args.out / "mid50" / "config.json").write_text(json.dumps(config, indent=1) + "\n")
+    config = json.loads((args.out / "sigma100" / "config.json").read_text())
+    config["env"]["reward"].update(collision=-100.0, off_road=-100.0, dynamics=-100.0)
+    (args.out / "sigma100" / "config.json").write_text(json.dumps(config, indent=1) + "\n")
     for variant in variants:
         run = args.out / variant
         print(f"junction train --resume {run} --iterations {iterations} --threads 1 --no-progress")
