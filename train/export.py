@@ -182,3 +182,25 @@ class ExportedPolicy:
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         return self.policy.predict(self.normalize(np.atleast_2d(obs)), deterministic=deterministic)
+
+
+def export_or_keep(run_dir: Path, dest: Path, layout: str | None, iterations: int) -> bool:
+    """Export ``run_dir`` to ``dest``; a finished run whose checkpoint was removed after an earlier
+    export keeps the agent at ``dest``, which must be of its last iteration. True if exported."""
+    from train.callbacks import checkpoint_dir
+
+    if checkpoint_dir(run_dir).exists():
+        export_agent(run_dir, dest, layout=layout)
+        return True
+    meta = Path(dest) / "agent.json"
+    try:
+        it = json.loads(meta.read_text(encoding="utf-8")).get("iteration")
+    except (OSError, ValueError, AttributeError):
+        it = None
+    if it != iterations:
+        raise AgentError(
+            f"{run_dir} has no checkpoint to export, and {meta} is "
+            + ("missing or unreadable" if it is None else f"of iteration {it}, not {iterations}")
+            + "; restore the run's checkpoint or export to the directory that holds its agent"
+        )
+    return False

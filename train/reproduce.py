@@ -363,34 +363,14 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) 
         f"wrote {args.out / 'table.md'}, {args.out / 'table.json'} and {len(figures)} figures in {args.out / 'figures'}"
     )
     if args.export:
-        from train.callbacks import checkpoint_dir
-        from train.export import export_agent
+        from train.export import export_or_keep
 
-        kept = 0
-        for run in runs:
-            if not checkpoint_dir(run.run_dir).exists():  # pruned after an earlier export: keep that agent
-                _check_kept_agent(args.export / run.name, run)
-                kept += 1
-                continue
-            export_agent(run.run_dir, args.export / run.name, layout=run.layout)
+        kept = sum(
+            not export_or_keep(r.run_dir, args.export / r.name, layout=r.layout, iterations=r.config.iterations)
+            for r in runs
+        )
         kept_note = f" ({kept} kept: no checkpoint)" if kept else ""
         print(f"exported {len(runs) - kept} agents to {args.export}{kept_note}")
-
-
-def _check_kept_agent(dest: Path, run: Run) -> None:
-    """A finished run without its checkpoint: its agent in the export directory must exist and be
-    the run's final policy."""
-    meta = dest / "agent.json"
-    try:
-        it = read_json(meta).get("iteration")
-    except (OSError, ValueError):
-        it = None
-    if it != run.config.iterations:
-        raise ReproduceError(
-            f"{run.run_dir} has no checkpoint to export, and {meta} is "
-            + ("missing or unreadable" if it is None else f"of iteration {it}, not {run.config.iterations}")
-            + "; restore the run's checkpoint or export to the directory that holds its agent"
-        )
 
 
 def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]:
