@@ -4,6 +4,7 @@ the torch thread switch between rollout and update (real SUMO, tiny budgets)."""
 
 from __future__ import annotations
 
+import csv
 import json
 import shutil
 import subprocess
@@ -202,6 +203,38 @@ def test_extension_keeps_the_phase_and_drops_complete(done_run, tmp_path):
     assert phases == sorted(phases) and min(phases[4:]) == last_phase  # never back (c1_phase(4, 7) is 2)
     assert json.loads((run / "config.json").read_text())["iterations"] == 7
     assert (run / "COMPLETE").read_text() == "7 iterations\n"
+    assert_tb_matches_csv(run)
+
+
+def direction_rates(row: dict) -> list[float]:
+    from train.progress import DIRECTION_FIELDS
+
+    return [float(row[f]) for f in DIRECTION_FIELDS if row[f] != ""]
+
+
+@pytest.mark.slow
+def test_train_success_per_direction_is_logged_and_an_old_log_resumes(done_run, tmp_path):
+    # every iteration with an ended episode has a rate for its directions, and the overall rate
+    # (a mean over the directions' episodes) lies between the directions' rates
+    ended = [r for r in rows(done_run[0]) if int(r["episodes"]) > 0]
+    assert ended
+    for r in ended:
+        rates = direction_rates(r)
+        assert rates and all(0 <= x <= 1 for x in rates)
+        assert min(rates) - 1e-4 <= float(r["success_rate"]) <= max(rates) + 1e-4
+    # a progress.csv of an older release (no direction columns) resumes: its rows keep empty ones
+    run = copy_run(done_run, tmp_path)
+    old = [{k: v for k, v in r.items() if not k.startswith("success_") or k == "success_rate"} for r in rows(run)]
+    with (run / "progress.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(old[0]))
+        w.writeheader()
+        w.writerows(old)
+    r = junction("train", "--resume", str(run), "--iterations", "6", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    table = rows(run)
+    assert [direction_rates(x) for x in table[:4]] == [[]] * 4
+    assert [{k: v for k, v in x.items() if k in old[0]} for x in table[:4]] == old
+    assert all(direction_rates(x) for x in table[4:] if int(x["episodes"]) > 0)
     assert_tb_matches_csv(run)
 
 

@@ -12,7 +12,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from train.checkpoint import CHECKPOINT, checkpoint_dir, save_checkpoint
 from train.config import TrainConfig, c1_lead, c1_phase
-from train.progress import CSV_FIELDS, TRAIN_FIELDS, ProgressLog
+from train.progress import CSV_FIELDS, DIRECTION_FIELDS, TRAIN_FIELDS, ProgressLog
 
 __all__ = ["CHECKPOINT", "CSV_FIELDS", "TrainingMonitor", "checkpoint_dir", "save_checkpoint"]
 
@@ -30,6 +30,8 @@ class TrainingMonitor(BaseCallback):
         rollout_threads: torch threads for the policy's inference during rollouts (1: a batch of
             32 observations is too small to gain from more, and spinning OpenMP threads are
             10-20x slower when another process holds a core).
+        directions: goal direction of each training scenario id, for the per-direction train
+            success columns (empty without it).
     """
 
     def __init__(
@@ -41,8 +43,11 @@ class TrainingMonitor(BaseCallback):
         start_phase: int = -1,
         update_threads: int = 1,
         rollout_threads: int = 1,
+        directions: dict[str, str] | None = None,
     ):
         super().__init__()
+        self.directions = directions or {}
+        self._dir_success: dict[str, list[bool]] = {f: [] for f in DIRECTION_FIELDS}
         self.run_dir, self.cfg = run_dir, cfg
         self.iteration = start_iteration  # completed rollouts (their update runs right after)
         self._written = start_iteration  # last iteration with a log row
@@ -76,6 +81,7 @@ class TrainingMonitor(BaseCallback):
             "mean_reward": f"{mean_r:.3f}",
             "mean_reward_10": f"{np.mean(valid):.3f}" if valid else "nan",
             "success_rate": f"{np.mean(self._ep_success):.4f}" if n else "nan",
+            **{f: f"{np.mean(v):.4f}" if v else "" for f, v in self._dir_success.items()},
             "mean_length": f"{np.mean(self._ep_lengths):.1f}" if n else "nan",
             "phase": self.phase if self.cfg.curriculum == "c1" else "",
             "mean_pred": f"{np.mean(self._preds):.4f}" if self._preds else "",
@@ -91,6 +97,7 @@ class TrainingMonitor(BaseCallback):
             self._bar.set_postfix(success=row["success_rate"], reward10=row["mean_reward_10"], refresh=False)
             self._bar.update(1)
         self._ep_rewards, self._ep_lengths, self._ep_success, self._preds = [], [], [], []
+        self._dir_success = {f: [] for f in DIRECTION_FIELDS}
 
     # ------------------------------------------------------------ SB3 hooks
     def _on_training_start(self) -> None:
@@ -127,6 +134,9 @@ class TrainingMonitor(BaseCallback):
                 self._ep_rewards.append(ep["r"])
                 self._ep_lengths.append(ep["l"])
                 self._ep_success.append(bool(info.get("is_success", False)))
+                direction = self.directions.get(info.get("scenario"))
+                if direction is not None:
+                    self._dir_success[f"success_{direction}"].append(bool(info.get("is_success", False)))
                 if self.sampler is not None:
                     self.sampler.record(info["scenario"], bool(info.get("is_success", False)))
             if "pred" in info:

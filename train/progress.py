@@ -14,9 +14,13 @@ import io
 import math
 from pathlib import Path
 
+from generate.scenario import DIRECTIONS
 from sumo_net.atomic import atomic_dir, atomic_write
 from sumo_net.errors import JunctionError
 
+#: Train success of the iteration's episodes per goal direction (empty if none of it ended): a
+#: direction the policy stops attempting shows here long before an evaluation does.
+DIRECTION_FIELDS = tuple(f"success_{d}" for d in DIRECTIONS)
 #: Columns of ``progress.csv``; the ``TRAIN_FIELDS`` are SB3's ``train/*`` values of the update.
 TRAIN_FIELDS = (
     "loss",
@@ -35,6 +39,7 @@ CSV_FIELDS = (
     "mean_reward",
     "mean_reward_10",
     "success_rate",
+    *DIRECTION_FIELDS,
     "mean_length",
     "phase",
     "mean_pred",

@@ -371,6 +371,9 @@ def train(
             venv.env_method("set_phase", phase)
         if not resume:  # iteration 0: a run killed before its first checkpoint can be resumed too
             save_checkpoint(run_dir, model, 0, phase)
+        from generate.scenario import load_scenario_set
+
+        pool = load_scenario_set(scenarios).split(cfg.split)
         monitor = TrainingMonitor(
             run_dir,
             cfg,
@@ -379,15 +382,14 @@ def train(
             start_phase=phase,
             update_threads=threads,
             rollout_threads=1,
+            directions={sc.id: sc.goal.direction for sc in pool},
         )
         if cfg.mid_start > 0:
             venv.env_method("set_mid_start", cfg.mid_start)
         if cfg.oversample_failures > 0:  # its averages start afresh on resume
-            from generate.scenario import load_scenario_set
             from train.prioritize import FailureSampler
 
-            pool = [sc.id for sc in load_scenario_set(scenarios).split(cfg.split)]
-            monitor.sampler = FailureSampler(pool, cfg.oversample_failures)
+            monitor.sampler = FailureSampler([sc.id for sc in pool], cfg.oversample_failures)
         remaining = (cfg.iterations - start_iteration) * p.samples_per_iteration
         if remaining > 0:
             model.learn(
