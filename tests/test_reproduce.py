@@ -263,16 +263,26 @@ def test_progress_lines_and_eta_from_measured_iteration_times(tmp_path):
     from train.reproduce import Run, status_lines
     from train.reproduce_tasks import run_lock
 
-    def run(name: str, done: int, seconds: float) -> Run:
+    def run(name: str, done: int, seconds: float, **success) -> Run:
         d = tmp_path / name
         d.mkdir()
         with (d / "progress.csv").open("w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=CSV_FIELDS, restval="")
             w.writeheader()
-            w.writerows({"iteration": i, "rollout_s": seconds / 2, "update_s": seconds / 2} for i in range(1, done + 1))
+            w.writerows(
+                {"iteration": i, "rollout_s": seconds / 2, "update_s": seconds / 2, **success}
+                for i in range(1, done + 1)
+            )
         return Run("four-way", "c1", 0, dataclasses.replace(TrainConfig(), iterations=10), d)
 
     finished, waiting, running = run("finished", 10, 9.0), run("waiting", 4, 3.0), run("running", 2, 2.0)
+    # a running run shows its recent train success, per goal direction where progress.csv has it
+    lost = run("lost", 3, 2.0, success_rate=0.6, success_left=0.0, success_right=0.9)
+    with run_lock(lost.run_dir):
+        line = status_lines([lost], evaluating=set(), slots=1)[0]
+    assert line.split()[1:] == (
+        "running at iteration 3 of 10; train success 60 % (left 0, right 90) over the last 3 iterations".split()
+    )
     (finished.run_dir / "COMPLETE").write_text("10 iterations\n")
     with run_lock(running.run_dir):
         lines = status_lines([finished, waiting, running], evaluating={"finished"}, slots=2)

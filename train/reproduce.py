@@ -380,11 +380,11 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
     lines, remaining_s, unknown, unfinished = [], 0.0, 0, 0
     for run in runs:
         n = run.config.iterations
-        done_it, times = _progress(run.run_dir)
+        done_it, times, recent = _progress(run.run_dir)
         if (run.run_dir / "COMPLETE").exists():
             state = "done, evaluating" if run.name in evaluating else "done"
         elif is_locked(run.run_dir):
-            state = f"running at iteration {done_it} of {n}"
+            state = f"running at iteration {done_it} of {n}{recent}"
         else:
             state = f"waiting ({done_it} of {n} iterations done)" if done_it else "waiting"
         lines.append(f"  {run.name:<28} {state}")
@@ -405,22 +405,42 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
     return lines
 
 
-def _progress(run_dir: Path) -> tuple[int, list[float]]:
-    """(last iteration, seconds per iteration of the last 20 rows) from progress.csv."""
+def _progress(run_dir: Path) -> tuple[int, list[float], str]:
+    """(last iteration, seconds per iteration of the last 20 rows, :func:`_recent_success`) from
+    progress.csv."""
     import csv
 
     path = run_dir / "progress.csv"
     if not path.exists():
-        return 0, []
+        return 0, [], ""
     with path.open(newline="") as f:
         rows = list(csv.DictReader(f))
     try:
         return (
             int(rows[-1]["iteration"]) if rows else 0,
             [float(r["rollout_s"]) + float(r["update_s"]) for r in rows[-20:]],
+            _recent_success(rows[-10:]),
         )
     except (KeyError, ValueError):  # a row being written
-        return 0, []
+        return 0, [], ""
+
+
+def _recent_success(rows: list[dict]) -> str:
+    """``"; train success 62 % (left 0, straight 91, right 88) over the last 10 iterations"``: the
+    mean of the rows' rates, per goal direction where logged, so that a run that stops attempting
+    a turn shows it while it trains ("" without rates)."""
+    from generate.scenario import DIRECTIONS
+
+    def mean(key: str) -> float | None:
+        vals = [float(r[key]) for r in rows if r.get(key) not in (None, "", "nan")]
+        return 100 * sum(vals) / len(vals) if vals else None
+
+    overall = mean("success_rate")
+    if overall is None:
+        return ""
+    parts = ", ".join(f"{d} {v:.0f}" for d in DIRECTIONS if (v := mean(f"success_{d}")) is not None)
+    where = f" ({parts})" if parts else ""
+    return f"; train success {overall:.0f} %{where} over the last {len(rows)} iterations"
 
 
 def _median(xs: list[float]) -> float | None:
