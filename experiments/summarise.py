@@ -1,5 +1,7 @@
 """Summarise ablation runs: validation success overall and per goal direction, the weakest
-direction, final train success, and curriculum 1's train-success dip after each phase change.
+direction, final train success, curriculum 1's train-success dip after each phase change, and
+the iteration from which a goal direction's train success stayed below 5 % (runs whose
+progress.csv has the per-direction columns).
 
 Usage: python experiments/summarise.py OUT_DIR [--md FILE]
 Reads OUT_DIR/NAME/progress.csv and OUT_DIR/NAME-val.json (written by experiments/ablate_task.sh).
@@ -46,6 +48,31 @@ def pooled_dips(rows: list[dict], window: int = 10, ramp: int = 0) -> list[float
     return dips
 
 
+def lost_at(rows: list[dict], floor: float = 0.05, window: int = 10) -> dict[str, int]:
+    """Per goal direction whose train success was ever above ``floor``: the first iteration from
+    which its mean over every later ``window``-iteration span stays below ``floor`` (the turn the
+    policy stopped attempting, or stopped managing). Directions never lost, or never logged, are
+    left out."""
+    out = {}
+    for key in [k for k in (rows[0] if rows else {}) if k.startswith("success_") and k != "success_rate"]:
+        vals = [float(r[key]) if r[key] not in ("", "nan") else None for r in rows]
+        if not any(v is not None and v > floor for v in vals):
+            continue
+        means = []
+        for i in range(len(vals)):
+            span = [v for v in vals[i : i + window] if v is not None]
+            means.append(sum(span) / len(span) if span else None)
+        start = None
+        for i, m in enumerate(means):
+            if m is not None and m >= floor:
+                start = None
+            elif m is not None and start is None:
+                start = i
+        if start is not None and start < len(rows) - window:
+            out[key.removeprefix("success_")] = int(rows[start]["iteration"])
+    return out
+
+
 def summarise(out: Path) -> list[dict]:
     table = []
     for run in sorted(p for p in out.iterdir() if (p / "progress.csv").exists()):
@@ -62,6 +89,7 @@ def summarise(out: Path) -> list[dict]:
             "train_success_last10": 100 * sum(float(r["success_rate"]) for r in last) / len(last),
             "dips": phase_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
             "pooled_dips": pooled_dips(rows, ramp=ramp) if rows and rows[0].get("phase") not in (None, "") else [],
+            "lost_at": lost_at(rows),
         }
         if rep:
             entry["val"] = 100 * rep["success_rate"]
@@ -75,19 +103,21 @@ def summarise(out: Path) -> list[dict]:
 def markdown(table: list[dict]) -> str:
     lines = [
         "| run | iterations | val success % | left | straight | right | weakest | time-outs | "
-        "train success (last 10 it.) % | c1 dips after phase changes (points) | pooled dips (points) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "train success (last 10 it.) % | c1 dips after phase changes (points) | pooled dips (points) | "
+        "lost in training at iteration |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in table:
         g = e.get("by_goal", {})
         weakest = min(g.values()) if g else float("nan")
         dips = ", ".join(f"{d:.1f}" for d in e["dips"]) or "-"
         pooled = ", ".join(f"{d:.1f}" for d in e.get("pooled_dips", [])) or "-"
+        lost = ", ".join(f"{d} {i}" for d, i in e.get("lost_at", {}).items()) or "-"
         lines.append(
             f"| {e['run']} | {e['iterations']} | {e.get('val', float('nan')):.1f} | "
             f"{g.get('left', float('nan')):.1f} | {g.get('straight', float('nan')):.1f} | "
             f"{g.get('right', float('nan')):.1f} | {weakest:.1f} | {e.get('time_outs', '-')} | "
-            f"{e['train_success_last10']:.1f} | {dips} | {pooled} |"
+            f"{e['train_success_last10']:.1f} | {dips} | {pooled} | {lost} |"
         )
     return "\n".join(lines) + "\n"
 
