@@ -1,7 +1,7 @@
 """Summarise ablation runs: validation success overall and per goal direction, the weakest
 direction, final train success, curriculum 1's train-success dip after each phase change, and
-the iteration from which a goal direction's train success stayed below 5 % (runs whose
-progress.csv has the per-direction columns).
+the iteration from which a goal direction's train success stayed below 5 %, or "never" if it
+never went above (runs whose progress.csv has the per-direction columns).
 
 Usage: python experiments/summarise.py OUT_DIR [--md FILE]
 Reads OUT_DIR/NAME/progress.csv and OUT_DIR/NAME-val.json (written by experiments/ablate_task.sh).
@@ -73,6 +73,17 @@ def lost_at(rows: list[dict], floor: float = 0.05, window: int = 10) -> dict[str
     return out
 
 
+def never_learned(rows: list[dict], floor: float = 0.05) -> list[str]:
+    """Goal directions logged in ``rows`` whose train success never went above ``floor``."""
+    keys = [k for k in (rows[0] if rows else {}) if k.startswith("success_") and k != "success_rate"]
+    out = []
+    for key in keys:
+        vals = [float(r[key]) for r in rows if r[key] not in ("", "nan")]
+        if vals and max(vals) <= floor:
+            out.append(key.removeprefix("success_"))
+    return out
+
+
 def summarise(out: Path) -> list[dict]:
     table = []
     for run in sorted(p for p in out.iterdir() if (p / "progress.csv").exists()):
@@ -90,6 +101,7 @@ def summarise(out: Path) -> list[dict]:
             "dips": phase_dips(rows) if rows and rows[0].get("phase") not in (None, "") else [],
             "pooled_dips": pooled_dips(rows, ramp=ramp) if rows and rows[0].get("phase") not in (None, "") else [],
             "lost_at": lost_at(rows),
+            "never_learned": never_learned(rows),
         }
         if rep:
             entry["val"] = 100 * rep["success_rate"]
@@ -104,7 +116,7 @@ def markdown(table: list[dict]) -> str:
     lines = [
         "| run | iterations | val success % | left | straight | right | weakest | time-outs | "
         "train success (last 10 it.) % | c1 dips after phase changes (points) | pooled dips (points) | "
-        "lost in training at iteration |",
+        "lost in training at iteration (never: never above 5 %) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in table:
@@ -112,7 +124,8 @@ def markdown(table: list[dict]) -> str:
         weakest = min(g.values()) if g else float("nan")
         dips = ", ".join(f"{d:.1f}" for d in e["dips"]) or "-"
         pooled = ", ".join(f"{d:.1f}" for d in e.get("pooled_dips", [])) or "-"
-        lost = ", ".join(f"{d} {i}" for d, i in e.get("lost_at", {}).items()) or "-"
+        lost = [f"{d} {i}" for d, i in e.get("lost_at", {}).items()]
+        lost = ", ".join(lost + [f"{d} never" for d in e.get("never_learned", [])]) or "-"
         lines.append(
             f"| {e['run']} | {e['iterations']} | {e.get('val', float('nan')):.1f} | "
             f"{g.get('left', float('nan')):.1f} | {g.get('straight', float('nan')):.1f} | "
