@@ -330,6 +330,31 @@ def test_an_address_where_no_cluster_listens_is_one_line(fourway_set, tmp_path):
 
 
 @pytest.mark.slow
+def test_table_only_tabulates_what_is_finished_and_names_the_rest(reproduced, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(reproduced["out"], out)
+    full = json.loads((out / "table.json").read_text())["layouts"]["four-way"]
+    (out / "runs" / "four-way_c2_seed1" / "eval-test.json").unlink()  # finished, not evaluated: not tabulated
+    args = reproduce_args(reproduced["scenarios"], out, "--table-only")
+    args[args.index("--seeds") + 1] = "0,1,2"  # seed 2 never trained
+    r = junction(*args)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    for name in ("four-way_none_seed2", "four-way_c2_seed2"):  # planned, nothing trained
+        assert not (out / "runs" / name / "progress.csv").exists() and not (out / "runs" / name / "checkpoint").exists()
+    assert not (out / "runs" / "four-way_c2_seed1" / "eval-test.json").exists()  # nothing evaluated either
+    table = json.loads((out / "table.json").read_text())
+    assert sorted(table["pending"]) == ["four-way_c2_seed1", "four-way_c2_seed2", "four-way_none_seed2"]
+    rows = table["layouts"]["four-way"]
+    assert rows["none"]["success"] == {**full["none"]["success"]}  # both finished PPO seeds, as before
+    assert [s["seed"] for s in rows["c2"]["seeds"]] == [0]
+    assert rows["c2"]["seeds"][0] == next(s for s in full["c2"]["seeds"] if s["seed"] == 0)
+    md = (out / "table.md").read_text()
+    assert f"Not in this table yet (3): {', '.join(table['pending'])}." in md
+    assert "(2 of 3 seeds)" in md and "(1 of 3 seeds)" in md
+
+
+@pytest.mark.slow
 def test_a_finished_run_without_its_checkpoint_stands_on_its_report_and_exported_agent(reproduced, tmp_path):
     """The issue's "remove the checkpoints once a run has finished; the exported agent stays"."""
     out = tmp_path / "out"

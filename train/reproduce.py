@@ -70,6 +70,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--retries", type=int, default=3, help="Ray retries of a task whose worker died (default 3)")
     p.add_argument("--no-baselines", action="store_true", help="skip the TTC and random evaluations (no table rows)")
     p.add_argument("--export", type=Path, metavar="DIR", help="also write every run as a pickle-free agent to DIR")
+    p.add_argument(
+        "--table-only",
+        action="store_true",
+        help="train and evaluate nothing: tabulate the finished, evaluated runs and the baselines already "
+        "computed, and list the rest as not in the table yet",
+    )
     p.add_argument("--progress-every", type=float, default=30.0, help="seconds between progress reports")
     p.set_defaults(func=run_reproduce)
 
@@ -305,6 +311,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
         raise JunctionError(f"cannot set up {args.out}: {exc}") from None
     with (args.out / "command.txt").open("a") as f:
         f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
+    if args.table_only:
+        reports = work["reports"]
+        pending = [r.name for r in runs if r.name not in reports]
+        write_outputs(args, [r for r in runs if r.name in reports], grid, sets, reports, pending=pending)
+        return 0
     from train.reproduce_ray import execute
 
     try:
@@ -327,7 +338,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) -> None:
+def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict, pending: list[str] = ()) -> None:
+    """The table, its figures and (``--export``) the agents of ``runs``; ``pending``: the grid's
+    runs not in the table yet (``--table-only``), named in it."""
     from train.table import build_table, plot_layout, write_table
 
     layouts = {}
@@ -340,6 +353,7 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) 
             ]
             for m in grid["methods"]
         }
+        by_method = {m: v for m, v in by_method.items() if v}  # --table-only: methods with a finished run
         layouts[layout] = {
             "runs": by_method,
             "baselines": {b: reports[f"{layout}_{b}"] for b in ("ttc", "random") if f"{layout}_{b}" in reports},
@@ -353,6 +367,7 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict) 
         "scenarios": {lay: {"path": str(p), "sha256": d} for lay, (p, d) in sets.items()},
         "config_hash": record["config_hash"],
         "config": record["config"],
+        "pending": list(pending),
     }
     table = build_table(layouts, meta)
     write_table(table, args.out)

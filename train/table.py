@@ -157,6 +157,8 @@ def render_markdown(table: dict) -> str:
     ]
     if table.get("overrides"):
         lines += ["Overrides: " + ", ".join(f"`{k}={v}`" for k, v in table["overrides"].items()), ""]
+    if table.get("pending"):
+        lines += [f"Not in this table yet ({len(table['pending'])}): " + ", ".join(table["pending"]) + ".", ""]
     for layout, rows in table["layouts"].items():
         goals = sorted({g for r in rows.values() for g in r["by_goal"]})
         lines += [
@@ -179,6 +181,8 @@ def render_markdown(table: dict) -> str:
             )
             paper = "" if r["paper"] is None else f"{r['paper']:.2f}"
             spread = f"{_pct(s['mean'])} ± {_pct(s['sd'])}" if s["n"] > 1 else _pct(s["mean"])
+            if name in METHODS and s["n"] < len(table.get("seeds") or ()):
+                spread += f" ({s['n']} of {len(table['seeds'])} seeds)"
             lines.append(
                 f"| {LABELS[name]} | {_pct(s['best'])} | {spread} | {_pct(s['min'])} | {paper} | "
                 + " | ".join(_pct(r["by_goal"].get(g)) for g in goals)
