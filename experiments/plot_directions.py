@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 from pathlib import Path
 
-DIRECTIONS = ("left", "straight", "right")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from generate.scenario import DIRECTIONS
 
 
 def curve(run: Path, direction: str, window: int) -> tuple[list[int], list[float]]:

@@ -12,7 +12,11 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from train.progress import DIRECTION_FIELDS
 
 
 def phase_dips(rows: list[dict]) -> list[float]:
@@ -48,40 +52,42 @@ def pooled_dips(rows: list[dict], window: int = 10, ramp: int = 0) -> list[float
     return dips
 
 
+def direction_series(rows: list[dict]) -> dict[str, list[float | None]]:
+    """Per goal direction logged in ``rows`` (the per-direction columns of progress.csv): its train
+    success per iteration, None where no episode of it ended."""
+    present = [f for f in DIRECTION_FIELDS if rows and f in rows[0]]
+    return {
+        f.removeprefix("success_"): [float(r[f]) if r[f] not in ("", "nan") else None for r in rows] for f in present
+    }
+
+
 def lost_at(rows: list[dict], floor: float = 0.05, window: int = 10) -> dict[str, int]:
     """Per goal direction whose train success was ever above ``floor``: the first iteration from
     which its mean over every later ``window``-iteration span stays below ``floor`` (the turn the
-    policy stopped attempting, or stopped managing). Directions never lost, or never logged, are
-    left out."""
+    policy stopped attempting, or stopped managing), if that stretch is at least ``window`` long.
+    Directions never lost, or never logged, are left out."""
     out = {}
-    for key in [k for k in (rows[0] if rows else {}) if k.startswith("success_") and k != "success_rate"]:
-        vals = [float(r[key]) if r[key] not in ("", "nan") else None for r in rows]
+    for direction, vals in direction_series(rows).items():
         if not any(v is not None and v > floor for v in vals):
             continue
-        means = []
+        start = None  # start of the trailing stretch of spans below the floor
         for i in range(len(vals)):
             span = [v for v in vals[i : i + window] if v is not None]
-            means.append(sum(span) / len(span) if span else None)
-        start = None
-        for i, m in enumerate(means):
-            if m is not None and m >= floor:
-                start = None
-            elif m is not None and start is None:
-                start = i
+            if span:
+                below = sum(span) / len(span) < floor
+                start = (start if start is not None else i) if below else None
         if start is not None and start < len(rows) - window:
-            out[key.removeprefix("success_")] = int(rows[start]["iteration"])
+            out[direction] = int(rows[start]["iteration"])
     return out
 
 
 def never_learned(rows: list[dict], floor: float = 0.05) -> list[str]:
     """Goal directions logged in ``rows`` whose train success never went above ``floor``."""
-    keys = [k for k in (rows[0] if rows else {}) if k.startswith("success_") and k != "success_rate"]
-    out = []
-    for key in keys:
-        vals = [float(r[key]) for r in rows if r[key] not in ("", "nan")]
-        if vals and max(vals) <= floor:
-            out.append(key.removeprefix("success_"))
-    return out
+    return [
+        d
+        for d, vals in direction_series(rows).items()
+        if any(v is not None for v in vals) and max(v for v in vals if v is not None) <= floor
+    ]
 
 
 def summarise(out: Path) -> list[dict]:

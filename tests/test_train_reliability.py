@@ -15,6 +15,7 @@ from cli_helpers import junction
 from cli_helpers import progress_rows as rows
 
 from train.config import ConfigError, TrainConfig, c1_phase
+from train.progress import DIRECTION_FIELDS
 
 TINY = ["--envs", "2", "--n-steps", "16", "--batch-size", "32"]
 SPI = 32  # samples per iteration of TINY
@@ -207,8 +208,6 @@ def test_extension_keeps_the_phase_and_drops_complete(done_run, tmp_path):
 
 
 def direction_rates(row: dict) -> list[float]:
-    from train.progress import DIRECTION_FIELDS
-
     return [float(row[f]) for f in DIRECTION_FIELDS if row[f] != ""]
 
 
@@ -224,7 +223,7 @@ def test_train_success_per_direction_is_logged_and_an_old_log_resumes(done_run, 
         assert min(rates) - 1e-4 <= float(r["success_rate"]) <= max(rates) + 1e-4
     # a progress.csv of an older release (no direction columns) resumes: its rows keep empty ones
     run = copy_run(done_run, tmp_path)
-    old = [{k: v for k, v in r.items() if not k.startswith("success_") or k == "success_rate"} for r in rows(run)]
+    old = [{k: v for k, v in r.items() if k not in DIRECTION_FIELDS} for r in rows(run)]
     with (run / "progress.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(old[0]))
         w.writeheader()

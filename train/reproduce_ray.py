@@ -105,7 +105,7 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
 
 
 def _wait_all(ray, pending: dict, reports: dict, failures: dict, runs: list, slots: int, every: float) -> None:
-    from train.reproduce import status_lines
+    from train.reproduce_status import status_lines
 
     last = 0.0
     while pending:
