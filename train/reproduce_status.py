@@ -19,9 +19,10 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
     from train.reproduce_tasks import is_locked
 
     lines, remaining_s, unknown, unfinished = [], 0.0, 0, 0
+    progress = {run.name: _progress(run.run_dir) for run in runs}  # each progress.csv read once
     for run in runs:
         n = run.config.iterations
-        done_it, times, recent = _progress(run.run_dir)
+        done_it, times, recent = progress[run.name]
         if (run.run_dir / "COMPLETE").exists():
             state = "done, evaluating" if run.name in evaluating else "done"
         elif is_locked(run.run_dir):
@@ -31,9 +32,7 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
         lines.append(f"  {run.name:<28} {state}")
         if not (run.run_dir / "COMPLETE").exists():
             unfinished += 1
-            per_it = _median(times) or _median(
-                [t for r in runs if r.layout == run.layout for t in _progress(r.run_dir)[1]]
-            )
+            per_it = _median(times) or _median([t for r in runs if r.layout == run.layout for t in progress[r.name][1]])
             if per_it is None:
                 unknown += 1
             else:
