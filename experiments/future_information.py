@@ -21,8 +21,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from env.task.config import EnvConfig
 from env.targets.trajectories import TrajectoryBank
+from env.task.config import EnvConfig
 from generate.scenario import load_scenario_set
 
 
@@ -54,13 +54,15 @@ def main(argv: list[str] | None = None) -> int:
         rows = np.flatnonzero(bank.filled)
         states, present = bank.states[rows], bank.present[rows]
         print(f"{root}: {len(rows)} scenarios, {int(present.sum())} target frames")
-        print("  future  guess error median / p99 / max [m]   |speed change| median / p99 [m/s]   moved median [m]")
+        print("  future    guess error median / p99 / max [m]   |dv| median / p99 [m/s]   moved [m]   |dheading| p99")
         for n in range(1, config.lookahead + 1):
             e = extrapolation_errors(states, present, n, config.step_length)
+            err, dv = e["error"], e["dv"]
             print(
-                f"  {n} ({n * config.step_length:.1f} s)  {np.median(e['error']):6.3f} / {np.percentile(e['error'], 99):5.3f} /"
-                f" {e['error'].max():5.3f}                 {np.median(e['dv']):5.3f} / {np.percentile(e['dv'], 99):5.3f}"
-                f"                    {np.median(e['moved']):5.2f}              {np.percentile(e['turned'], 99):5.3f}"
+                f"  {n} ({n * config.step_length:.1f} s)"
+                f"  {np.median(err):6.3f} / {np.percentile(err, 99):5.3f} / {err.max():5.3f}"
+                f"          {np.median(dv):5.3f} / {np.percentile(dv, 99):5.3f}"
+                f"         {np.median(e['moved']):5.2f}       {np.percentile(e['turned'], 99):5.3f}"
             )
     return 0
 
