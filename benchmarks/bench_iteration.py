@@ -6,7 +6,7 @@
 Generates a small four-way set (``--count`` scenarios, seed 0) once, then alternates between
 the two commits (each checked out into a git worktree under /tmp by ``bench_compare.worktree``;
 ``--after worktree`` measures this checkout): every repeat runs ``junction train`` of each commit
-for ``--iterations`` iterations with the paper's config (32 envs x 512 steps, minibatch 2048,
+for ``--iterations`` iterations with the paper's config (32 envs x 512 steps, the whole batch as one minibatch,
 10 epochs, 1 torch thread), in its own process at the same nice level, and reads the rollout and
 update seconds of every iteration but the first (warm-up: numba's compile, the bank) from its
 ``progress.csv``. Prints the medians, the ratios after/before and the machine's core count.

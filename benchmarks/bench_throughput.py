@@ -112,7 +112,7 @@ def bare_sumo(root: Path, tiles: int):
 
 
 def ppo_iteration(root: Path, repeats: int) -> tuple[float, float]:
-    """Median rollout and update seconds of the paper's config (32 x 512, batch 2048) with the batched env."""
+    """Median rollout and update seconds of the paper's config (32 x 512, the whole batch) with the batched env."""
     from train.config import TrainConfig
     from train.envs import make_vec_env
     from train.run import build_model

@@ -16,7 +16,7 @@ For the first ``--count`` scenarios of one goal direction in a split, drive the 
 
     python experiments/diagnose_direction.py /work/data/ablate/t150_c1_s1 \
         --scenarios /work/data/four-way --split val --direction right --count 8
-    python experiments/diagnose_direction.py results/agents/four-way_c1_seed0 \
+    python experiments/diagnose_direction.py results/release-0.2/agents/four-way_c1_seed0 \
         --scenarios scenarios/four-way --split test --direction left --count 8 --far 80
 """
 

@@ -1,7 +1,7 @@
 """Issue 12, round 15: can a run that lost a turn at the full budget get it back by exploring again?
 
-Copies a finished run (its checkpoint taken from a git commit, since finished runs' checkpoints
-are removed once exported), as ``OUT/control``, ``OUT/stdreset``, ``OUT/mid50`` and
+Copies a finished run (every file taken from a git commit, since finished runs' checkpoints are
+removed once exported; RUN is the run's path in that commit), as ``OUT/control``, ``OUT/stdreset``, ``OUT/mid50`` and
 ``OUT/sigma100``; in
 ``stdreset`` the policy's log-std is set back to ``log(--std)`` (SB3's initial 0.36 by default;
 the checkpoint's sha256 in ``state.json`` is updated), in ``mid50`` the config's ``mid_start`` is
@@ -33,13 +33,10 @@ def copy_run(run: Path, commit: str, dest: Path) -> None:
     if dest.exists():
         shutil.rmtree(dest)
     (dest / "checkpoint").mkdir(parents=True)
-    for name in ("config.json", "progress.csv", "run.json"):
-        shutil.copyfile(run / name, dest / name)
-    for name in FILES:
-        blob = subprocess.run(
-            ["git", "show", f"{commit}:{run.as_posix()}/checkpoint/{name}"], capture_output=True, check=True
-        ).stdout
-        (dest / "checkpoint" / name).write_bytes(blob)
+    for name in ("config.json", "progress.csv", "run.json", *(f"checkpoint/{f}" for f in FILES)):
+        show = ["git", "show", f"{commit}:{run.as_posix()}/{name}"]
+        blob = subprocess.run(show, capture_output=True, check=True).stdout
+        (dest / name).write_bytes(blob)
 
 
 def reset_std(run: Path, std: float) -> tuple[list[float], list[float]]:

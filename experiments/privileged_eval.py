@@ -7,7 +7,7 @@ same scenarios, deterministic: with no future state (as ``junction eval``), and 
 curriculum as in training (curriculum 2: ``pred`` honoured; curriculum 1: phase ``--phase``,
 0 = every future state). The difference is what the run still leans on the future states for.
 
-    python experiments/privileged_eval.py reproduce/runs/t-junction_c2_seed0 \
+    python experiments/privileged_eval.py results/release-0.2/reproduce/runs/t-junction_c2_seed0 \
         --scenarios scenarios/t-junction --split test
 """
 

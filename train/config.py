@@ -30,11 +30,11 @@ class PPOConfig:
 
     n_envs: int = 32  # parallel environments
     n_steps: int = 512  # time horizon per env and iteration
-    # SB3 minibatch; n_envs x n_steps or more: the whole batch in one minibatch, as CommonRoad-RL's ppo2.yml
-    # (``nminibatches: 1``; the paper's "batch size 16384" is n_envs x n_steps). 2048 (80 gradient steps an
-    # iteration, not 10): with the whole batch curriculum 1 had 3.4 % train success after 1.6 M steps, with
-    # 2048 58.3 % (15 s, seed 0, fit split: experiments/ablate_task.txt, docs/results.md)
-    batch_size: int = 2048
+    # SB3 minibatch: CommonRoad-RL's ppo2.yml ``nminibatches: 1``, the whole batch of n_envs x n_steps (the
+    # paper's "batch size 16384"), 10 gradient steps an iteration; any value >= n_envs x n_steps means the
+    # whole batch. Release 0.2's 2048 (80 steps) learned faster early but lost goal directions at the paper's
+    # budget where the whole batch kept them (round 19, experiments/fullbatch_pairs.sh, docs/results.md)
+    batch_size: int = 16384
     n_epochs: int = 10  # CommonRoad-RL's ppo2.yml ``noptepochs: 10`` (the paper is silent)
     gamma: float = 0.99
     gae_lambda: float = 0.95
