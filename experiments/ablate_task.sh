@@ -3,9 +3,10 @@
 # Four-way set (junction generate --layout four-way, seed 0), trained on the `fit` part of the train split,
 # evaluated on `val` (every 5th train scenario): the test split is never used here.
 # Each line: NAME CURRICULUM SEED [--set KEY=VALUE ...]; runs JOBS at once, 1 torch thread each.
-# Usage: experiments/ablate_task.sh SCENARIOS OUT [ITERATIONS] [JOBS] < experiments/ablate_task.txt
+# SPLIT=train trains on the whole train split instead (as `junction reproduce` does; round 19's pairs with the table).
+# Usage: [SPLIT=train] experiments/ablate_task.sh SCENARIOS OUT [ITERATIONS] [JOBS] < experiments/ablate_task.txt
 set -euo pipefail
-SCEN=${1:?scenario set}; OUT=${2:?output dir}; ITERS=${3:-100}; JOBS=${4:-2}
+SCEN=${1:?scenario set}; OUT=${2:?output dir}; ITERS=${3:-100}; JOBS=${4:-2}; SPLIT=${SPLIT:-fit}
 mkdir -p "$OUT"
 one() {
   local name=$1 cur=$2 seed=$3; shift 3
@@ -15,7 +16,7 @@ one() {
       junction train --resume "$run" --threads 1 --no-progress > "$OUT/$name.log" 2>&1
     else
       rm -rf "$run"
-      junction train --scenarios "$SCEN" --split fit --curriculum "$cur" --seed "$seed" --iterations "$ITERS" \
+      junction train --scenarios "$SCEN" --split "$SPLIT" --curriculum "$cur" --seed "$seed" --iterations "$ITERS" \
         --out "$OUT" --name "$name" --threads 1 --no-progress "$@" > "$OUT/$name.log" 2>&1
     fi
   fi
@@ -23,5 +24,5 @@ one() {
     >> "$OUT/$name.log" 2>&1
   echo "done $name"
 }
-export -f one; export SCEN OUT ITERS
+export -f one; export SCEN OUT ITERS SPLIT
 grep -vE '^\s*(#|$)' | xargs -P "$JOBS" -L 1 bash -c 'one "$@"' _
