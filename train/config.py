@@ -32,8 +32,9 @@ class PPOConfig:
     n_steps: int = 512  # time horizon per env and iteration
     # SB3 minibatch: CommonRoad-RL's ppo2.yml ``nminibatches: 1``, the whole batch of n_envs x n_steps (the
     # paper's "batch size 16384"), 10 gradient steps an iteration; any value >= n_envs x n_steps means the
-    # whole batch. Release 0.2's 2048 (80 steps) learned faster early but lost goal directions at the paper's
-    # budget where the whole batch kept them (round 19 of experiments/ablate_task.txt, docs/results.md)
+    # whole batch. A stored number, not derived: more envs or steps need it raised to stay one minibatch.
+    # Release 0.2's 2048 (80 steps) learned faster early but lost goal directions at the paper's budget
+    # where the whole batch kept them (round 19 of experiments/ablate_task.txt, docs/results.md)
     batch_size: int = 16384
     n_epochs: int = 10  # CommonRoad-RL's ppo2.yml ``noptepochs: 10`` (the paper is silent)
     gamma: float = 0.99

@@ -70,7 +70,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--batch-size",
         type=_whole(2),
-        help="SB3 minibatch, dividing envs x n-steps (default 16384; >= envs x n-steps: the whole batch)",
+        help=(
+            "SB3 minibatch, dividing envs x n-steps (default 16384, the whole batch of 32 x 512; >= envs x n-steps:"
+            " the whole batch; with more samples an iteration, pass their number to keep one minibatch)"
+        ),
     )
     p.add_argument("--checkpoint-every", type=pos, help="iterations between checkpoints (default 10)")
     p.add_argument(
