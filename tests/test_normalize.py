@@ -9,7 +9,7 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 
 from env.task.config import EnvConfig
 from env.task.observation import LAYOUT
-from train.config import TrainConfig
+from train.config import PPOConfig, TrainConfig
 from train.normalize import MaskedRunningMeanStd, normalize_observation
 from train.overrides import apply_overrides, parse_overrides
 
@@ -86,8 +86,10 @@ def test_overrides_parse_by_field_type_and_refuse_unknown_keys():
     assert cfg.env.waypoint_offsets == (2.0, 5.0, 10.0, 15.0, 25.0) and cfg.env.reward.goal == 1000.0
     assert cfg.split == "fit" and TrainConfig().env == EnvConfig()
     whole = apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=16384"]))
+    assert whole == TrainConfig() and whole.ppo.batch_size is None  # >= the batch: the whole batch, stored as None
     assert whole.ppo.minibatch == whole.ppo.samples_per_iteration == 16384
     assert apply_overrides(TrainConfig(), parse_overrides(["ppo.batch_size=99999"])).ppo.minibatch == 16384
+    assert apply_overrides(cfg, parse_overrides(["ppo.batch_size=none"])).ppo.batch_size is None
     for bad, msg in [
         ("env.time_ot=3", "unknown key 'env.time_ot'"),
         ("ppo.batch_size=x", "not a valid int"),
@@ -99,3 +101,22 @@ def test_overrides_parse_by_field_type_and_refuse_unknown_keys():
     ]:
         with pytest.raises(ValueError, match=msg):
             apply_overrides(TrainConfig(), parse_overrides([bad]))
+
+
+def test_the_whole_batch_follows_the_batch_and_hashes_as_the_number_it_was_stored_as():
+    """The default minibatch is the whole batch (ppo2.yml's ``nminibatches: 1``) at any envs x steps;
+    a table's record from when 16384 was the stored default keeps its hash."""
+    from train.reproduce import config_hash
+
+    assert PPOConfig().batch_size is None and PPOConfig().minibatch == 32 * 512
+    assert PPOConfig(n_envs=64).minibatch == 64 * 512 and PPOConfig(n_envs=40).minibatch == 40 * 512
+    old = TrainConfig(ppo=PPOConfig(batch_size=16384))  # the stored default of the table started in session 9
+    assert old == TrainConfig() and config_hash(old) == config_hash(TrainConfig())
+    assert config_hash(TrainConfig(ppo=PPOConfig(batch_size=2048))) != config_hash(TrainConfig())
+    # overrides apply at once: the config checks the final combination, in either order
+    for order in (["ppo.n_envs=40", "ppo.batch_size=640"], ["ppo.batch_size=640", "ppo.n_envs=40"]):
+        assert apply_overrides(TrainConfig(), parse_overrides(order)).ppo.minibatch == 640
+    both = ["ppo.batch_size=16384", "ppo.n_envs=64"]  # 2 minibatches of 16384, not the whole batch
+    assert apply_overrides(TrainConfig(), parse_overrides(both)).ppo.minibatch == 16384
+    with pytest.raises(ValueError, match="whole number >= 2 or null"):
+        PPOConfig(batch_size=1)

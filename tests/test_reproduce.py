@@ -136,7 +136,7 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
     ttc = json.loads((out / "baselines" / "four-way-ttc-test.json").read_text())
     assert rows["ttc"]["success"]["best"] == ttc["success_rate"] and ttc["episodes"] == report["episodes"]
     cfg = TrainConfig.load(out / "runs" / name / "config.json")
-    assert (cfg.ppo.n_envs, cfg.ppo.n_steps, cfg.ppo.batch_size, cfg.curriculum, cfg.seed) == (2, 32, 64, "c2", 1)
+    assert (cfg.ppo.n_envs, cfg.ppo.n_steps, cfg.ppo.minibatch, cfg.curriculum, cfg.seed) == (2, 32, 64, "c2", 1)
 
 
 @pytest.mark.slow

@@ -30,12 +30,12 @@ class PPOConfig:
 
     n_envs: int = 32  # parallel environments
     n_steps: int = 512  # time horizon per env and iteration
-    # SB3 minibatch: CommonRoad-RL's ppo2.yml ``nminibatches: 1``, the whole batch of n_envs x n_steps (the
-    # paper's "batch size 16384"), 10 gradient steps an iteration; any value >= n_envs x n_steps means the
-    # whole batch. A stored number, not derived: more envs or steps need it raised to stay one minibatch.
+    # SB3 minibatch; None (the default): the whole batch of n_envs x n_steps, CommonRoad-RL's ppo2.yml
+    # ``nminibatches: 1`` (the paper's "batch size 16384" at 32 x 512), 10 gradient steps an iteration at
+    # any n_envs or n_steps. A number at or above the batch is stored as None (the same training).
     # Release 0.2's 2048 (80 steps) learned faster early but lost goal directions at the paper's budget
     # where the whole batch kept them (round 19 of experiments/ablate_task.txt, docs/results.md)
-    batch_size: int = 16384
+    batch_size: int | None = None
     n_epochs: int = 10  # CommonRoad-RL's ppo2.yml ``noptepochs: 10`` (the paper is silent)
     gamma: float = 0.99
     gae_lambda: float = 0.95
@@ -82,9 +82,14 @@ class PPOConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"ppo.{name} must be a whole number >= 1, got {value!r}")
         n = self.samples_per_iteration
-        if isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 2:
-            raise ValueError(f"ppo.batch_size must be a whole number >= 2, got {self.batch_size!r}")
-        if self.batch_size < n and n % self.batch_size:  # a batch_size >= n is the whole batch
+        if self.batch_size is not None:
+            if isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 2:
+                raise ValueError(
+                    f"ppo.batch_size must be a whole number >= 2 or null (the whole batch), got {self.batch_size!r}"
+                )
+            if self.batch_size >= n:  # the whole batch, in its one stored form (so that equal trainings compare equal)
+                object.__setattr__(self, "batch_size", None)
+        if self.batch_size is not None and n % self.batch_size:
             raise ValueError(
                 f"ppo.batch_size {self.batch_size} must divide the {n} samples of an iteration "
                 f"(n_envs {self.n_envs} x n_steps {self.n_steps})"
@@ -98,8 +103,8 @@ class PPOConfig:
 
     @property
     def minibatch(self) -> int:
-        """SB3's ``batch_size``: :attr:`batch_size`, at most the whole batch."""
-        return min(self.batch_size, self.samples_per_iteration)
+        """SB3's ``batch_size``: :attr:`batch_size`, or the whole batch when it is None."""
+        return self.samples_per_iteration if self.batch_size is None else self.batch_size
 
 
 @dataclass(frozen=True)

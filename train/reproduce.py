@@ -62,7 +62,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override the run config, e.g. env.time_out=30 or ppo.batch_size=16384 (repeatable)",
+        help="override the run config, e.g. env.time_out=30 or ppo.batch_size=2048 (repeatable)",
     )
     p.add_argument("--address", help="join this Ray cluster ('auto': the one `ray start` made here)")
     p.add_argument("--cpus", type=int, help="CPUs of the local Ray (default: all cores; ignored with --address)")
@@ -110,6 +110,9 @@ _ADDED_SETTINGS = {
 
 def config_hash(cfg: TrainConfig) -> str:
     data = cfg.to_dict()
+    # the minibatch SB3 gets, not its stored form: the whole batch (None) hashes as the number of samples
+    # it is, as tables stored it before None meant the whole batch
+    data["ppo"]["batch_size"] = cfg.ppo.minibatch
     for (*path, key), old in _ADDED_SETTINGS.items():
         group = data
         for name in path:

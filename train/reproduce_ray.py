@@ -3,7 +3,7 @@
 Only work that is missing is submitted: a run holding ``COMPLETE`` gets no training task, and a
 policy whose report matches its iteration and scenario set gets no evaluation task. Each
 training task asks for ``--cpus-per-run`` CPUs and uses as many torch threads; evaluations and
-the TTC / random baselines ask for one CPU.
+the TTC / random baselines ask for one CPU and go to Ray before any further training (:class:`Queue`).
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from sumo_net.errors import JunctionError
 from train.reproduce_tasks import EVAL_FILE, evaluate, train_run
@@ -61,7 +63,7 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
     ({name: eval report}, {name: error}) when all tasks have ended."""
     from train.reproduce_tasks import pack_set
 
-    reports, failures, pending = dict(work["reports"]), {}, {}
+    reports, failures = dict(work["reports"]), {}
     todo_train, todo_eval, baselines = work["train"], work["eval"], work["baselines"]
     if not (todo_train or todo_eval or baselines):
         print(f"all {len(runs)} runs trained and evaluated; nothing to do")
@@ -77,56 +79,114 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
         k, retries = args.cpus_per_run, args.retries
         train_task = ray.remote(train_run).options(num_cpus=k, max_retries=retries)
         eval_task = ray.remote(evaluate).options(num_cpus=1, max_retries=retries)
-        trained = {}
-        for run in todo_train:
+
+        def run_eval(run) -> Task:
             root, digest = sets[run.layout]
-            trained[run.name] = train_task.remote(str(run.run_dir), str(root), digest, blobs[run.layout], k)
-            pending[trained[run.name]] = ("train", run.name)
-        for run in todo_eval:
-            root, digest = sets[run.layout]
-            ref = eval_task.remote(
-                str(run.run_dir),
-                str(root),
-                digest,
-                blobs[run.layout],
-                str(run.run_dir / EVAL_FILE),
-                trained.get(run.name),
-            )
-            pending[ref] = ("eval", run.name)
-        for layout, name, out, env_config, policy_hash in baselines:
+            args_ = (str(run.run_dir), str(root), digest, blobs[run.layout], str(run.run_dir / EVAL_FILE))
+            return Task("eval", run.name, 1, lambda: eval_task.remote(*args_))
+
+        def baseline_eval(layout, name, out, env_config, policy_hash) -> Task:
             root, digest = sets[layout]
-            ref = eval_task.remote(name, str(root), digest, blobs[layout], str(out), None, env_config, policy_hash)
-            pending[ref] = ("eval", f"{layout}_{name}")
-        slots = max(1, int(ray.cluster_resources().get("CPU", 1) // k))
-        _wait_all(ray, pending, reports, failures, runs, slots, args.progress_every)
+            args_ = (name, str(root), digest, blobs[layout], str(out), None, env_config, policy_hash)
+            return Task("eval", f"{layout}_{name}", 1, lambda: eval_task.remote(*args_))
+
+        def run_train(run) -> Task:
+            root, digest = sets[run.layout]
+            args_ = (str(run.run_dir), str(root), digest, blobs[run.layout], k)
+            return Task("train", run.name, k, lambda: train_task.remote(*args_))
+
+        training = {run.name for run in todo_train}
+        queue = Queue(
+            evals=[run_eval(r) for r in todo_eval if r.name not in training] + [baseline_eval(*b) for b in baselines],
+            trainings=[run_train(r) for r in todo_train],
+            after_training={r.name: run_eval(r) for r in todo_eval if r.name in training},
+            cpus=ray.cluster_resources().get("CPU", 1),
+        )
+        slots = max(1, int(queue.cpus // k))
+        _wait_all(ray, queue, reports, failures, runs, slots, args.progress_every)
     finally:
         ray.shutdown()
     return reports, failures
 
 
-def _wait_all(ray, pending: dict, reports: dict, failures: dict, runs: list, slots: int, every: float) -> None:
+@dataclass(frozen=True)
+class Task:
+    """One Ray task not yet handed to Ray: ``start()`` submits it and returns its ObjectRef."""
+
+    kind: str  # "train" or "eval"
+    name: str
+    cpus: float
+    start: Callable[[], object]
+
+
+class Queue:
+    """The order in which tasks go to Ray: an evaluation (1 CPU, minutes) before another training
+    (hours), so that a run's success rate is in the table when its training ends, not when every
+    training has (with all tasks submitted at once, Ray ran the queued trainings first). Tasks are
+    handed to Ray while their CPUs fit the cluster's (Ray's "limit pending tasks" pattern, with
+    ray.wait); Ray places them on nodes."""
+
+    def __init__(self, evals: list[Task], trainings: list[Task], after_training: dict[str, Task], cpus: float):
+        self.evals, self.trainings, self.after_training = list(evals), list(trainings), dict(after_training)
+        self.cpus, self.used, self.pending = float(cpus), 0.0, {}
+
+    def submit(self) -> None:
+        """Hand Ray what fits, evaluations first; a training never takes a CPU an evaluation waits for.
+        One task always goes when none is pending (a task wider than the cluster then waits in Ray)."""
+        for todo in (self.evals, self.trainings):
+            while todo and (self.used + todo[0].cpus <= self.cpus + 1e-9 or not self.pending):
+                task = todo.pop(0)
+                self.pending[task.start()] = task
+                self.used += task.cpus
+            if todo:
+                return
+
+    def done(self, ref, ok: bool) -> Task:
+        """The ended task; a training that succeeded queues its run's evaluation."""
+        task = self.pending.pop(ref)
+        self.used -= task.cpus
+        later = self.after_training.pop(task.name, None) if task.kind == "train" else None
+        if ok and later is not None:
+            self.evals.append(later)
+        return task
+
+    def evaluating(self) -> set[str]:
+        """Names whose evaluation is running or queued."""
+        return {t.name for t in (*self.pending.values(), *self.evals) if t.kind == "eval"}
+
+    def __bool__(self) -> bool:
+        return bool(self.pending or self.evals or self.trainings)
+
+
+def _wait_all(ray, queue: Queue, reports: dict, failures: dict, runs: list, slots: int, every: float) -> None:
     from train.reproduce_status import status_lines
 
     last = 0.0
-    while pending:
+    queue.submit()
+    while queue:
         # short waits: Python runs a Ctrl-C's KeyboardInterrupt only between them
-        ready, _ = ray.wait(list(pending), num_returns=1, timeout=min(1.0, max(0.1, every)))
+        ready, _ = ray.wait(list(queue.pending), num_returns=1, timeout=min(1.0, max(0.1, every)))
         for ref in ready:
-            kind, name = pending.pop(ref)
             try:
-                result = ray.get(ref)
+                result, ok = ray.get(ref), True
             except Exception as exc:  # a task's exception or a worker that died more often than --retries
-                failures[name] = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-                continue
-            if kind == "eval":
-                reports[name] = result
-                print(f"evaluated {name}: success {result['success_rate']:.2%} of {result['episodes']}", flush=True)
+                result, ok = exc, False
+            task = queue.done(ref, ok)
+            if not ok:
+                failures[task.name] = (
+                    str(result).strip().splitlines()[-1] if str(result).strip() else type(result).__name__
+                )
+            elif task.kind == "eval":
+                reports[task.name] = result
+                print(
+                    f"evaluated {task.name}: success {result['success_rate']:.2%} of {result['episodes']}", flush=True
+                )
             else:
-                print(f"trained {name}", flush=True)
+                print(f"trained {task.name}", flush=True)
+        queue.submit()
         now = time.monotonic()
-        if now - last >= every or not pending:
-            evaluating = {n for kind, n in pending.values() if kind == "eval"}
+        if now - last >= every or not queue:
             print(time.strftime("%H:%M:%S") + " progress:", flush=True)
-            print("\n".join(status_lines(runs, evaluating, slots)), flush=True)
+            print("\n".join(status_lines(runs, queue.evaluating(), slots)), flush=True)
             last = now
     sys.stdout.flush()

@@ -71,8 +71,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "--batch-size",
         type=_whole(2),
         help=(
-            "SB3 minibatch, dividing envs x n-steps (default 16384, the whole batch of 32 x 512; >= envs x n-steps:"
-            " the whole batch; with more samples an iteration, pass their number to keep one minibatch)"
+            "SB3 minibatch, dividing envs x n-steps (default: the whole batch, one minibatch of envs x n-steps as "
+            "in CommonRoad-RL's ppo2.yml; a number >= envs x n-steps also means the whole batch)"
         ),
     )
     p.add_argument("--checkpoint-every", type=pos, help="iterations between checkpoints (default 10)")

@@ -221,7 +221,8 @@ def plot_layout(layout: str, rows: dict, runs: dict[str, list[dict]], out_dir: P
     ax_s.set(xlabel="environment steps", ylabel="train success rate", ylim=(0, 1), title=f"{layout}: train success")
     for ax in (ax_r, ax_s):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:  # no curve yet (no run has a progress row): no legend
+            ax.legend(fontsize=8)
     fig.tight_layout()
     curves_png = out_dir / f"{layout}-training.png"
     _save(fig, curves_png)
