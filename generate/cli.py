@@ -22,6 +22,16 @@ def _targets(text: str) -> tuple[int, int]:
     return lo_i, hi_i
 
 
+def _speeds(text: str) -> tuple[float, float]:
+    try:
+        lo, sep, hi = text.partition("-")
+        lo_f = float(lo)
+        hi_f = float(hi) if sep else lo_f
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected MIN-MAX in m/s (e.g. 5-10; 0: at rest), got {text!r}") from None
+    return lo_f, hi_f
+
+
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     g = sub.add_parser("generate", help="sample a scenario set (paper section V-A)")
     g.add_argument("--layout", choices=sorted(PAPER_COUNTS), default="four-way")
@@ -31,6 +41,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--test-fraction", type=float, help="share in the test split (default: the paper's)")
     g.add_argument(
         "--targets", type=_targets, help="MIN-MAX targets per scenario, at most 5 (default: one per other arm)"
+    )
+    g.add_argument(
+        "--ego-speed",
+        type=_speeds,
+        metavar="MIN-MAX",
+        help="the ego's start speed [m/s], uniform (default: 0 = at rest for the four-way, as the paper; "
+        "5-10 for the T-junction, whose egos start moving)",
     )
     g.add_argument(
         "--force",
@@ -49,9 +66,14 @@ def run_generate(args: argparse.Namespace) -> int:
 
     try:
         settings = default_settings(
-            args.layout, count=args.count, seed=args.seed, test_fraction=args.test_fraction, targets=args.targets
+            args.layout,
+            count=args.count,
+            seed=args.seed,
+            test_fraction=args.test_fraction,
+            targets=args.targets,
+            ego_speed=args.ego_speed,
         )
-    except ValueError as exc:  # the sampler's checks of --count, --seed, --test-fraction, --targets
+    except ValueError as exc:  # the sampler's checks of --count, --seed, --test-fraction, --targets, --ego-speed
         raise UsageError(str(exc)) from None
     out = args.out or Path("scenarios") / args.layout
     generate_set(settings, out, force=args.force, progress=lambda it: tqdm(it, desc=f"{args.layout}", unit="scenario"))
@@ -76,6 +98,8 @@ def run_info(args: argparse.Namespace) -> int:
         print("    targets per scenario: " + ", ".join(f"{k}: {v}" for k, v in sorted(ntargets.items())))
         if speeds:
             print(f"    target speeds: {min(speeds):.2f} .. {max(speeds):.2f} m/s")
+        v0 = [s.ego.speed for s in scs]
+        print(f"    ego start speeds: {min(v0):.2f} .. {max(v0):.2f} m/s" if max(v0) > 0 else "    egos start at rest")
         ego = [s.ego.s for s in scs]
         print(f"    ego start (arc length on its lane): {min(ego):.1f} .. {max(ego):.1f} m")
     return 0

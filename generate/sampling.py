@@ -1,15 +1,19 @@
 """Scenario sampling as in the paper, section V-A.
 
-The ego spawns at rest at a random position in lane 1 (the incoming lane of ``ego_arm``),
-heading along its lane; its goal is the left, straight or right exit lane, chosen at random.
-Targets spawn at random positions in the other arms' incoming lanes (lanes 2, 3, 4) with
-speeds uniform in [5, 10] m/s, each on a fixed route through the junction with a random turn.
+The ego spawns at a random position in lane 1 (the incoming lane of ``ego_arm``), heading along
+its lane: at rest in the four-way set ("The ego-vehicle always starts at rest"), moving in the
+T-junction set, whose CommonRoad ``ZAM_Tjunction`` scenarios have "ego-vehicles and target-vehicles
+initialized at different positions with different velocities" (speeds uniform in ``ego_speed``).
+Its goal is the left, straight or right exit lane, chosen at random. Targets spawn at random
+positions in the other arms' incoming lanes (lanes 2, 3, 4) with speeds uniform in [5, 10] m/s,
+each on a fixed route through the junction with a random turn.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -23,6 +27,9 @@ from sumo_net.layout import Layout
 
 #: Paper's set sizes: (scenarios, test scenarios) per layout.
 PAPER_COUNTS = {"four-way": (2000, 600), "t-junction": (544, 164)}
+#: [m/s] the T-junction ego's start speed: the paper's T-junction egos start "with different velocities"
+#: without a range; its one stated range is the targets' [5, 10] (the public ZAM_Tjunction-1_42_T-1's ego: 5.6)
+T_EGO_SPEED = (5.0, 10.0)
 MAX_TARGETS = 5
 _PLACEMENT_RESTARTS = 50  # fresh attempts at placing a scenario's targets
 
@@ -40,6 +47,10 @@ class GeneratorSettings:
     ego_stop_distance: tuple[float, float] = (5.0, 45.0)  # [m] ego centre to the stop line
     target_stop_distance: tuple[float, float] = (15.0, 70.0)  # [m] target front to the stop line
     target_speed: tuple[float, float] = (5.0, 10.0)  # [m/s]
+    # [m/s] the ego's start speed, uniform in [a, b], drawn from a stream of its own (so a set that differs
+    # only here has the same positions, goals and targets); (0, 0): at rest, and left out of
+    # to_dict (sets made before this setting keep their manifests and hashes)
+    ego_speed: tuple[float, float] = (0.0, 0.0)
     target_spacing: float = 15.0  # [m] least gap between fronts of targets in one lane
     # [m] goal stretch along the exit lane, from its start, as CommonRoad's goals are whole exit lanelets
     # (public ZAM_Tjunction-1_42_T-1); release 0.1 started it 10 m into the lane
@@ -58,7 +69,7 @@ class GeneratorSettings:
             raise ValueError(f"count must be >= 1, got {self.count}")
         if not (isinstance(self.seed, int) and 0 <= self.seed < 2**63):
             raise ValueError(f"seed must be an integer in [0, 2**63), got {self.seed}")
-        for name in ("ego_stop_distance", "target_stop_distance", "target_speed", "goal_s"):
+        for name in ("ego_stop_distance", "target_stop_distance", "target_speed", "ego_speed", "goal_s"):
             a, b = getattr(self, name)
             if not (0 <= a <= b):
                 raise ValueError(f"{name} must be an interval 0 <= a <= b, got {a}, {b}")
@@ -68,7 +79,10 @@ class GeneratorSettings:
         return round(self.count * self.test_fraction)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        data = asdict(self)
+        if self.ego_speed == (0.0, 0.0):
+            del data["ego_speed"]
+        return data
 
 
 def default_settings(layout: str, **overrides) -> GeneratorSettings:
@@ -76,6 +90,8 @@ def default_settings(layout: str, **overrides) -> GeneratorSettings:
     count, n_test = PAPER_COUNTS[layout]
     n_other = 3 if layout == "four-way" else 2
     base = {"layout": layout, "count": count, "test_fraction": n_test / count, "targets": (n_other, n_other)}
+    if layout == "t-junction":  # "initialized ... with different velocities"; the paper states one range, the targets'
+        base["ego_speed"] = T_EGO_SPEED
     base.update({k: v for k, v in overrides.items() if v is not None})
     return GeneratorSettings(**base)
 
@@ -154,10 +170,14 @@ class Sampler:
                 f"{scenario_id}: could not place {n} targets on {picks} without overlap "
                 f"(target_spacing {st.target_spacing} m, target_stop_distance {st.target_stop_distance} m)"
             )
+        speed = 0.0
+        if st.ego_speed != (0.0, 0.0):  # its own stream, so that the rest of the set is the at-rest set's
+            own = np.random.default_rng([st.seed, zlib.crc32(scenario_id.encode())])
+            speed = round(float(own.uniform(*st.ego_speed)), 3)
         return Scenario(
             id=scenario_id,
             split=split,
-            ego=Ego(ego_lane, round(float(ego_s), 3)),
+            ego=Ego(ego_lane, round(float(ego_s), 3), speed),
             goal=goal,
             targets=tuple(targets),
             vtypes=(st.vtype,),

@@ -68,7 +68,7 @@ class Target:
 
 @dataclass(frozen=True)
 class Ego:
-    """The ego's start: at rest, its centre at arc length ``s`` along ``lane``."""
+    """The ego's start: its centre at arc length ``s`` along ``lane``, heading along it at ``speed``."""
 
     lane: str
     s: float  # [m]

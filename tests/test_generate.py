@@ -97,9 +97,10 @@ def test_default_split_sizes(paper_sets):
 @pytest.mark.parametrize("layout", ["four-way", "t-junction"])
 @pytest.mark.slow
 def test_sampled_scenarios_follow_the_paper(layout, paper_sets, fourway_net, tjunction_net):
-    """Ego at rest on lane 1 (S_in) 5..45 m before the stop line, goal left/straight/right on
-    the matching exit; one target per other arm, 15..70 m before the stop line at 5..10 m/s,
-    on a route through the junction."""
+    """Ego on lane 1 (S_in) 5..45 m before the stop line, at rest in the four-way set ("always
+    starts at rest"), at 5..10 m/s in the T-junction set ("initialized ... with different
+    velocities"); goal left/straight/right on the matching exit; one target per other arm,
+    15..70 m before the stop line at 5..10 m/s, on a route through the junction."""
     net_file = fourway_net if layout == "four-way" else tjunction_net
     net = read_net(str(net_file))
     st = default_settings(layout)
@@ -109,7 +110,8 @@ def test_sampled_scenarios_follow_the_paper(layout, paper_sets, fourway_net, tju
     other_arms = {f"{a}_in" for a in Layout(layout).arms if a != "S"}
     goals = collections.Counter()
     for sc in scenarios:
-        assert sc.ego.lane == "S_in_0" and sc.ego.speed == 0.0
+        assert sc.ego.lane == "S_in_0"
+        assert sc.ego.speed == 0.0 if layout == "four-way" else 5.0 <= sc.ego.speed <= 10.0
         assert 5.0 <= net.getLane("S_in_0").getLength() - sc.ego.s <= 45.0
         assert sc.goal.lane == f"{EGO_EXITS[layout][sc.goal.direction]}_0"
         assert (sc.goal.s_min, sc.goal.s_max, sc.goal.heading_tolerance) == (0.0, 30.0, 0.2)  # from the lane start

@@ -159,9 +159,18 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
         if layout not in given and not (root / MANIFEST).exists():
             print(f"generating the paper's {layout} scenario set in {root} ...", file=sys.stderr, flush=True)
             generate_set(default_settings(layout), root, force=True)
-        kind = load_scenario_set(root).layout.kind
-        if kind != layout:
-            raise UsageError(f"{root} is a {kind} scenario set, not {layout}")
+        sset = load_scenario_set(root)
+        if sset.layout.kind != layout:
+            raise UsageError(f"{root} is a {sset.layout.kind} scenario set, not {layout}")
+        if layout not in given:  # the default set must be the paper's, not one an older release generated
+            want = json.loads(json.dumps(default_settings(layout).to_dict()))
+            changed = sorted(k for k in {**want, **sset.settings} if want.get(k) != sset.settings.get(k))
+            if changed:
+                raise UsageError(
+                    f"{root} was generated with other settings than the paper's {layout} defaults (differs in "
+                    f"{', '.join(changed)}): regenerate it (junction generate --layout {layout} --out {root} "
+                    f"--force) or pass --scenarios {layout}=DIR to train on it"
+                )
         sets[layout] = (root.resolve(), scenario_set_hash(root))
     return sets
 

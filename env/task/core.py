@@ -68,7 +68,7 @@ class JunctionCore:
 
     # ------------------------------------------------------------ episodes
     def reset(self, e: int, road: RoadGeometry, ego_s: float, ego_speed: float, tolerance: float) -> None:
-        """Start env ``e``'s ego at rest at arc length ``ego_s`` of its reference path."""
+        """Start env ``e``'s ego at arc length ``ego_s`` of its reference path, heading along it at ``ego_speed``."""
         self.paths.set(e, road)
         x, y, h = self.paths.sample(np.array([[ego_s]]), np.array([e]))[0, 0, :3]
         b = self.params.b

@@ -124,12 +124,14 @@ def drive(driver: str, obs: np.ndarray, action_dim: int, rng: np.random.Generato
 
 # ------------------------------------------------------------ runs
 def make_sets(root: Path) -> dict[str, Path]:
-    """The two small scenario sets under ``root`` (deterministic in ``SET_SEED``)."""
+    """The two small scenario sets under ``root`` (deterministic in ``SET_SEED``). Their egos start at
+    rest in both layouts, as the golden file was recorded: it pins the engine, not the sampler's
+    defaults (the T-junction's moving start is tested in tests/test_ego_speed.py)."""
     from generate.sampling import default_settings
     from generate.writer import generate_set
 
     return {
-        lay: generate_set(default_settings(kind, count=SET_COUNT, seed=SET_SEED), root / lay)
+        lay: generate_set(default_settings(kind, count=SET_COUNT, seed=SET_SEED, ego_speed=(0.0, 0.0)), root / lay)
         for lay, kind in LAYOUTS.items()
     }
 
