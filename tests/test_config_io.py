@@ -59,6 +59,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
     old = TrainConfig().to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"]
+    old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(TrainConfig()) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
     sde = from_dict(TrainConfig, {"ppo": {"use_sde": True}})
     assert config_hash(sde) != config_hash(TrainConfig())

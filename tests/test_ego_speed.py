@@ -5,7 +5,6 @@ netconvert and libsumo."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -16,14 +15,14 @@ from generate.sampling import T_EGO_SPEED, default_settings
 from generate.scenario import load_scenario_set, scenario_set_hash
 from generate.writer import generate_set
 from sumo_net.errors import UsageError
-from tests.conftest import SET_COUNT
 
 
 @pytest.fixture(scope="module")
-def at_rest_tset(tmp_path_factory: pytest.TempPathFactory, sumo_cache: Path) -> Path:
+def at_rest_tset(tmp_path_factory: pytest.TempPathFactory, tjunction_set: Path) -> Path:
     """The T-junction set of ``tjunction_set`` (same count and seed) with the egos at rest."""
+    count = load_scenario_set(tjunction_set).settings["count"]
     out = tmp_path_factory.mktemp("t-at-rest") / "t-junction"
-    return generate_set(default_settings("t-junction", count=SET_COUNT, seed=0, ego_speed=(0.0, 0.0)), out)
+    return generate_set(default_settings("t-junction", count=count, seed=0, ego_speed=(0.0, 0.0)), out)
 
 
 def test_only_the_t_junction_ego_speed_differs_from_an_at_rest_set(tjunction_set, at_rest_tset):
@@ -64,4 +63,3 @@ def test_reproduce_refuses_a_default_set_from_other_settings(at_rest_tset, tmp_p
         resolve_sets(args, ["t-junction"])
     given = argparse.Namespace(scenarios=[f"t-junction={at_rest_tset}"], scenarios_root=root)
     assert resolve_sets(given, ["t-junction"])["t-junction"][0] == at_rest_tset.resolve()  # named: used as is
-    assert json.loads((at_rest_tset / "manifest.json").read_text())["settings"]["count"] == SET_COUNT
