@@ -30,6 +30,7 @@ PAPER_COUNTS = {"four-way": (2000, 600), "t-junction": (544, 164)}
 #: [m/s] the T-junction ego's start speed: the paper's T-junction egos start "with different velocities"
 #: without a range; its one stated range is the targets' [5, 10] (the public ZAM_Tjunction-1_42_T-1's ego: 5.6)
 T_EGO_SPEED = (5.0, 10.0)
+EGO_V_MAX = 45.8  # [m/s] KS vehicle 1's v_max (env.physics.dynamics.VehicleParams)
 MAX_TARGETS = 5
 _PLACEMENT_RESTARTS = 50  # fresh attempts at placing a scenario's targets
 
@@ -71,8 +72,11 @@ class GeneratorSettings:
             raise ValueError(f"seed must be an integer in [0, 2**63), got {self.seed}")
         for name in ("ego_stop_distance", "target_stop_distance", "target_speed", "ego_speed", "goal_s"):
             a, b = getattr(self, name)
-            if not (0 <= a <= b):
-                raise ValueError(f"{name} must be an interval 0 <= a <= b, got {a}, {b}")
+            if not (0 <= a <= b < math.inf):
+                raise ValueError(f"{name} must be a finite interval 0 <= a <= b, got {a}, {b}")
+            object.__setattr__(self, name, (float(a), float(b)))  # one form: a list from JSON hashes as the tuple
+        if self.ego_speed[1] > EGO_V_MAX:
+            raise ValueError(f"ego_speed {self.ego_speed[1]} m/s is above the ego's top speed {EGO_V_MAX} m/s")
 
     @property
     def n_test(self) -> int:
@@ -234,4 +238,23 @@ def _segment_at(shape, s: float):
     return shape[-2][:2], shape[-1][:2]
 
 
-__all__ = ["PAPER_COUNTS", "GeneratorSettings", "GeometryError", "Sampler", "default_settings"]
+def stale_default_set(root: Path, layout: str) -> str | None:
+    """Why the set at ``root`` is not the one :func:`default_settings` makes for ``layout`` (e.g.
+    one an older release generated at the default place), as a one-line error; None if it is."""
+    import json
+
+    from generate.scenario import load_scenario_set
+
+    have = load_scenario_set(root).settings
+    want = json.loads(json.dumps(default_settings(layout).to_dict()))  # the manifest's JSON form
+    changed = sorted(k for k in {**want, **have} if want.get(k) != have.get(k))
+    if not changed:
+        return None
+    return (
+        f"{root} was generated with other settings than the paper's {layout} defaults (differs in "
+        f"{', '.join(changed)}): regenerate it (junction generate --layout {layout} --out {root} --force) "
+        f"or pass its directory as --scenarios to train on it"
+    )
+
+
+__all__ = ["PAPER_COUNTS", "GeneratorSettings", "GeometryError", "Sampler", "default_settings", "stale_default_set"]

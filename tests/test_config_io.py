@@ -61,6 +61,10 @@ def test_settings_added_later_keep_an_older_tables_hash():
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(TrainConfig()) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
+    # a smaller batch stored the same 16384 (then too the whole batch): its table's hash holds as well
+    small = from_dict(TrainConfig, {"ppo": {"n_envs": 16}})
+    old_small = {**old, "ppo": {**old["ppo"], "n_envs": 16}}
+    assert config_hash(small) == hashlib.sha256(json.dumps(old_small, sort_keys=True).encode()).hexdigest()
     sde = from_dict(TrainConfig, {"ppo": {"use_sde": True}})
     assert config_hash(sde) != config_hash(TrainConfig())
     for changed in ({"c1_ramp": 5}, {"oversample_failures": 0.5}, {"mid_start": 0.25}):

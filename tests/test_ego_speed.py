@@ -28,7 +28,8 @@ def at_rest_tset(tmp_path_factory: pytest.TempPathFactory, tjunction_set: Path) 
 def test_only_the_t_junction_ego_speed_differs_from_an_at_rest_set(tjunction_set, at_rest_tset):
     moving, rest = load_scenario_set(tjunction_set).scenarios, load_scenario_set(at_rest_tset).scenarios
     lo, hi = T_EGO_SPEED
-    assert all(lo <= s.ego.speed <= hi for s in moving) and len({s.ego.speed for s in moving}) == len(moving)
+    assert all(lo <= s.ego.speed <= hi for s in moving)
+    assert np.ptp([s.ego.speed for s in moving]) > 0.5 * (hi - lo)  # spread over the range, not one value
     assert all(s.ego.speed == 0.0 for s in rest)
     for m, r in zip(moving, rest, strict=True):  # the speed has its own stream: the rest is the same
         assert (m.id, m.split, m.ego.lane, m.ego.s) == (r.id, r.split, r.ego.lane, r.ego.s)
@@ -63,3 +64,22 @@ def test_reproduce_refuses_a_default_set_from_other_settings(at_rest_tset, tmp_p
         resolve_sets(args, ["t-junction"])
     given = argparse.Namespace(scenarios=[f"t-junction={at_rest_tset}"], scenarios_root=root)
     assert resolve_sets(given, ["t-junction"])["t-junction"][0] == at_rest_tset.resolve()  # named: used as is
+
+
+def test_junction_train_refuses_a_default_set_from_other_settings(at_rest_tset, tmp_path, monkeypatch):
+    from train.run import default_scenarios
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "scenarios").mkdir()
+    (tmp_path / "scenarios" / "t-junction").symlink_to(at_rest_tset, target_is_directory=True)
+    with pytest.raises(UsageError, match=r"differs in count, ego_speed\).*--scenarios DIR"):
+        default_scenarios("t-junction")
+
+
+@pytest.mark.parametrize(
+    ("speed", "msg"), [((0.0, float("inf")), "finite interval"), ((5.0, 50.0), "above the ego's top speed")]
+)
+def test_an_ego_speed_out_of_range_is_refused_by_name(speed, msg):
+    with pytest.raises(ValueError, match=f"ego_speed.*{msg}|{msg}.*ego_speed|ego_speed 50.0 m/s is {msg}"):
+        default_settings("t-junction", ego_speed=speed)
+    assert default_settings("t-junction", ego_speed=[5, 10]).to_dict()["ego_speed"] == (5.0, 10.0)

@@ -229,6 +229,7 @@ def test_refuses_another_scenario_set_or_config_in_the_same_dir(reproduced, tmp_
     assert r.returncode == 2 and "scenario set sha256" in r.stderr and "reproduce.json" in r.stderr
     r = junction(*reproduce_args(reproduced["scenarios"], reproduced["out"], "--set", "env.time_out=30"))
     assert r.returncode == 2 and "another run config" in r.stderr, r.stderr
+    assert "it differs in env.time_out (stored 150.0, now 30.0)" in r.stderr, r.stderr  # names what differs
     r = junction(*reproduce_args(reproduced["scenarios"], tmp_path / "o", "--set", "ppo.batch_size=big"))
     assert r.returncode == 2
     assert r.stderr.startswith("junction reproduce: error: --set ppo.batch_size=big: not a valid int"), r.stderr

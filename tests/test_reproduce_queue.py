@@ -15,7 +15,7 @@ def test_an_evaluation_takes_the_next_free_cpu_before_any_further_training():
     trainings = _tasks("train", "ABC", 1, started)
     evals = {t.name: t for t in _tasks("eval", "ABC", 1, started)}
     baseline = _tasks("eval", "T", 1, started)
-    queue = Queue(evals=baseline, trainings=trainings, after_training=evals, cpus=2)
+    queue = Queue(evals=baseline, trainings=trainings, after_training=evals, cpus=lambda: 2)
     queue.submit()
     assert started == ["eval T", "train A"]  # the baseline first; both CPUs busy, B waits
     queue.done("ref eval T", ok=True)
@@ -38,9 +38,20 @@ def test_an_evaluation_takes_the_next_free_cpu_before_any_further_training():
 
 def test_a_task_wider_than_the_cluster_still_goes_to_ray_alone():
     started: list[str] = []
-    queue = Queue(evals=[], trainings=_tasks("train", "AB", 4, started), after_training={}, cpus=2)
+    queue = Queue(evals=[], trainings=_tasks("train", "AB", 4, started), after_training={}, cpus=lambda: 2)
     queue.submit()
     assert started == ["train A"]  # Ray holds it until a node has 4 CPUs; B waits for it
     queue.done("ref train A", ok=True)
     queue.submit()
     assert started == ["train A", "train B"]
+
+
+def test_cpus_joining_later_are_used():
+    started: list[str] = []
+    cpus = [1.0]
+    queue = Queue(evals=[], trainings=_tasks("train", "ABC", 1, started), after_training={}, cpus=lambda: cpus[0])
+    queue.submit()
+    assert started == ["train A"]
+    cpus[0] = 3.0  # two more nodes joined the cluster
+    queue.submit()
+    assert started == ["train A", "train B", "train C"]

@@ -125,7 +125,7 @@ class TrainConfig:
     # (train/prioritize.py); 0: uniformly, as the paper. A deviation, for the lost-direction mode
     oversample_failures: float = 0.0
     # share of training episodes that start part-way along the route, moving, with the targets at that time
-    # (env.adapters.adapter.Engine.set_mid_start); 0: every ego starts at rest in its start lane, as the paper.
+    # (env.adapters.adapter.Engine.set_mid_start); 0: every ego starts where its scenario puts it, as the paper.
     # A deviation, for the lost-direction mode: it puts the ego into turns it would otherwise stop before
     mid_start: float = 0.0
     ppo: PPOConfig = field(default_factory=PPOConfig)

@@ -96,19 +96,28 @@ def parse_overrides(items: list[str] | None) -> dict[str, str]:
     return out
 
 
-def apply_overrides(cfg, overrides: dict[str, str]):
+def apply_overrides(cfg, overrides: dict[str, str], values: dict[str, Any] | None = None):
     """A copy of ``cfg`` (a frozen dataclass) with the dotted ``overrides`` applied, all at once: their
     order does not matter, and the config's checks see the final combination (``ppo.n_envs=40
-    ppo.batch_size=640`` works in either order)."""
+    ppo.batch_size=640`` works in either order). ``values``: dotted fields already typed (a
+    command's own flags, e.g. ``{"ppo.n_envs": 64}``), applied in the same step; ``overrides`` win."""
     tree: dict = {}
+    for key, value in (values or {}).items():
+        *groups, name = key.split(".")
+        node = tree
+        for group in groups:
+            node = node.setdefault(group, {})
+        node[name] = value
     for key, text in overrides.items():
         _parsed(cfg, key.split("."), text, key, tree)
     try:
         return _rebuilt(cfg, tree)
     except (TypeError, ValueError) as exc:  # a dataclass' own __post_init__ check
         msg = str(exc)
+        if msg.startswith("--set") or not overrides:
+            raise OverrideError(msg) from None
         given = " ".join(f"--set {k}={v}" for k, v in overrides.items())
-        raise OverrideError(msg if msg.startswith("--set") else f"{given}: {msg}") from None
+        raise OverrideError(f"{given}: {msg}") from None
 
 
 def overrides_json(overrides: dict[str, str]) -> str:

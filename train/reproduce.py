@@ -110,9 +110,12 @@ _ADDED_SETTINGS = {
 
 def config_hash(cfg: TrainConfig) -> str:
     data = cfg.to_dict()
-    # the minibatch SB3 gets, not its stored form: the whole batch (None) hashes as the number of samples
-    # it is, as tables stored it before None meant the whole batch
-    data["ppo"]["batch_size"] = cfg.ppo.minibatch
+    # the whole batch (None) hashes as what tables stored before None meant it: the default 16384, which
+    # was the whole batch wherever the batch had at most 16384 samples; above that, the whole batch is a
+    # training no older table made, and hashes as its size
+    n = cfg.ppo.samples_per_iteration
+    if cfg.ppo.batch_size is None:
+        data["ppo"]["batch_size"] = 16384 if n <= 16384 else n
     for (*path, key), old in _ADDED_SETTINGS.items():
         group = data
         for name in path:
@@ -141,7 +144,7 @@ def _write_json(path: Path, data: dict) -> None:
 
 def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
     """{layout: (set dir, hash)}; default sets are generated with the paper's settings when missing."""
-    from generate.sampling import default_settings
+    from generate.sampling import default_settings, stale_default_set
     from generate.scenario import MANIFEST, load_scenario_set, scenario_set_hash
     from generate.writer import generate_set
 
@@ -162,15 +165,8 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
         sset = load_scenario_set(root)
         if sset.layout.kind != layout:
             raise UsageError(f"{root} is a {sset.layout.kind} scenario set, not {layout}")
-        if layout not in given:  # the default set must be the paper's, not one an older release generated
-            want = json.loads(json.dumps(default_settings(layout).to_dict()))
-            changed = sorted(k for k in {**want, **sset.settings} if want.get(k) != sset.settings.get(k))
-            if changed:
-                raise UsageError(
-                    f"{root} was generated with other settings than the paper's {layout} defaults (differs in "
-                    f"{', '.join(changed)}): regenerate it (junction generate --layout {layout} --out {root} "
-                    f"--force) or pass --scenarios {layout}=DIR to train on it"
-                )
+        if layout not in given and (why := stale_default_set(root, layout)):  # not one an older release made
+            raise UsageError(why.replace("as --scenarios", f"as --scenarios {layout}=DIR"))
         sets[layout] = (root.resolve(), scenario_set_hash(root))
     return sets
 
@@ -213,7 +209,11 @@ def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig
     record = read_json(path) if path.exists() else {"scenario_hashes": {}}
     if "config_hash" in record and record["config_hash"] != config_hash(base):
         was = " ".join(f"--set {k}={v}" for k, v in record.get("overrides", {}).items()) or "no --set"
-        raise ReproduceError(f"{path}: this directory was made with another run config ({was}); use another --out")
+        diff = _differences(record.get("config", {}), base.to_dict())
+        detail = f"; it differs in {diff}" if diff else ""
+        raise ReproduceError(
+            f"{path}: this directory was made with another run config ({was}{detail}); use another --out"
+        )
     for layout, (root, digest) in sets.items():
         old = record["scenario_hashes"].get(layout)
         if old is not None and old != digest:
@@ -226,6 +226,19 @@ def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig
     out.mkdir(parents=True, exist_ok=True)
     _write_json(path, record)
     return record
+
+
+def _differences(stored: dict, now: dict, prefix: str = "") -> str:
+    """``"ppo.batch_size (stored 16384, now null)"``: the fields whose values differ (JSON forms)."""
+    out = []
+    for key in sorted(set(stored) | set(now)):
+        a, b = stored.get(key), now.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            inner = _differences(a, b, f"{prefix}{key}.")
+            out += [inner] if inner else []
+        elif json.dumps(a) != json.dumps(b):
+            out.append(f"{prefix}{key} (stored {json.dumps(a)}, now {json.dumps(b)})")
+    return ", ".join(out)
 
 
 def prepare_run(run: Run, root: Path, digest: str) -> None:

@@ -100,9 +100,9 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
             evals=[run_eval(r) for r in todo_eval if r.name not in training] + [baseline_eval(*b) for b in baselines],
             trainings=[run_train(r) for r in todo_train],
             after_training={r.name: run_eval(r) for r in todo_eval if r.name in training},
-            cpus=ray.cluster_resources().get("CPU", 1),
+            cpus=lambda: ray.cluster_resources().get("CPU", 0.0),  # read at every hand-out: nodes may join
         )
-        slots = max(1, int(queue.cpus // k))
+        slots = max(1, int(queue.cpus() // k))
         _wait_all(ray, queue, reports, failures, runs, slots, args.progress_every)
     finally:
         ray.shutdown()
@@ -124,17 +124,21 @@ class Queue:
     (hours), so that a run's success rate is in the table when its training ends, not when every
     training has (with all tasks submitted at once, Ray ran the queued trainings first). Tasks are
     handed to Ray while their CPUs fit the cluster's (Ray's "limit pending tasks" pattern, with
-    ray.wait); Ray places them on nodes."""
+    ray.wait); Ray places them on nodes. ``cpus()`` is the cluster's CPU count, read at every
+    hand-out, so that nodes joining later are used."""
 
-    def __init__(self, evals: list[Task], trainings: list[Task], after_training: dict[str, Task], cpus: float):
+    def __init__(
+        self, evals: list[Task], trainings: list[Task], after_training: dict[str, Task], cpus: Callable[[], float]
+    ):
         self.evals, self.trainings, self.after_training = list(evals), list(trainings), dict(after_training)
-        self.cpus, self.used, self.pending = float(cpus), 0.0, {}
+        self.cpus, self.used, self.pending = cpus, 0.0, {}
 
     def submit(self) -> None:
         """Hand Ray what fits, evaluations first; a training never takes a CPU an evaluation waits for.
         One task always goes when none is pending (a task wider than the cluster then waits in Ray)."""
+        total = float(self.cpus())
         for todo in (self.evals, self.trainings):
-            while todo and (self.used + todo[0].cpus <= self.cpus + 1e-9 or not self.pending):
+            while todo and (self.used + todo[0].cpus <= total + 1e-9 or not self.pending):
                 task = todo.pop(0)
                 self.pending[task.start()] = task
                 self.used += task.cpus

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from sumo_net.errors import JunctionError, UsageError
-from train.config import CURRICULA, PAPER_ITERATIONS, VEC_KINDS, ConfigError, PPOConfig, TrainConfig
+from train.config import CURRICULA, PAPER_ITERATIONS, VEC_KINDS, ConfigError, TrainConfig
 from train.overrides import apply_overrides, parse_overrides
 
 RESUME_HELP = (
@@ -125,45 +125,32 @@ _RUN_FLAGS = (
 )
 
 
-def _ppo_from_args(args) -> PPOConfig:
-    return dataclasses.replace(
-        PPOConfig(),
-        **{
-            k: v
-            for k, v in {"n_envs": args.envs, "n_steps": args.n_steps, "batch_size": args.batch_size}.items()
-            if v is not None
-        },
-    )
-
-
 def _config_from_args(args, layout: str) -> TrainConfig:
-    """The run's config from the flags; a combination the config refuses is a :class:`UsageError`."""
+    """The run's config from the flags and ``--set``, applied at once (``--batch-size 16384 --set
+    ppo.n_envs=64`` is two minibatches of 16384, in either order); a combination the config refuses is
+    a :class:`UsageError`."""
+    flags = {
+        "ppo.n_envs": args.envs,
+        "ppo.n_steps": args.n_steps,
+        "ppo.batch_size": args.batch_size,
+        "checkpoint_every": args.checkpoint_every,
+        "vec": args.vec,
+        "workers": args.workers,
+        "split": args.split,
+    }
+    overrides = parse_overrides(args.overrides)
+    base = TrainConfig(curriculum=args.curriculum or "c1", seed=0 if args.seed is None else args.seed)
+    cfg = apply_overrides(base, overrides, {k: v for k, v in flags.items() if v is not None})
+    if args.timesteps is not None:
+        iterations = max(1, -(-args.timesteps // cfg.ppo.samples_per_iteration))
+    elif args.iterations or "iterations" not in overrides:
+        iterations = args.iterations or PAPER_ITERATIONS[layout]
+    else:
+        return cfg
     try:
-        ppo = _ppo_from_args(args)
-        if args.timesteps is not None:
-            iterations = max(1, -(-args.timesteps // ppo.samples_per_iteration))
-        else:
-            iterations = args.iterations or PAPER_ITERATIONS[layout]
-        kw = {
-            k: v
-            for k, v in (
-                ("checkpoint_every", args.checkpoint_every),
-                ("vec", args.vec),
-                ("workers", args.workers),
-                ("split", args.split),
-            )
-            if v is not None
-        }
-        cfg = TrainConfig(
-            curriculum=args.curriculum or "c1",
-            iterations=iterations,
-            seed=0 if args.seed is None else args.seed,
-            ppo=ppo,
-            **kw,
-        )
-    except ValueError as exc:  # the dataclasses' own checks of the flags' values
+        return dataclasses.replace(cfg, iterations=iterations)
+    except ValueError as exc:
         raise UsageError(str(exc)) from None
-    return apply_overrides(cfg, parse_overrides(args.overrides))
 
 
 def _check_out(out: Path) -> None:
@@ -183,8 +170,9 @@ def _check_name(name: str) -> None:
 
 
 def default_scenarios(layout: str) -> Path:
-    """``scenarios/LAYOUT``, generated with the paper's defaults if missing."""
-    from generate.sampling import default_settings
+    """``scenarios/LAYOUT``, generated with the paper's defaults if missing; one made with other
+    settings (an older release's) is refused."""
+    from generate.sampling import default_settings, stale_default_set
     from generate.writer import OutputExistsError, generate_set
 
     root = Path("scenarios") / layout
@@ -194,6 +182,8 @@ def default_scenarios(layout: str) -> Path:
             generate_set(default_settings(layout), root, force=True)
         except OutputExistsError as exc:  # scenarios/LAYOUT holds something that is not a scenario set
             raise UsageError(f"cannot write the default scenario set: {exc}; pass --scenarios DIR") from None
+    elif why := stale_default_set(root, layout):
+        raise UsageError(why.replace("as --scenarios", "as --scenarios DIR"))
     return root
 
 

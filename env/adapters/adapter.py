@@ -202,7 +202,7 @@ class Engine:
     def set_mid_start(self, share: float) -> None:
         """The share of drawn episodes (not ``options["scenario"]`` resets) that start part-way
         along the route, for training only (``TrainConfig.mid_start``; a deviation from the
-        paper, whose ego always starts at rest in its start lane)."""
+        paper, whose ego always starts in its start lane, at its scenario's speed)."""
         if not 0.0 <= float(share) < 1.0:
             raise ValueError(f"mid_start must be in [0, 1), got {share}")
         self.mid_start = float(share)
