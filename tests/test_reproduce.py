@@ -295,6 +295,9 @@ def test_progress_lines_and_eta_from_measured_iteration_times(tmp_path):
     assert lines[3].split()[:2] == ["ETA:", f"0h00m{int(eta):02d}s"]
     wide = status_lines([finished, waiting, running], evaluating=set(), slots=8)  # 2 unfinished runs: 2 at a time
     assert wide[-1] == lines[3]
+    broke = status_lines([finished, waiting], evaluating=set(), slots=2, failed={"waiting": "RuntimeError: boom"})
+    assert broke[1].split() == ["waiting", "failed", "at", "iteration", "4", "of", "10:", "RuntimeError:", "boom"]
+    assert broke[2] == "  ETA: 0h00m00s of training left (1 run(s) at a time)"  # a failed run is not waited for
 
 
 def test_a_shipped_set_is_unpacked_once_per_node_and_checked(fourway_set, tmp_path, monkeypatch):

@@ -191,6 +191,6 @@ def _wait_all(ray, queue: Queue, reports: dict, failures: dict, runs: list, slot
         now = time.monotonic()
         if now - last >= every or not queue:
             print(time.strftime("%H:%M:%S") + " progress:", flush=True)
-            print("\n".join(status_lines(runs, queue.evaluating(), slots)), flush=True)
+            print("\n".join(status_lines(runs, queue.evaluating(), slots, failures)), flush=True)
             last = now
     sys.stdout.flush()

@@ -14,8 +14,9 @@ if TYPE_CHECKING:
     from train.reproduce import Run
 
 
-def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]:
-    """One line per run (done / running at iteration i of N / waiting) and an overall ETA line."""
+def status_lines(runs: list[Run], evaluating: set[str], slots: int, failed: dict[str, str] | None = None) -> list[str]:
+    """One line per run (done / running at iteration i of N / failed / waiting) and an overall ETA line;
+    ``failed``: {run name: error} of the tasks that ended with an error (no ETA counted for them)."""
     from train.reproduce_tasks import is_locked
 
     lines, remaining_s, unknown, unfinished = [], 0.0, 0, 0
@@ -27,6 +28,9 @@ def status_lines(runs: list[Run], evaluating: set[str], slots: int) -> list[str]
             state = "done, evaluating" if run.name in evaluating else "done"
         elif is_locked(run.run_dir):
             state = f"running at iteration {done_it} of {n}{recent}"
+        elif run.name in (failed or {}):
+            lines.append(f"  {run.name:<28} failed at iteration {done_it} of {n}: {failed[run.name]}")
+            continue
         else:
             state = f"waiting ({done_it} of {n} iterations done)" if done_it else "waiting"
         lines.append(f"  {run.name:<28} {state}")
