@@ -105,6 +105,7 @@ _ADDED_SETTINGS = {
     ("c1_ramp",): 0,
     ("oversample_failures",): 0.0,
     ("mid_start",): 0.0,
+    ("env", "ego_v_min"): -13.9,
 }
 
 

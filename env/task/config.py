@@ -38,6 +38,10 @@ class EnvConfig:
     waypoint_offsets: tuple[float, ...] = (2.0, 5.0, 10.0, 15.0, 25.0)
     path_resolution: float = 0.25  # [m] spacing of the resampled reference path
     max_targets: int = 5  # observed targets (nearest first)
+    # [m/s] the ego's lowest speed: KS1's (CommonRoad ``parameters_vehicle1``) -13.9 lets it reverse; 0 is an
+    # ego without a reverse gear (an ablation of issue 12: a policy that stands still dithers about 0 m/s,
+    # half its steps backwards, so exploring forwards earns no advancement reward on average)
+    ego_v_min: float = -13.9
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -47,6 +51,8 @@ class EnvConfig:
             raise ValueError("the paper's 129-value observation needs lookahead=4 and max_targets=5")
         if not self.time_out > 0 or not self.step_length > 0:
             raise ValueError("time_out and step_length must be positive")
+        if not -50.0 <= self.ego_v_min <= 0.0:  # also refuses NaN
+            raise ValueError(f"ego_v_min must be a speed in [-50, 0] m/s: {self.ego_v_min}")
 
     def to_dict(self) -> dict:
         return asdict(self)

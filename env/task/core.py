@@ -14,6 +14,7 @@ the reward of ``env/task/reward.py``; it returns a :class:`StepResult`.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import numpy as np
@@ -47,6 +48,8 @@ class StepResult(NamedTuple):
 
 class JunctionCore:
     def __init__(self, n_envs: int, config: EnvConfig, area, params=VEHICLE1):
+        if params.v_min != config.ego_v_min:
+            params = dataclasses.replace(params, v_min=config.ego_v_min)
         self.cfg, self.params, self.n = config, params, n_envs
         self.area = area
         shapely.prepare(area)
