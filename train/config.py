@@ -51,10 +51,12 @@ class PPOConfig:
     # the actions at a_max, and the friction circle then ends 100% of random episodes within ~3 steps;
     # -1 (std 0.37) lets random episodes last ~60 steps (measured, see README)
     log_std_init: float = -1.0
-    # SB3's orthogonal initialisation (gain sqrt 2 in the hidden layers) saturates the 8 tanh layers once
-    # all 129 inputs are live: curriculum 1's phase 0 learned nothing in 59 iterations with it (0.0 %
-    # train success) and reached 52.8 % with PyTorch's default initialisation (results/init-experiment)
-    ortho_init: bool = False
+    # SB3's orthogonal initialisation (gain sqrt 2 in the hidden layers), as CommonRoad-RL's stable-baselines
+    # trains. With the whole batch, PyTorch's default initialisation (False; chosen with minibatches of 2048 in
+    # round 11, results/init-experiment) passes little input signal at the start and 4 of 8 four-way runs and
+    # both moving T-junction runs of the table stood still for 250-650 iterations; with this one the same
+    # seeds learned within 35-70 iterations (round 22, docs/results.md item 37)
+    ortho_init: bool = True
     norm_obs: bool = True  # VecNormalize, as CommonRoad-RL trains
     # unobserved inputs (empty target slots, dropped future states) reach the network as exactly 0 and do not
     # enter the statistics (train/normalize.py); False: SB3's VecNormalize, where they read (0 - mean) / std
