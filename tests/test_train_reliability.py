@@ -212,11 +212,16 @@ def direction_rates(row: dict) -> list[float]:
 
 
 @pytest.mark.slow
-def test_train_success_per_direction_is_logged_and_an_old_log_resumes(done_run, tmp_path):
+def test_train_success_per_direction_is_logged_and_an_old_log_resumes(done_run, tiny_set, tmp_path):
     # every iteration with an ended episode has a rate for its directions, and the overall rate
-    # (a mean over the directions' episodes) lies between the directions' rates
-    ended = [r for r in rows(done_run[0]) if int(r["episodes"]) > 0]
-    assert ended
+    # (a mean over the directions' episodes) lies between the directions' rates; 128 steps an env
+    # and iteration, so that episodes end in each (done_run's 16 are often too few to end one)
+    args = ["--envs", "2", "--n-steps", "128", "--batch-size", "64", "--no-progress"]
+    r = junction("train", "--scenarios", str(tiny_set), "--curriculum", "c1", "--iterations", "3",
+                 "--out", str(tmp_path / "long"), "--name", "d", *args)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    ended = [r for r in rows(tmp_path / "long" / "d") if int(r["episodes"]) > 0]
+    assert len(ended) == 3
     for r in ended:
         rates = direction_rates(r)
         assert rates and all(0 <= x <= 1 for x in rates)
