@@ -5,10 +5,11 @@ for the mean, as ``junction eval`` does) without future states on the first scen
 prints, per episode, the outcome, the length and the ego's speed: its first values, and over the
 second half of the episode the mean, the share of steps below 0 m/s (reversing) and the extremes.
 
-    python experiments/standstill.py reproduce/runs/t-junction_c1_seed0 \\
-        --scenarios scenarios/t-junction --split train --limit 8
+    python experiments/standstill.py results/default-init/agents/four-way_c2_seed1 \\
+        --scenarios scenarios/four-way --split train --limit 8
 
-It reads the training split by default: a diagnosis of what the run learned, never a choice.
+It reads the training split by default: a diagnosis of what the run learned, never a choice. Sampled
+actions come from torch's generator, seeded with ``--seed``.
 """
 
 from __future__ import annotations
@@ -60,10 +61,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", default="train")
     ap.add_argument("--limit", type=int, default=8, help="the first this many scenarios of the split")
     ap.add_argument("--deterministic", action="store_true", help="the policy's mean action, not a sample")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the sampled actions")
     args = ap.parse_args(argv)
     ids = [s.id for s in load_scenario_set(args.scenarios).split(args.split)][: args.limit]
     if not ids:
         ap.error(f"no scenarios in split {args.split!r} of {args.scenarios}")
+    import torch
+
+    torch.manual_seed(args.seed)
     policy, curriculum, config = load_policy(args.run)
     env = JunctionEnv(args.scenarios, split=None, curriculum=curriculum, evaluation=True, config=config)
     try:

@@ -77,3 +77,20 @@ def test_bad_gsde_settings_are_refused_by_name(bad):
 
     with pytest.raises(ValueError, match=r"ppo\.(use_sde|sde_sample_freq)"):
         PPOConfig(**bad)
+
+
+def test_baseline_reports_keep_their_hash_while_a_later_env_setting_is_unset():
+    """TTC and random drive on the runs' task: a setting added after a table's baselines were
+    evaluated leaves their hash alone while unset (as config_hash does), and changes it when set."""
+    import hashlib
+    import json
+
+    from train.config import TrainConfig
+    from train.reproduce import baseline_settings
+
+    for name in ("ttc", "random"):
+        settings, digest = baseline_settings(name, TrainConfig())
+        old = {**settings, "env": {k: v for k, v in TrainConfig().env.to_dict().items() if k != "ego_v_min"}}
+        assert digest == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
+        no_reverse = from_dict(TrainConfig, {"env": {"ego_v_min": 0.0}})
+        assert baseline_settings(name, no_reverse)[1] != digest

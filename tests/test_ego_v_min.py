@@ -44,3 +44,19 @@ def test_braking_stops_at_the_floor_and_never_crosses_it(tjunction_set, closing)
     speeds = _brake(no_reverse, 40)
     assert len(speeds) == 41 and min(speeds) == 0.0  # stops exactly, stays stopped, still on the road
     assert speeds[-1] == 0.0 and np.all(np.diff(speeds) <= 0.0)
+
+
+def test_the_batched_training_envs_take_the_floor_from_the_run_config(tjunction_set, closing):
+    """What ``--set env.ego_v_min=0`` reaches: the run config's env block builds the batched envs."""
+    from sumo_net.config_io import from_dict
+    from train.config import TrainConfig
+    from train.envs import make_vec_env
+
+    cfg = from_dict(TrainConfig, {"env": {"ego_v_min": 0.0}})
+    venv = closing(make_vec_env(tjunction_set, 4, "none", cfg.env))
+    venv.reset()
+    low = np.inf
+    for _ in range(40):
+        obs, _, _, _ = venv.step(np.tile(BRAKE, (4, 1)))
+        low = min(low, float(obs[:, LAYOUT.slices["ego"]][:, 0].min()))
+    assert low == 0.0  # every ego braked to a stop and none reversed

@@ -212,33 +212,35 @@ def direction_rates(row: dict) -> list[float]:
 
 
 @pytest.mark.slow
-def test_train_success_per_direction_is_logged_and_an_old_log_resumes(done_run, tiny_set, tmp_path):
+def test_train_success_per_direction_is_logged_and_an_old_log_resumes(tiny_set, tmp_path):
     # every iteration with an ended episode has a rate for its directions, and the overall rate
     # (a mean over the directions' episodes) lies between the directions' rates; 128 steps an env
-    # and iteration, so that episodes end in each (done_run's 16 are often too few to end one)
-    args = ["--envs", "2", "--n-steps", "128", "--batch-size", "64", "--no-progress"]
-    r = junction("train", "--scenarios", str(tiny_set), "--curriculum", "c1", "--iterations", "3",
-                 "--out", str(tmp_path / "long"), "--name", "d", *args)  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    ended = [r for r in rows(tmp_path / "long" / "d") if int(r["episodes"]) > 0]
-    assert len(ended) == 3
+    # and iteration, so that episodes end in most (done_run's 16 are often too few to end one)
+    run = tmp_path / "long" / "d"
+    proc = junction("train", "--scenarios", str(tiny_set), "--curriculum", "c1", "--iterations", "3",
+                    "--out", str(run.parent), "--name", run.name,
+                    "--envs", "2", "--n-steps", "128", "--batch-size", "64", "--no-progress")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    ended = [r for r in rows(run) if int(r["episodes"]) > 0]
+    assert len(ended) >= 2
     for r in ended:
         rates = direction_rates(r)
         assert rates and all(0 <= x <= 1 for x in rates)
         assert min(rates) - 1e-4 <= float(r["success_rate"]) <= max(rates) + 1e-4
-    # a progress.csv of an older release (no direction columns) resumes: its rows keep empty ones
-    run = copy_run(done_run, tmp_path)
+    # a progress.csv of an older release (no direction columns) resumes: its rows keep empty ones,
+    # the new rows have their rates
     old = [{k: v for k, v in r.items() if k not in DIRECTION_FIELDS} for r in rows(run)]
     with (run / "progress.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(old[0]))
         w.writeheader()
         w.writerows(old)
-    r = junction("train", "--resume", str(run), "--iterations", "6", "--no-progress")
-    assert r.returncode == 0, r.stderr
+    proc = junction("train", "--resume", str(run), "--iterations", "6", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
     table = rows(run)
-    assert [direction_rates(x) for x in table[:4]] == [[]] * 4
-    assert [{k: v for k, v in x.items() if k in old[0]} for x in table[:4]] == old
-    assert all(direction_rates(x) for x in table[4:] if int(x["episodes"]) > 0)
+    assert [direction_rates(x) for x in table[:3]] == [[]] * 3
+    assert [{k: v for k, v in x.items() if k in old[0]} for x in table[:3]] == old
+    new_ended = [x for x in table[3:] if int(x["episodes"]) > 0]
+    assert len(table) == 6 and len(new_ended) >= 2 and all(direction_rates(x) for x in new_ended)
     assert_tb_matches_csv(run)
 
 

@@ -54,8 +54,8 @@ class PPOConfig:
     # SB3's orthogonal initialisation (gain sqrt 2 in the hidden layers), as CommonRoad-RL's stable-baselines
     # trains. With the whole batch, PyTorch's default initialisation (False; chosen with minibatches of 2048 in
     # round 11, results/init-experiment) passes little input signal at the start and 4 of 8 four-way runs and
-    # both moving T-junction runs of the table stood still for 250-650 iterations; with this one the same
-    # seeds learned within 35-70 iterations (round 22, docs/results.md item 37)
+    # both moving T-junction runs of the table stood still for 320-650 iterations; with this one the same
+    # seeds reached 10 % train success within 13-45 iterations (round 22, docs/results.md item 37)
     ortho_init: bool = True
     norm_obs: bool = True  # VecNormalize, as CommonRoad-RL trains
     # unobserved inputs (empty target slots, dropped future states) reach the network as exactly 0 and do not

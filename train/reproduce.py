@@ -269,7 +269,11 @@ def baseline_settings(name: str, base: TrainConfig) -> tuple[dict, str]:
     from train.ttc import TTCConfig
 
     own = dc.asdict(TTCConfig()) if name == "ttc" else {"seed": 0}
-    settings = {"env": base.env.to_dict(), name: own}
+    env = base.env.to_dict()
+    for (*path, key), old in _ADDED_SETTINGS.items():  # as in config_hash: unset later settings keep old hashes
+        if path == ["env"] and env.get(key) == old:
+            del env[key]
+    settings = {"env": env, name: own}
     return settings, hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()
 
 

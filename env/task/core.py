@@ -48,6 +48,7 @@ class StepResult(NamedTuple):
 
 class JunctionCore:
     def __init__(self, n_envs: int, config: EnvConfig, area, params=VEHICLE1):
+        # the config decides the ego's speed floor (KS1's -13.9 m/s by default), whatever params says
         if params.v_min != config.ego_v_min:
             params = dataclasses.replace(params, v_min=config.ego_v_min)
         self.cfg, self.params, self.n = config, params, n_envs
