@@ -31,8 +31,10 @@ from env.task.observation import LAYOUT, N_TARGETS
 
 @dataclass(frozen=True)
 class TTCConfig:
-    cruise_speed: float = 10.0  # [m/s]
-    turn_speed: float = 6.0  # [m/s] when the path ahead turns
+    # re-tuned on the train split for the moving T-junction start (results/ttc/tuning-moving.json; 10 and 6
+    # before, results/ttc/tuning.json)
+    cruise_speed: float = 8.0  # [m/s]
+    turn_speed: float = 5.0  # [m/s] when the path ahead turns
     turn_heading: float = 0.6  # [rad] heading change of the farthest waypoint that counts as a turn
     ttc_threshold: float = 4.0  # [s]
     horizon: float = 5.0  # [s] TTC search horizon
