@@ -1,0 +1,66 @@
+"""Curriculum 1's phase-change dips against the same statistic where no phase changes (issue 12).
+
+The acceptance bound: train success falls by less than 5 points in the 10 iterations after each
+curriculum-1 phase change. The dip here is the mean train success of the 3 iterations before the
+change minus the least of the 10 after it (points), as in docs/results.md. Train success of one
+iteration is a share of some 100-250 episodes, so the least of 10 such values lies below their mean
+even when nothing changes: the same statistic at every iteration at least ``--margin`` iterations
+from a change (and from ``--from`` on, past the first learning) is the noise floor to read the dips
+against.
+
+    python experiments/phase_dips.py reproduce/runs/four-way_c1_seed0/progress.csv \\
+        results/default-init/reproduce/runs/four-way_c1_seed0/progress.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+from pathlib import Path
+
+
+def read(path: Path) -> tuple[list[float | None], list[str]]:
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    rate = [float(r["success_rate"]) if r["success_rate"] not in ("", "nan") else None for r in rows]
+    return rate, [r["phase"] for r in rows]
+
+
+def dip(rate: list[float | None], i: int) -> float | None:
+    """Points lost from the 3 iterations before index ``i`` to the least of the 10 from it on."""
+    before = [x for x in rate[max(i - 3, 0) : i] if x is not None]
+    after = [x for x in rate[i : i + 10] if x is not None]
+    if not before or len(rate[i : i + 10]) < 10 or not after:
+        return None
+    return 100 * (sum(before) / len(before) - min(after))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("progress", nargs="+", type=Path, help="progress.csv files of curriculum-1 runs")
+    ap.add_argument("--from", dest="start", type=int, default=300, help="first iteration of the noise floor")
+    ap.add_argument("--margin", type=int, default=14, help="iterations kept clear of a change for the floor")
+    args = ap.parse_args(argv)
+    for path in args.progress:
+        rate, phase = read(path)
+        changes = [i for i in range(1, len(phase)) if phase[i] != phase[i - 1]]
+        dips = [(i + 1, dip(rate, i)) for i in changes]
+        floor = [
+            d
+            for i in range(max(args.start - 1, 3), len(rate))
+            if all(abs(i - c) >= args.margin for c in changes) and (d := dip(rate, i)) is not None
+        ]
+        shown = ", ".join(f"it {it}: {d:.1f}" for it, d in dips if d is not None) or "none measurable"
+        print(f"{path}: dips at the phase changes {shown}")
+        if floor:
+            over = 100 * sum(d >= 5 for d in floor) / len(floor)
+            print(
+                f"  no change (iterations >= {args.start}, {len(floor)} windows): median "
+                f"{statistics.median(floor):.1f} points, {over:.0f} % of windows at 5 or more"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
