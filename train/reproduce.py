@@ -117,13 +117,19 @@ def config_hash(cfg: TrainConfig) -> str:
     n = cfg.ppo.samples_per_iteration
     if cfg.ppo.batch_size is None:
         data["ppo"]["batch_size"] = 16384 if n <= 16384 else n
+    _drop_unset_added(data)
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def _drop_unset_added(data: dict) -> None:
+    """Remove from a config dict (or a part of one, such as ``{"env": ...}``) every setting of
+    ``_ADDED_SETTINGS`` still at its old value, so that hashes made before it existed hold."""
     for (*path, key), old in _ADDED_SETTINGS.items():
         group = data
         for name in path:
-            group = group[name]
-        if group.get(key) == old:
+            group = group.get(name) if isinstance(group, dict) else None
+        if isinstance(group, dict) and key in group and group[key] == old:
             del group[key]
-    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
 def read_json(path: Path) -> dict:
@@ -269,11 +275,9 @@ def baseline_settings(name: str, base: TrainConfig) -> tuple[dict, str]:
     from train.ttc import TTCConfig
 
     own = dc.asdict(TTCConfig()) if name == "ttc" else {"seed": 0}
-    env = base.env.to_dict()
-    for (*path, key), old in _ADDED_SETTINGS.items():  # as in config_hash: unset later settings keep old hashes
-        if path == ["env"] and env.get(key) == old:
-            del env[key]
-    settings = {"env": env, name: own}
+    settings = {"env": base.env.to_dict()}
+    _drop_unset_added(settings)  # as in config_hash: unset later settings keep old hashes
+    settings[name] = own
     return settings, hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()
 
 
