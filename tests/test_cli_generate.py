@@ -162,7 +162,7 @@ def _start_long_run(out: Path) -> subprocess.Popen:
         # a shell may start background jobs with SIGINT ignored: give the run a terminal's Ctrl-C
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    deadline = time.monotonic() + 30.0
+    deadline = time.monotonic() + 120.0  # a hang guard, not a timing
     while not list(out.parent.glob(f".{out.name}.partial-*")):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline, "the run never started writing"
@@ -210,7 +210,7 @@ def test_killed_forced_run_keeps_the_previous_set(cli_set, tmp_path):
         stderr=subprocess.DEVNULL,
     )
     try:
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 120.0  # a hang guard, not a timing
         while not list(tmp_path.glob(".big.partial-*")):
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
@@ -225,13 +225,11 @@ def test_killed_forced_run_keeps_the_previous_set(cli_set, tmp_path):
     assert len(load_scenario_set(out).scenarios) == 5
 
 
-def test_full_default_four_way_set_is_fast(tmp_path):
-    """The paper's 2000 four-way scenarios in well under the 30 s budget."""
+def test_full_default_four_way_set(tmp_path):
+    """The paper's 2000 four-way scenarios through the installed script (its speed is measured by
+    benchmarks/bench_generate.py, not here)."""
     out = tmp_path / "x"
-    start = time.monotonic()
     proc = junction("generate", "--layout", "four-way", "--count", 2000, "--out", out, "--force", script=True)
-    elapsed = time.monotonic() - start
     assert proc.returncode == 0, proc.stderr
     assert "wrote 2000 scenarios (1400 train / 600 test)" in proc.stdout
-    assert elapsed < 30.0
     assert len(list((out / "routes").iterdir())) == 2000

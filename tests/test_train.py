@@ -97,8 +97,8 @@ def test_resume_after_sigterm_continues_without_gaps(tmp_path, fourway_set):
     ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     run = tmp_path / "r"
-    deadline = time.time() + 240
-    while time.time() < deadline and proc.poll() is None:
+    deadline = time.monotonic() + 240  # a hang guard, not a timing
+    while time.monotonic() < deadline and proc.poll() is None:
         if (run / "progress.csv").exists() and len(rows(run)) >= 3:
             break
         time.sleep(0.5)
