@@ -17,9 +17,10 @@ import pytest
 
 from env.adapters.junction_env import JunctionEnv
 from env.physics.dynamics import center_pose
+from env.playback.display import ReplayError
+from env.playback.outputs import write_video
 from env.playback.recording import EpisodeRecorder, load_episode
 from env.playback.render import EGO_COLOUR, TARGET_COLOUR, FrameRenderer, episode_frames, junction_centre
-from env.playback.replay import ReplayError, write_video
 
 SCENARIO = "fw-00003"
 STEPS = 25
@@ -133,9 +134,9 @@ def test_gif_of_an_episode(rendered, tmp_path, monkeypatch):
     assert not list(tmp_path.glob(".*"))  # no partial file left
     with pytest.raises(ReplayError, match=r"\.gif or \.mp4"):
         write_video(ep, tmp_path / "ep.avi")
-    import env.playback.replay as replay
+    import env.playback.outputs as outputs
 
-    monkeypatch.setattr(replay.shutil, "which", lambda name: None)
+    monkeypatch.setattr(outputs.shutil, "which", lambda name: None)
     with pytest.raises(ReplayError, match="ffmpeg"):
         write_video(ep, tmp_path / "ep.mp4")
 

@@ -22,8 +22,10 @@ import pytest
 
 from env.adapters.junction_env import JunctionEnv
 from env.physics.coordinates import centre_to_front, heading_to_sumo_angle
+from env.playback.display import ReplayError, virtual_display
+from env.playback.outputs import write_fcd
 from env.playback.recording import EpisodeRecorder, load_episode
-from env.playback.replay import EGO_ID, ReplayError, SumoGuiReplay, virtual_display, write_fcd
+from env.playback.replay import EGO_ID, SumoGuiReplay
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = "fw-00001"
@@ -184,9 +186,9 @@ def test_junction_replay_refuses_a_bad_file(episode_file, tmp_path, capsys):
 
 
 def test_no_display_and_no_xvfb_is_a_clear_error(monkeypatch):
-    import env.playback.replay as replay
+    import env.playback.display as display
 
     monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.setattr(replay.shutil, "which", lambda name: None)
+    monkeypatch.setattr(display.shutil, "which", lambda name: None)
     with pytest.raises(ReplayError, match="apt-get install xvfb"), virtual_display():
         pass

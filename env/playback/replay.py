@@ -1,15 +1,13 @@
-"""Replaying a recorded episode (:mod:`env.playback.recording`): in sumo-gui, as SUMO FCD XML, as a video.
+"""Replaying a recorded episode (:mod:`env.playback.recording`) in sumo-gui.
 
 - :class:`SumoGuiReplay` opens sumo-gui through TraCI on the scenario's net and puts the ego
   and the targets at their recorded poses, row by row (``vehicle.moveToXY`` with
   ``keepRoute=2``: exact position and angle, anywhere on or off the road). The ego has its own
   red vType with the KS1 size, the goal region is a green polygon, the reference path a
   yellow line, and the view is centred on the junction (or tracks the ego).
-- :func:`virtual_display` runs a private ``Xvfb`` when there is no ``DISPLAY`` (headless
-  screenshots in CI).
-- :func:`write_fcd` writes the episode as SUMO floating-car data (``<fcd-export>``), readable
-  by sumolib and SUMO's tools; :func:`write_video` a GIF (Pillow) or an mp4 (ffmpeg) of the
-  env's top-down frames.
+- :func:`sumo_poses` gives a row's poses in SUMO's frame; :mod:`env.playback.outputs` writes
+  them as FCD XML, or the episode as a video. The display (sumo-gui's binary, a private Xvfb)
+  is :mod:`env.playback.display`.
 
 Poses go to SUMO's frame only through :mod:`env.physics.coordinates` (front bumper, compass degrees).
 """
@@ -19,18 +17,16 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import shutil
 import subprocess
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from env.physics.coordinates import centre_to_front, heading_to_sumo_angle
+from env.playback.display import ReplayError, sumo_gui_binary, virtual_display  # noqa: F401 (re-exported)
 from env.playback.recording import Episode, check_episode_set
-from sumo_net.atomic import atomic_path
-from sumo_net.errors import JunctionError
 
 EGO_ID = "ego"
 EGO_TYPE = "replay_ego"
@@ -39,10 +35,6 @@ TARGET_RGBA = (40, 110, 230, 255)
 GOAL_RGBA = (40, 200, 60, 110)
 PATH_RGBA = (245, 190, 40, 255)
 VIEW = "View #0"
-
-
-class ReplayError(JunctionError, RuntimeError):
-    """A replay cannot run (no sumo-gui, no display, no Xvfb, unknown video format...)."""
 
 
 # ---------------------------------------------------------------- poses in SUMO's frame
@@ -71,85 +63,6 @@ def ego_id(episode: Episode) -> str:
     while vid in ids:
         vid += "_"
     return vid
-
-
-# ---------------------------------------------------------------- display
-
-
-def sumo_gui_binary() -> str:
-    """Path of sumo-gui: ``$SUMO_HOME/bin``, the eclipse-sumo wheel's, or on ``PATH``."""
-    candidates = []
-    if os.environ.get("SUMO_HOME"):
-        candidates.append(Path(os.environ["SUMO_HOME"]) / "bin" / "sumo-gui")
-    with contextlib.suppress(ImportError):
-        import sumo
-
-        candidates.append(Path(sumo.SUMO_HOME) / "bin" / "sumo-gui")
-    for c in candidates:
-        if c.is_file() and os.access(c, os.X_OK):
-            return str(c)
-    found = shutil.which("sumo-gui")
-    if found:
-        return found
-    raise ReplayError("sumo-gui not found: install the eclipse-sumo package or set SUMO_HOME")
-
-
-@contextlib.contextmanager
-def virtual_display(force: bool = False, size: tuple[int, int] = (1600, 1200)) -> Iterator[str]:
-    """Yield a usable ``DISPLAY``: the current one, or (none set, or ``force``) a private Xvfb
-    started here, set in ``os.environ`` for child processes and stopped on exit."""
-    if os.environ.get("DISPLAY") and not force:
-        yield os.environ["DISPLAY"]
-        return
-    xvfb = shutil.which("Xvfb")
-    if xvfb is None:
-        raise ReplayError(
-            "no DISPLAY and no Xvfb to run sumo-gui headless: apt-get install xvfb "
-            "(the Debian packages are listed in .ci/apt-packages.txt)"
-        )
-    read_fd, write_fd = os.pipe()
-    proc = subprocess.Popen(
-        [xvfb, "-displayfd", str(write_fd), "-screen", "0", f"{size[0]}x{size[1]}x24", "-nolisten", "tcp", "-noreset"],
-        pass_fds=(write_fd,),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    os.close(write_fd)
-    try:
-        number = _read_display_number(read_fd, proc)
-    finally:
-        os.close(read_fd)
-    previous = os.environ.get("DISPLAY")
-    os.environ["DISPLAY"] = f":{number}"
-    try:
-        yield os.environ["DISPLAY"]
-    finally:
-        if previous is None:
-            os.environ.pop("DISPLAY", None)
-        else:
-            os.environ["DISPLAY"] = previous
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
-def _read_display_number(fd: int, proc: subprocess.Popen, timeout: float = 15.0) -> int:
-    import select
-
-    data, deadline = b"", time.monotonic() + timeout
-    while not data.endswith(b"\n"):
-        left = deadline - time.monotonic()
-        if left <= 0 or not select.select([fd], [], [], left)[0]:
-            proc.kill()
-            raise ReplayError(f"Xvfb did not report a display within {timeout:.0f} s")
-        chunk = os.read(fd, 16)
-        if not chunk:
-            raise ReplayError(f"Xvfb exited with code {proc.wait()} before reporting a display")
-        data += chunk
-    return int(data)
 
 
 # ---------------------------------------------------------------- sumo-gui
@@ -357,105 +270,3 @@ class SumoGuiReplay:
                 self.screenshot(k, screenshot)
                 if stop_after_screenshot:
                     return
-
-
-# ---------------------------------------------------------------- FCD and video
-
-
-def write_fcd(episode: Episode, path: str | Path) -> Path:
-    """Write the episode as SUMO FCD XML (``<fcd-export><timestep time><vehicle .../>``):
-    front-bumper positions and compass angles, like ``sumo --fcd-output``; type ``ego`` or
-    ``target``. Written atomically."""
-    from lxml import etree
-
-    path = Path(path)
-    root = etree.Element("fcd-export")
-    ego = ego_id(episode)
-    for k, t in enumerate(episode.time):
-        step = etree.SubElement(root, "timestep", time=f"{t:.2f}")
-        for vid, (x, y, angle, speed) in sumo_poses(episode, k).items():
-            etree.SubElement(
-                step,
-                "vehicle",
-                id=vid,
-                x=repr(x),
-                y=repr(y),
-                angle=repr(angle),
-                type="ego" if vid == ego else "target",
-                speed=repr(speed),
-            )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        etree.ElementTree(root).write(str(tmp), pretty_print=True, xml_declaration=True, encoding="UTF-8")
-    return path
-
-
-def write_video(
-    episode: Episode,
-    path: str | Path,
-    scenarios: str | Path | None = None,
-    speed: float = 1.0,
-    size: tuple[int, int] = (640, 640),
-) -> Path:
-    """Render the episode with the env's top-down renderer into a ``.gif`` (Pillow) or an
-    ``.mp4`` (needs ``ffmpeg`` on PATH)."""
-    from env.playback.render import episode_frames
-
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise ReplayError(f"{path}: video must end in .gif or .mp4")
-    ffmpeg = shutil.which("ffmpeg")
-    if suffix == ".mp4" and ffmpeg is None:
-        raise ReplayError(f"{path}: writing mp4 needs ffmpeg on PATH (apt-get install ffmpeg); or write a .gif")
-    fps = (1.0 / episode.step_length) * (speed if speed > 0 else 1.0)
-    frames = episode_frames(episode, scenarios, *size)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:  # the temporary's name has no video suffix: formats are explicit
-        if suffix == ".gif":
-            from PIL import Image
-
-            images = [Image.fromarray(f) for f in frames]
-            images[0].save(
-                tmp, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0
-            )
-        else:
-            _ffmpeg(ffmpeg, frames, tmp, fps, size)
-    return path
-
-
-def _ffmpeg(ffmpeg: str, frames, out: Path, fps: float, size: tuple[int, int]) -> None:
-    first = next(frames)
-    h, w = first.shape[:2]
-    cmd = [
-        ffmpeg,
-        "-y",
-        "-loglevel",
-        "error",
-        "-f",
-        "rawvideo",
-        "-pix_fmt",
-        "rgb24",
-        "-s",
-        f"{w}x{h}",
-        "-r",
-        f"{fps:g}",
-        "-i",
-        "-",
-        "-pix_fmt",
-        "yuv420p",
-        "-f",
-        "mp4",
-        str(out),
-    ]
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        proc.stdin.write(first.tobytes())
-        for f in frames:
-            proc.stdin.write(f.tobytes())
-        proc.stdin.close()
-    except BrokenPipeError:
-        pass
-    err = proc.stderr.read().decode(errors="replace")
-    if proc.wait() != 0:
-        raise ReplayError(f"ffmpeg failed writing {out}: {err.strip()}")

@@ -82,8 +82,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def run_replay(args: argparse.Namespace) -> int:
     from traci.exceptions import FatalTraCIError, TraCIException
 
+    from env.playback.display import ReplayError, virtual_display
+    from env.playback.outputs import write_fcd, write_video
     from env.playback.recording import EpisodeFormatError, check_episode_set, load_episode
-    from env.playback.replay import ReplayError, SumoGuiReplay, virtual_display, write_fcd, write_video
+    from env.playback.replay import SumoGuiReplay
     from generate.paths import OutputPathError
     from generate.scenario import ScenarioError, load_scenario_set
 
