@@ -18,8 +18,8 @@ from train.cli import main
 
 
 def test_project_errors_derive_from_one_base_and_keep_their_old_base():
-    from env.playback.recording import EpisodeFormatError
     from env.playback.display import ReplayError
+    from env.playback.recording import EpisodeFormatError
     from env.targets.traffic import SimulationAlreadyRunning
     from generate.paths import OutputPathError
     from generate.scenario import ScenarioError
