@@ -8,6 +8,11 @@ even when nothing changes: the same statistic at every iteration at least ``--ma
 from a change (and from ``--from`` on, past the first learning) is the noise floor to read the dips
 against.
 
+The first iteration after a change is a rollout of the policy as it stood before the change (its
+update comes after the rollout), so its fall (the mean of the 3 before minus that iteration alone)
+is what dropping the future states costs an unchanged policy, before any learning on the new phase;
+it is printed beside the dip, with its own noise floor.
+
     python experiments/phase_dips.py reproduce/runs/four-way_c1_seed0/progress.csv \\
         results/default-init/reproduce/runs/four-way_c1_seed0/progress.csv
 """
@@ -36,6 +41,14 @@ def dip(rate: list[float | None], i: int) -> float | None:
     return 100 * (sum(before) / len(before) - min(after))
 
 
+def first(rate: list[float | None], i: int) -> float | None:
+    """Points lost from the 3 iterations before index ``i`` to iteration ``i`` alone."""
+    before = [x for x in rate[max(i - 3, 0) : i] if x is not None]
+    if not before or i >= len(rate) or rate[i] is None:
+        return None
+    return 100 * (sum(before) / len(before) - rate[i])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("progress", nargs="+", type=Path, help="progress.csv files of curriculum-1 runs")
@@ -53,11 +66,23 @@ def main(argv: list[str] | None = None) -> int:
         ]
         shown = ", ".join(f"it {it}: {d:.1f}" for it, d in dips if d is not None) or "none measurable"
         print(f"{path}: dips at the phase changes {shown}")
+        falls = [(i + 1, first(rate, i)) for i in changes]
+        shown = ", ".join(f"it {it}: {d:.1f}" for it, d in falls if d is not None) or "none measurable"
+        print(f"  of which the first iteration alone (the unchanged policy) {shown}")
         if floor:
             over = 100 * sum(d >= 5 for d in floor) / len(floor)
             print(
                 f"  no change (iterations >= {args.start}, {len(floor)} windows): median "
                 f"{statistics.median(floor):.1f} points, {over:.0f} % of windows at 5 or more"
+            )
+            ones = [
+                d
+                for i in range(max(args.start - 1, 3), len(rate))
+                if all(abs(i - c) >= args.margin for c in changes) and (d := first(rate, i)) is not None
+            ]
+            print(
+                f"  one iteration, no change: median {statistics.median(ones):.1f} points, "
+                f"90th percentile {statistics.quantiles(ones, n=10)[-1]:.1f}"
             )
     return 0
 
