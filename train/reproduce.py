@@ -350,17 +350,18 @@ def run_reproduce(args: argparse.Namespace) -> int:
         pending = [r.name for r in runs if r.name not in reports]
         write_outputs(args, [r for r in runs if r.name in reports], grid, sets, reports, pending=pending)
         return 0
-    from train.reproduce_ray import execute
+    from train.reproduce_ray import STOPPED_BY, execute
 
     try:
         reports, failures = execute(args, runs, sets, work)  # a ClusterError: one line, by the dispatcher
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (STOPPED_BY)
+        terminated = bool(STOPPED_BY)
         print(
-            f"junction reproduce: interrupted; rerun the same command to continue (runs resume from their "
-            f"checkpoints in {args.out / 'runs'})",
+            f"junction reproduce: {'terminated' if terminated else 'interrupted'}; rerun the same command to "
+            f"continue (runs resume from their checkpoints in {args.out / 'runs'})",
             file=sys.stderr,
         )
-        return 130
+        return 143 if terminated else 130
     if failures:
         for name, err in failures.items():
             print(f"junction reproduce: error: {name} failed: {err}", file=sys.stderr)

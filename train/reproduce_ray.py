@@ -9,6 +9,7 @@ the TTC / random baselines ask for one CPU and go to Ray before any further trai
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -20,6 +21,17 @@ from train.reproduce_tasks import EVAL_FILE, evaluate, train_run
 
 class ClusterError(JunctionError, RuntimeError):
     """``--address`` names no reachable Ray cluster."""
+
+
+#: the signals that stopped :func:`execute` (SIGTERM); Ray's waits may re-raise a handler's
+#: exception as a plain KeyboardInterrupt, so the cause is kept here
+STOPPED_BY: list[int] = []
+
+
+def _on_sigterm(signum, frame) -> None:
+    """SIGTERM stops the table as Ctrl-C does (:func:`stop_gracefully`)."""
+    STOPPED_BY.append(signum)
+    raise KeyboardInterrupt
 
 
 def _check_reachable(address: str, timeout: float = 10.0) -> None:
@@ -74,6 +86,7 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
         flush=True,
     )
     ray = init_ray(args)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)  # after ray.init, which sets its own
     try:
         blobs = {layout: ray.put(pack_set(root)) for layout, (root, _) in sets.items()}
         k, retries = args.cpus_per_run, args.retries
@@ -103,10 +116,56 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
             cpus=lambda: ray.cluster_resources().get("CPU", 0.0),  # read at every hand-out: nodes may join
         )
         slots = max(1, int(queue.cpus() // k))
-        _wait_all(ray, queue, reports, failures, runs, slots, args.progress_every)
+        try:
+            _wait_all(ray, queue, reports, failures, runs, slots, args.progress_every)
+        except KeyboardInterrupt:
+            stop_gracefully(ray, queue, runs)
+            raise
     finally:
+        signal.signal(signal.SIGTERM, previous)
         ray.shutdown()
     return reports, failures
+
+
+#: seconds a stopping driver waits for its trainings to save their checkpoints
+STOP_GRACE = 180.0
+
+
+def stop_gracefully(ray, queue: Queue, runs: list, grace: float = STOP_GRACE) -> None:
+    """Ctrl-C or SIGTERM: ask every task Ray is running to stop, and wait for the trainings to save.
+
+    ``ray.cancel`` without ``force`` runs the task's SIGINT handler: a training's
+    (:class:`train.callbacks.TrainingMonitor`) ends the rollout at once and saves a checkpoint of
+    its last whole iteration, so a stop loses no finished iteration. Queued tasks are dropped; an
+    evaluation stops and runs again next time. A second Ctrl-C quits at once (the checkpoints of
+    every ``checkpoint_every`` iterations are still there)."""
+    from train.checkpoint import CheckpointError, read_state
+
+    trainings = {ref: task for ref, task in queue.pending.items() if task.kind == "train"}
+    for ref in queue.pending:
+        ray.cancel(ref, force=False)
+    queue.evals.clear()
+    queue.trainings.clear()
+    if not trainings:
+        return
+    print(
+        f"junction reproduce: stopping; {len(trainings)} training run(s) save a checkpoint of their last "
+        f"whole iteration (up to {grace:.0f} s; Ctrl-C again to quit at once)",
+        file=sys.stderr,
+        flush=True,
+    )
+    left, deadline = list(trainings), time.monotonic() + grace
+    while left and time.monotonic() < deadline:
+        _, left = ray.wait(left, num_returns=len(left), timeout=1.0)
+    by_name = {run.name: run for run in runs}
+    for ref, task in trainings.items():
+        run_dir = by_name[task.name].run_dir
+        try:
+            saved = f"checkpoint at iteration {read_state(run_dir)['iteration']}"
+        except (CheckpointError, OSError) as exc:
+            saved = f"no checkpoint readable ({exc})"
+        late = " (still stopping when the wait ended)" if ref in left else ""
+        print(f"  {task.name}: {saved}{late}", file=sys.stderr, flush=True)
 
 
 @dataclass(frozen=True)
