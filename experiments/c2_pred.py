@@ -32,11 +32,12 @@ def summary(run: Path, last: int) -> str:
     episodes = [json.loads(line) for line in report.read_text().splitlines()]
     test_pred = [e["mean_pred"] for e in episodes if e["mean_pred"] is not None]
     goal = sum(e["outcome"] == "goal" for e in episodes) / len(episodes)
-    high = sum(p >= kappa_1 for p in test_pred) / max(len(test_pred), 1)
+    high = f"{sum(p >= kappa_1 for p in test_pred) / len(test_pred):.0%}" if test_pred else "n/a"
+    train = f"{statistics.mean(success):.1%}" if success else "n/a"
     return (
         f"{run}: training (last {len(rows)} iterations) mean pred {statistics.mean(pred):.3f}, "
-        f"train success {statistics.mean(success):.1%}; test success {goal:.2%} of {len(episodes)}, "
-        f"episodes with mean pred >= kappa_1 = {kappa_1}: {high:.0%}"
+        f"train success {train}; test success {goal:.2%} of {len(episodes)}, "
+        f"episodes with mean pred >= kappa_1 = {kappa_1}: {high}"
     )
 
 

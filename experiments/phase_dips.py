@@ -80,10 +80,11 @@ def main(argv: list[str] | None = None) -> int:
                 for i in range(max(args.start - 1, 3), len(rate))
                 if all(abs(i - c) >= args.margin for c in changes) and (d := first(rate, i)) is not None
             ]
-            print(
-                f"  one iteration, no change: median {statistics.median(ones):.1f} points, "
-                f"90th percentile {statistics.quantiles(ones, n=10)[-1]:.1f}"
-            )
+            if len(ones) >= 2:
+                print(
+                    f"  one iteration, no change: median {statistics.median(ones):.1f} points, "
+                    f"90th percentile {statistics.quantiles(ones, n=10)[-1]:.1f}"
+                )
     return 0
 
 

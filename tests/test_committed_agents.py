@@ -22,6 +22,8 @@ import pytest
 
 from generate.scenario import load_scenario_set, scenario_set_hash
 
+pytestmark = pytest.mark.slow  # real SUMO and torch, every committed agent
+
 REPO = Path(__file__).resolve().parents[1]
 #: (agents directory, the runs directory holding their reports)
 ARCHIVES = [
@@ -78,28 +80,30 @@ _EVAL = """
 import json, sys
 from generate.scenario import load_scenario_set
 from train.evaluate import evaluate_chunk
-scenarios, limit, agents = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+scenarios, limit, out, agents = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4:]
 ids = [sc.id for sc in load_scenario_set(scenarios).split("test")][:limit]
-print(json.dumps({a: evaluate_chunk(a, scenarios, ids) for a in agents}))
+with open(out, "w") as f:
+    json.dump({a: evaluate_chunk(a, scenarios, ids) for a in agents}, f)
 """
 
 
 @pytest.fixture(scope="module")
-def evaluated(default_sets) -> dict[str, list[dict]]:
+def evaluated(default_sets, tmp_path_factory) -> dict[str, list[dict]]:
     """Agent directory -> its first LIMIT test episodes' rows, evaluated now."""
     by_layout: dict[str, list[str]] = {}
     for agent, report in AGENTS:
         by_layout.setdefault(json.loads(report.read_text())["layout"], []).append(str(agent))
-    out = {}
+    out, tmp = {}, tmp_path_factory.mktemp("evaluated")
     for layout, agents in by_layout.items():
+        rows = tmp / f"{layout}.json"
         proc = subprocess.run(
-            [sys.executable, "-c", _EVAL, str(default_sets[layout]), str(LIMIT), *agents],
+            [sys.executable, "-c", _EVAL, str(default_sets[layout]), str(LIMIT), str(rows), *agents],
             capture_output=True,
             text=True,
             check=False,
         )
         assert proc.returncode == 0, proc.stderr
-        out.update(json.loads(proc.stdout.strip().splitlines()[-1]))
+        out.update(json.loads(rows.read_text()))
     return out
 
 
@@ -124,7 +128,7 @@ def test_agent_reproduces_its_report(agent, report, default_sets, evaluated):
 
 
 def test_junction_eval_runs_a_committed_agent(default_sets, tmp_path):
-    """The README's command on one committed agent: its report matches the one made in-process."""
+    """The README's command on one committed agent: its first episodes end as the committed report says."""
     agent, report = AGENTS[0]
     layout = json.loads(report.read_text())["layout"]
     out = tmp_path / "eval.json"
@@ -151,7 +155,7 @@ def test_junction_eval_runs_a_committed_agent(default_sets, tmp_path):
         row = json.loads(line)
         committed[row["scenario"]] = row
     assert len(rows) == 2
-    assert all(
-        (r["outcome"], r["length"]) == (committed[r["scenario"]]["outcome"], committed[r["scenario"]]["length"])
-        for r in rows
-    )
+    for row in rows:
+        want = committed[row["scenario"]]
+        assert (row["outcome"], row["length"]) == (want["outcome"], want["length"]), (agent, row, want)
+        assert row["reward"] == pytest.approx(want["reward"], abs=1e-2), (agent, row, want)

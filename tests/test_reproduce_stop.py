@@ -13,7 +13,11 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from train.reproduce_tasks import is_locked
+
+pytestmark = pytest.mark.slow  # real Ray and SUMO, two trainings
 
 RUN = "four-way_none_seed0"
 
@@ -49,10 +53,18 @@ def _stop_after(proc: subprocess.Popen, run: Path, rows: int, send) -> str:
         time.sleep(0.1)
     send(proc)
     _, stderr = proc.communicate(timeout=300)
+    deadline = time.monotonic() + 120  # its own hang guard
     while is_locked(run):  # the worker has let go of the run
         assert time.monotonic() < deadline, "a Ray worker outlived its stopped driver"
         time.sleep(0.2)
     return stderr
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    """After a failed assertion: the driver's group (Ray, its trainings) goes too."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
 
 
 def test_sigterm_and_ctrl_c_save_every_finished_iteration_and_the_rerun_continues(fourway_set, tmp_path):
@@ -61,7 +73,10 @@ def test_sigterm_and_ctrl_c_save_every_finished_iteration_and_the_rerun_continue
     state = run / "checkpoint" / "state.json"
 
     proc = _start(fourway_set, out, 400)
-    stderr = _stop_after(proc, run, 4, lambda p: os.kill(p.pid, signal.SIGTERM))
+    try:
+        stderr = _stop_after(proc, run, 4, lambda p: os.kill(p.pid, signal.SIGTERM))
+    finally:
+        _kill(proc)
     assert proc.returncode == 143, stderr
     assert "terminated; rerun the same command" in stderr
     done = json.loads(state.read_text())["iteration"]
@@ -70,7 +85,10 @@ def test_sigterm_and_ctrl_c_save_every_finished_iteration_and_the_rerun_continue
     assert not (run / "COMPLETE").exists()
 
     proc = _start(fourway_set, out, 400)  # the same command continues; Ctrl-C reaches the driver's group
-    stderr = _stop_after(proc, run, done + 3, lambda p: os.killpg(p.pid, signal.SIGINT))
+    try:
+        stderr = _stop_after(proc, run, done + 3, lambda p: os.killpg(p.pid, signal.SIGINT))
+    finally:
+        _kill(proc)
     assert proc.returncode == 130, stderr
     assert "interrupted; rerun the same command" in stderr
     again = json.loads(state.read_text())["iteration"]

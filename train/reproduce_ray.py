@@ -86,8 +86,10 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
         flush=True,
     )
     ray = init_ray(args)
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)  # after ray.init, which sets its own
+    previous = None
     try:
+        STOPPED_BY.clear()
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)  # after ray.init, which sets its own
         blobs = {layout: ray.put(pack_set(root)) for layout, (root, _) in sets.items()}
         k, retries = args.cpus_per_run, args.retries
         train_task = ray.remote(train_run).options(num_cpus=k, max_retries=retries)
@@ -122,7 +124,8 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
             stop_gracefully(ray, queue, runs)
             raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         ray.shutdown()
     return reports, failures
 
@@ -138,8 +141,8 @@ def stop_gracefully(ray, queue: Queue, runs: list, grace: float = STOP_GRACE) ->
     (:class:`train.callbacks.TrainingMonitor`) ends the rollout at once and saves a checkpoint of
     its last whole iteration, so a stop loses no finished iteration. Queued tasks are dropped; an
     evaluation stops and runs again next time. A second Ctrl-C quits at once (the checkpoints of
-    every ``checkpoint_every`` iterations are still there)."""
-    from train.checkpoint import CheckpointError, read_state
+    every ``checkpoint_every`` iterations are still there); so does a second SIGTERM."""
+    from train.checkpoint import CheckpointError, checkpoint_dir, read_state
 
     trainings = {ref: task for ref, task in queue.pending.items() if task.kind == "train"}
     for ref in queue.pending:
@@ -150,7 +153,7 @@ def stop_gracefully(ray, queue: Queue, runs: list, grace: float = STOP_GRACE) ->
         return
     print(
         f"junction reproduce: stopping; {len(trainings)} training run(s) save a checkpoint of their last "
-        f"whole iteration (up to {grace:.0f} s; Ctrl-C again to quit at once)",
+        f"whole iteration (up to {grace:.0f} s; Ctrl-C or SIGTERM again to quit at once)",
         file=sys.stderr,
         flush=True,
     )
@@ -163,7 +166,8 @@ def stop_gracefully(ray, queue: Queue, runs: list, grace: float = STOP_GRACE) ->
         try:
             saved = f"checkpoint at iteration {read_state(run_dir)['iteration']}"
         except (CheckpointError, OSError) as exc:
-            saved = f"no checkpoint readable ({exc})"
+            started = (checkpoint_dir(run_dir) / "state.json").exists()
+            saved = f"no checkpoint readable ({exc})" if started else "not started; nothing to save"
         late = " (still stopping when the wait ended)" if ref in left else ""
         print(f"  {task.name}: {saved}{late}", file=sys.stderr, flush=True)
 
