@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from generate.scenario import load_scenario_set, scenario_set_hash
+from train.report_io import read_report
 
 pytestmark = pytest.mark.slow  # real SUMO and torch, every committed agent
 
@@ -115,10 +116,7 @@ def test_agent_reproduces_its_report(agent, report, default_sets, evaluated):
     assert scenario_set_hash(scenarios) == summary["scenario_hash"], (
         f"{report}: made on another scenario set than `junction generate --layout {layout}` makes today"
     )
-    committed = {}
-    for line in (report.parent / "eval-test.episodes.jsonl").read_text().splitlines():
-        row = json.loads(line)
-        committed[row["scenario"]] = row
+    committed = {row["scenario"]: row for row in read_report(report)["results"]}
     got = evaluated[str(agent)]
     assert [r["scenario"] for r in got] == [sc.id for sc in load_scenario_set(scenarios).split("test")][:LIMIT]
     for row in got:
@@ -150,10 +148,7 @@ def test_junction_eval_runs_a_committed_agent(default_sets, tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     rows = [json.loads(line) for line in out.with_suffix(".episodes.jsonl").read_text().splitlines()]
-    committed = {}
-    for line in (report.parent / "eval-test.episodes.jsonl").read_text().splitlines():
-        row = json.loads(line)
-        committed[row["scenario"]] = row
+    committed = {row["scenario"]: row for row in read_report(report)["results"]}
     assert len(rows) == 2
     for row in rows:
         want = committed[row["scenario"]]
