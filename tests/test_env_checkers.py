@@ -104,6 +104,26 @@ def test_c2_pred_chooses_the_dropout_and_earns_psi(fourway_set, closing):
         env.step(ZERO)
 
 
+def test_c2_psi_min_speed_pays_no_bonus_to_a_standing_ego(fourway_set, closing):
+    """Through the env: the four-way ego starts at rest, so with ``psi_min_speed`` it earns no
+    bonus until it drives at that speed; full throttle gets there within 2 s."""
+    from env.task.curriculum import PredictedDropout
+
+    env = closing(JunctionEnv(fourway_set, curriculum=PredictedDropout(config=C2Config(psi_min_speed=2.0))))
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(act(0.0, 0.0, 1.0))
+    assert info["dropped"].all() and info["dropout_bonus"] == 0.0
+    check_reward(reward, info)
+    bonuses = []
+    for _ in range(20):
+        _, reward, terminated, _, info = env.step(act(0.0, 1.0, 1.0))
+        assert not terminated
+        check_reward(reward, info)
+        bonuses.append(info["dropout_bonus"])
+    assert bonuses[0] == 0.0 and bonuses[-1] == pytest.approx(1.0)
+    assert bonuses == sorted(bonuses)  # 0 until the ego reaches 2 m/s, then psi's whole 1.0
+
+
 def test_evaluation_mode_never_shows_the_future(fourway_set, closing):
     env = closing(JunctionEnv(fourway_set, curriculum="c2", evaluation=True))
     obs, _ = env.reset(seed=0)

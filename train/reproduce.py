@@ -106,6 +106,7 @@ _ADDED_SETTINGS = {
     ("oversample_failures",): 0.0,
     ("mid_start",): 0.0,
     ("env", "ego_v_min"): -13.9,
+    ("c2", "psi_min_speed"): None,
 }
 
 

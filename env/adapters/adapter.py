@@ -180,7 +180,7 @@ class Engine:
         self.step_index += 1
         s = self.scenario
         states, present = self.source.windows(s, self.step_index)
-        drop, bonus = self.curriculum.drop(act)
+        drop, bonus = self.curriculum.drop(act, speed=core.x[:, 3])
         res = core.observe(states, present, self.source.sizes(s), bonus=bonus)
         self.dropped[:] = drop
         obs = LAYOUT.drop_future(res.obs, drop)

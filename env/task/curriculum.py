@@ -29,6 +29,10 @@ class C2Config:
 
     kappa: tuple[float, ...] = (0.75, 0.25, -0.25, -0.75)  # pred >= kappa_i drops future state i
     psi: tuple[float, ...] = (0.4, 0.3, 0.2, 0.1)  # reward for dropping future state i (per step)
+    #: None: psi is paid on every step (the paper's constant bonus). A speed [m/s]: psi is paid only on
+    #: steps where the ego moves at least this fast, so that standing still earns no bonus (a deviation
+    #: from the paper, for the ablation of docs/results.md item 43).
+    psi_min_speed: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("kappa", "psi"):
@@ -37,6 +41,10 @@ class C2Config:
                 raise ValueError(f"curriculum 2: {name} needs {N} values, got {len(v)}: {v}")
             if any(not (a > b) for a, b in itertools.pairwise(v)):
                 raise ValueError(f"curriculum 2: {name} must be strictly decreasing in i (paper eqs. 1-2), got {v}")
+        if self.psi_min_speed is not None and not (np.isfinite(self.psi_min_speed) and self.psi_min_speed >= 0):
+            raise ValueError(
+                f"curriculum 2: psi_min_speed must be None or a finite speed >= 0, got {self.psi_min_speed}"
+            )
 
 
 class Curriculum:
@@ -48,9 +56,10 @@ class Curriculum:
     def __init__(self, evaluation: bool = False):
         self.evaluation = evaluation
 
-    def drop(self, action: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def drop(self, action: np.ndarray | None, speed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(E, N) bools of future states to drop and (E,) reward bonus, for actions (E, A) or
-        None at reset."""
+        None at reset; ``speed`` (E,) is the ego's speed after the action (read by curriculum 2's
+        ``psi_min_speed`` only)."""
         raise NotImplementedError
 
     def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
@@ -64,7 +73,7 @@ class Curriculum:
 class NoCurriculum(Curriculum):
     name = "none"
 
-    def drop(self, action):
+    def drop(self, action, speed=None):
         return self._all(1 if action is None else len(action))
 
 
@@ -90,7 +99,7 @@ class PhasedDropout(Curriculum):
         self.phase, self.lead = int(phase), float(lead)
         self._rng = np.random.default_rng(seed) if self.lead > 0 else None
 
-    def drop(self, action):
+    def drop(self, action, speed=None):
         e = 1 if action is None else len(action)
         if self.evaluation:
             return self._all(e)
@@ -113,12 +122,16 @@ class PredictedDropout(Curriculum):
         self.kappa = np.asarray(self.config.kappa)
         self.psi = np.asarray(self.config.psi)
 
-    def drop(self, action):
+    def drop(self, action, speed=None):
         if action is None:  # reset: no pred yet
             return (np.ones((1, N), dtype=bool) if self.evaluation else np.zeros((1, N), dtype=bool)), np.zeros(1)
         pred = np.clip(action[:, 2], -1.0, 1.0)
         mask = pred[:, None] >= self.kappa[None, :]
         bonus = (mask * self.psi).sum(axis=1)
+        if self.config.psi_min_speed is not None:
+            if speed is None:
+                raise ValueError("curriculum 2 with psi_min_speed needs the ego's speed in drop()")
+            bonus = np.where(np.asarray(speed) >= self.config.psi_min_speed, bonus, 0.0)
         if self.evaluation:
             return np.ones_like(mask), np.zeros(len(action))
         return mask, bonus
