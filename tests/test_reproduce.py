@@ -124,6 +124,12 @@ def test_table_equals_junction_eval(reproduced, tmp_path):
     seed = next(s for s in rows["c2"]["seeds"] if s["run"] == name)
     assert seed["success_rate"] == report["success_rate"]
     assert seed["by_goal"] == {g: v["success_rate"] for g, v in report["by_goal"].items()}
+    assert (seed["time_outs"], seed["episodes"]) == (report["outcomes"]["time_out"], report["episodes"])
+    md = (out / "table.md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith(f"| {name} |"))
+    assert row.startswith(f"| {name} | {100 * report['success_rate']:.2f} |")
+    assert f"| {report['outcomes']['time_out']} of {report['episodes']} |" in row
+    assert "Every direction at 80% or more: " in md
     own = read_report(out / "runs" / name / "eval-test.json")
     assert own["results"] == report["results"]  # episode for episode
     assert rows["c2"]["pred"]["mean"] == pytest.approx(
@@ -237,6 +243,26 @@ def test_refuses_another_scenario_set_or_config_in_the_same_dir(reproduced, tmp_
     r = junction(*reproduce_args(reproduced["scenarios"], tmp_path / "o", "--set", "seed=3"))
     assert r.returncode == 2 and r.stderr.strip() == "junction reproduce: error: --set seed: set by --seeds, not --set"
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_every_run_row_names_the_weakest_direction_and_the_runs_below_the_floor():
+    """Pure unit test of the table's per-run rows (a hand-made table dict, no SUMO)."""
+    from train.table import render_markdown
+
+    def seed(run, left, right, time_outs):
+        return {
+            "seed": 0, "run": run, "success_rate": (left + right) / 2, "by_goal": {"left": left, "right": right},
+            "time_outs": time_outs, "episodes": 164, "convergence_iteration": 10, "convergence_timesteps": 163840,
+        }  # fmt: skip
+
+    seeds = [seed("t-junction_c2_seed0", 0.864, 0.843, 0), seed("t-junction_c2_seed1", 0.605, 0.0, 82)]
+    entry = {"success": {"best": 0.85, "mean": 0.58, "sd": 0.39, "min": 0.3, "n": 2}, "by_goal": {}, "seeds": seeds}
+    md = render_markdown(
+        {"seeds": [0, 1], "convergence_definition": "x", "layouts": {"t-junction": {"c2": {**entry, "paper": 99.39}}}}
+    )
+    assert "| t-junction_c2_seed1 | 30.25 | 60.50 | 0.00 | right 0.00 | 82 of 164 | 10 / 0.16 |" in md
+    assert "| t-junction_c2_seed0 | 85.35 | 86.40 | 84.30 | right 84.30 | 0 of 164 | 10 / 0.16 |" in md
+    assert "Every direction at 80% or more: 1 of 2 runs; below it: t-junction_c2_seed1 (right 0.00)." in md
 
 
 def test_convergence_is_the_first_iteration_that_stays_within_5_percent():

@@ -32,6 +32,8 @@ PAPER_CONVERGENCE = {
     "four-way": {"none": "9.25 M", "c1": "7.25 M", "c2": "8.5 M"},
 }
 CONVERGENCE_TOLERANCE = 0.05
+#: Issue 12's acceptance: every goal direction of every run at this success rate or more (test split).
+DIRECTION_FLOOR = 0.80
 
 
 def read_curve(run_dir: Path) -> dict[str, list[float]]:
@@ -94,6 +96,8 @@ def method_entry(runs: list[dict]) -> dict:
                 "run": Path(r["run_dir"]).name,
                 "success_rate": r["report"]["success_rate"],
                 "by_goal": {g: v["success_rate"] for g, v in r["report"].get("by_goal", {}).items()},
+                "time_outs": r["report"].get("outcomes", {}).get("time_out", 0),
+                "episodes": sum(r["report"].get("outcomes", {}).values()),
                 "convergence_iteration": it,
                 "convergence_timesteps": steps,
                 "iterations": curve["iteration"][-1] if curve["iteration"] else 0,
@@ -173,12 +177,7 @@ def render_markdown(table: dict) -> str:
             if name not in rows:
                 continue
             r, s = rows[name], rows[name]["success"]
-            conv = "; ".join(
-                f"{x['convergence_iteration']} / {x['convergence_timesteps'] / 1e6:.2f}"
-                if x["convergence_iteration"] is not None
-                else "n/a"
-                for x in r.get("seeds", [])
-            )
+            conv = "; ".join(_conv(x) for x in r.get("seeds", []))
             paper = "" if r["paper"] is None else f"{r['paper']:.2f}"
             spread = f"{_pct(s['mean'])} ± {_pct(s['sd'])}" if s["n"] > 1 else _pct(s["mean"])
             if name in METHODS and s["n"] < len(table.get("seeds") or ()):
@@ -188,12 +187,53 @@ def render_markdown(table: dict) -> str:
                 + " | ".join(_pct(r["by_goal"].get(g)) for g in goals)
                 + f" | {conv} | {r.get('paper_convergence') or ''} |"
             )
+        lines += _run_rows(rows)
         if "pred" in rows.get("c2", {}):
             p = rows["c2"]["pred"]
             by = ", ".join(f"{o} {v:.3f}" for o, v in p["by_outcome"].items())
             lines += ["", f"Curriculum 2 pred (confidence): mean {p['mean']:.3f}, sd {p['std']:.3f}; by outcome: {by}"]
         lines.append("")
     return "\n".join(lines)
+
+
+def _conv(x: dict) -> str:
+    if x["convergence_iteration"] is None:
+        return "n/a"
+    return f"{x['convergence_iteration']} / {x['convergence_timesteps'] / 1e6:.2f}"
+
+
+def _run_rows(rows: dict) -> list[str]:
+    """Every run of a layout, with its weakest direction, and how many keep every direction at
+    :data:`DIRECTION_FLOOR` (the acceptance of issue 12)."""
+    runs = [x for name in METHODS if name in rows for x in rows[name].get("seeds", [])]
+    if not runs:
+        return []
+    goals = sorted({g for x in runs for g in x["by_goal"]})
+    lines = [
+        "",
+        "Every run:",
+        "",
+        "| run | success | " + " | ".join(f"goal {g}" for g in goals) + " | weakest | time-outs | convergence |",
+        "|---" * (5 + len(goals)) + "|",
+    ]
+    below = []
+    for x in runs:
+        weakest = min(x["by_goal"], key=x["by_goal"].get) if x["by_goal"] else None
+        if weakest is not None and x["by_goal"][weakest] < DIRECTION_FLOOR:
+            below.append(f"{x['run']} ({weakest} {_pct(x['by_goal'][weakest])})")
+        worst = "" if weakest is None else f"{weakest} {_pct(x['by_goal'][weakest])}"
+        waited = f"{x['time_outs']} of {x['episodes']}" if "time_outs" in x else ""  # tables older than the field
+        lines.append(
+            f"| {x['run']} | {_pct(x['success_rate'])} | "
+            + " | ".join(_pct(x["by_goal"].get(g)) for g in goals)
+            + f" | {worst} | {waited} | {_conv(x)} |"
+        )
+    lines += [
+        "",
+        f"Every direction at {DIRECTION_FLOOR:.0%} or more: {len(runs) - len(below)} of {len(runs)} runs"
+        + (f"; below it: {', '.join(below)}." if below else "."),
+    ]
+    return lines
 
 
 def plot_layout(layout: str, rows: dict, runs: dict[str, list[dict]], out_dir: Path) -> list[Path]:
