@@ -1,5 +1,6 @@
 """When each goal direction was learned: per run, the first iteration at which a direction's train
-success reached a threshold (default 30 %), the mean train success per direction and the mean pred
+success reached a threshold (default 30 %; one iteration is enough, so a single noisy one can set
+it), the mean train success per direction and the mean pred
 (curriculum 2) over the last 10 iterations, and the mean episode length there.
 
 Usage: python experiments/onsets.py RUN_DIR_OR_PARENT [...] [--threshold 0.3]
@@ -20,13 +21,20 @@ from train.progress import DIRECTION_FIELDS
 def runs_of(paths: list[Path]) -> list[Path]:
     out = []
     for p in paths:
+        if not p.exists():
+            sys.exit(f"{p}: no such run or directory")
         out += [p] if (p / "progress.csv").is_file() else sorted(q.parent for q in p.glob("*/progress.csv"))
     return out
 
 
 def _mean(values: list[str]) -> float | None:
-    xs = [float(v) for v in values if v not in ("", None)]
+    """Mean of the non-empty cells; "nan" and "" are missing."""
+    xs = [x for x in (float(v) for v in values if v not in ("", None)) if x == x]
     return sum(xs) / len(xs) if xs else None
+
+
+def _fmt(x: float | None, spec: str) -> str:
+    return "" if x is None else format(x, spec)
 
 
 def onsets(rows: list[dict], threshold: float) -> dict[str, int | None]:
@@ -66,7 +74,7 @@ def main() -> None:
             + ", ".join(f"{d} {'never' if i is None else i}" for d, i in first.items())
             + " | "
             + ", ".join(f"{d} {100 * v:.1f}" for d, v in by.items() if v is not None)
-            + f" | {'' if pred is None else f'{pred:.2f}'} | {_mean([r['mean_length'] for r in tail]):.0f} |"
+            + f" | {_fmt(pred, '.2f')} | {_fmt(_mean([r.get('mean_length', '') for r in tail]), '.0f')} |"
         )
 
 

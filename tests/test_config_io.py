@@ -59,6 +59,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
     old = TrainConfig().to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["env"]["ego_v_min"]
+    del old["c2"]["psi_min_speed"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(TrainConfig()) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
     # a smaller batch stored the same 16384 (then too the whole batch): its table's hash holds as well
@@ -67,7 +68,13 @@ def test_settings_added_later_keep_an_older_tables_hash():
     assert config_hash(small) == hashlib.sha256(json.dumps(old_small, sort_keys=True).encode()).hexdigest()
     sde = from_dict(TrainConfig, {"ppo": {"use_sde": True}})
     assert config_hash(sde) != config_hash(TrainConfig())
-    for changed in ({"c1_ramp": 5}, {"oversample_failures": 0.5}, {"mid_start": 0.25}, {"env": {"ego_v_min": 0.0}}):
+    for changed in (
+        {"c1_ramp": 5},
+        {"oversample_failures": 0.5},
+        {"mid_start": 0.25},
+        {"env": {"ego_v_min": 0.0}},
+        {"c2": {"psi_min_speed": 1.0}},
+    ):
         assert config_hash(from_dict(TrainConfig, changed)) != config_hash(TrainConfig())
 
 

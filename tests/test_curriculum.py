@@ -103,21 +103,18 @@ def test_c2_psi_min_speed_pays_psi_only_to_a_moving_ego():
     """``psi_min_speed``: the bonus is paid on steps where the ego moves at least that fast; the
     dropout itself still follows pred."""
     action = np.array([[0.0, 0.0, 1.0]] * 4)
-    speed = np.array([0.0, 0.99, 1.0, 12.0])
+    speed = np.array([-5.0, 0.99, 1.0, 12.0])  # reversing earns nothing either
     gated = PredictedDropout(config=C2Config(psi_min_speed=1.0))
     drop, bonus = gated.drop(action, speed=speed)
     assert drop.all()
     assert bonus.tolist() == pytest.approx([0.0, 0.0, 1.0, 1.0])
     assert PredictedDropout().drop(action, speed=speed)[1].tolist() == pytest.approx([1.0] * 4)  # default: always
-    assert (
-        PredictedDropout(config=C2Config(psi_min_speed=1.0), evaluation=True).drop(action, speed=speed)[1].tolist()
-        == [0.0] * 4
-    )
+    assert PredictedDropout(config=C2Config(psi_min_speed=1.0), evaluation=True).drop(action)[1].tolist() == [0.0] * 4
     with pytest.raises(ValueError, match="needs the ego's speed"):
         gated.drop(action)
 
 
-@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf")])
+@pytest.mark.parametrize("bad", [-1.0, 0.0, float("nan"), float("inf"), True, "1"])
 def test_c2_config_rejects_a_bad_psi_min_speed(bad):
     with pytest.raises(ValueError, match="psi_min_speed"):
         C2Config(psi_min_speed=bad)

@@ -111,17 +111,18 @@ def test_c2_psi_min_speed_pays_no_bonus_to_a_standing_ego(fourway_set, closing):
 
     env = closing(JunctionEnv(fourway_set, curriculum=PredictedDropout(config=C2Config(psi_min_speed=2.0))))
     env.reset(seed=0)
-    _, reward, _, _, info = env.step(act(0.0, 0.0, 1.0))
-    assert info["dropped"].all() and info["dropout_bonus"] == 0.0
+    obs, reward, _, _, info = env.step(act(0.0, 0.0, 1.0))
+    assert info["dropped"].all() and info["dropout_bonus"] == 0.0 and obs[S["ego"]][0] == 0.0
     check_reward(reward, info)
     bonuses = []
     for _ in range(20):
-        _, reward, terminated, _, info = env.step(act(0.0, 1.0, 1.0))
+        obs, reward, terminated, _, info = env.step(act(0.0, 0.3, 1.0))
         assert not terminated
         check_reward(reward, info)
+        speed = float(obs[S["ego"]][0])  # the ego's speed after the action, which the gate reads
+        assert info["dropout_bonus"] == (pytest.approx(1.0) if speed >= 2.0 else 0.0), speed
         bonuses.append(info["dropout_bonus"])
-    assert bonuses[0] == 0.0 and bonuses[-1] == pytest.approx(1.0)
-    assert bonuses == sorted(bonuses)  # 0 until the ego reaches 2 m/s, then psi's whole 1.0
+    assert bonuses[0] == 0.0 and bonuses[-1] == pytest.approx(1.0)  # both sides of the gate were seen
 
 
 def test_evaluation_mode_never_shows_the_future(fourway_set, closing):

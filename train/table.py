@@ -65,6 +65,14 @@ def convergence(
     return iterations[first], timesteps[first]
 
 
+def _time_outs(report: dict) -> dict:
+    """``time_outs`` and ``episodes`` of a report that counts its outcomes (nothing otherwise)."""
+    outcomes = report.get("outcomes")
+    if not outcomes:
+        return {}
+    return {"time_outs": outcomes.get("time_out", 0), "episodes": report.get("episodes", sum(outcomes.values()))}
+
+
 def _stats(values: list[float]) -> dict:
     a = np.asarray(values, dtype=float)
     return {
@@ -96,8 +104,7 @@ def method_entry(runs: list[dict]) -> dict:
                 "run": Path(r["run_dir"]).name,
                 "success_rate": r["report"]["success_rate"],
                 "by_goal": {g: v["success_rate"] for g, v in r["report"].get("by_goal", {}).items()},
-                "time_outs": r["report"].get("outcomes", {}).get("time_out", 0),
-                "episodes": sum(r["report"].get("outcomes", {}).values()),
+                **_time_outs(r["report"]),
                 "convergence_iteration": it,
                 "convergence_timesteps": steps,
                 "iterations": curve["iteration"][-1] if curve["iteration"] else 0,
@@ -187,11 +194,11 @@ def render_markdown(table: dict) -> str:
                 + " | ".join(_pct(r["by_goal"].get(g)) for g in goals)
                 + f" | {conv} | {r.get('paper_convergence') or ''} |"
             )
-        lines += _run_rows(rows)
         if "pred" in rows.get("c2", {}):
             p = rows["c2"]["pred"]
             by = ", ".join(f"{o} {v:.3f}" for o, v in p["by_outcome"].items())
             lines += ["", f"Curriculum 2 pred (confidence): mean {p['mean']:.3f}, sd {p['std']:.3f}; by outcome: {by}"]
+        lines += _run_rows(rows)
         lines.append("")
     return "\n".join(lines)
 
@@ -216,10 +223,12 @@ def _run_rows(rows: dict) -> list[str]:
         "| run | success | " + " | ".join(f"goal {g}" for g in goals) + " | weakest | time-outs | convergence |",
         "|---" * (5 + len(goals)) + "|",
     ]
-    below = []
+    below, unknown = [], []
     for x in runs:
         weakest = min(x["by_goal"], key=x["by_goal"].get) if x["by_goal"] else None
-        if weakest is not None and x["by_goal"][weakest] < DIRECTION_FLOOR:
+        if weakest is None:
+            unknown.append(x["run"])  # a report without directions cannot meet the floor
+        elif x["by_goal"][weakest] < DIRECTION_FLOOR:
             below.append(f"{x['run']} ({weakest} {_pct(x['by_goal'][weakest])})")
         worst = "" if weakest is None else f"{weakest} {_pct(x['by_goal'][weakest])}"
         waited = f"{x['time_outs']} of {x['episodes']}" if "time_outs" in x else ""  # tables older than the field
@@ -230,8 +239,11 @@ def _run_rows(rows: dict) -> list[str]:
         )
     lines += [
         "",
-        f"Every direction at {DIRECTION_FLOOR:.0%} or more: {len(runs) - len(below)} of {len(runs)} runs"
-        + (f"; below it: {', '.join(below)}." if below else "."),
+        f"Every direction at {DIRECTION_FLOOR:.0%} or more: {len(runs) - len(below) - len(unknown)} of "
+        f"{len(runs)} runs"
+        + (f"; below it: {', '.join(below)}" if below else "")
+        + (f"; no directions in the report: {', '.join(unknown)}" if unknown else "")
+        + ".",
     ]
     return lines
 

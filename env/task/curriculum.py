@@ -8,6 +8,8 @@ whether the action carries a third component ``pred`` (curriculum 2). Dropping f
 - ``c1``:   N + 1 phases; in phase p the last p future states are dropped (Algorithm 1).
 - ``c2``:   ``pred`` in [-1, 1]; for i = 1..N, if pred >= kappa_i future state i is dropped and
             psi_i is added to the reward (Algorithm 2). kappa and psi strictly decrease in i.
+            With ``C2Config.psi_min_speed`` set (a deviation, off by default) psi is added only on
+            steps where the ego drives forward at least that fast.
 
 At evaluation (``evaluation=True``) every method sees no future state; curriculum 2's ``pred``
 is still reported, as a confidence score.
@@ -29,9 +31,9 @@ class C2Config:
 
     kappa: tuple[float, ...] = (0.75, 0.25, -0.25, -0.75)  # pred >= kappa_i drops future state i
     psi: tuple[float, ...] = (0.4, 0.3, 0.2, 0.1)  # reward for dropping future state i (per step)
-    #: None: psi is paid on every step (the paper's constant bonus). A speed [m/s]: psi is paid only on
-    #: steps where the ego moves at least this fast, so that standing still earns no bonus (a deviation
-    #: from the paper, for the ablation of docs/results.md item 43).
+    #: None: psi is paid on every step (the paper's constant bonus). A speed > 0 [m/s]: psi is paid only
+    #: on steps where the ego's signed speed is at least this, so that neither standing nor reversing
+    #: earns it (a deviation from the paper, for the ablation of docs/results.md item 44).
     psi_min_speed: float | None = None
 
     def __post_init__(self) -> None:
@@ -41,10 +43,9 @@ class C2Config:
                 raise ValueError(f"curriculum 2: {name} needs {N} values, got {len(v)}: {v}")
             if any(not (a > b) for a, b in itertools.pairwise(v)):
                 raise ValueError(f"curriculum 2: {name} must be strictly decreasing in i (paper eqs. 1-2), got {v}")
-        if self.psi_min_speed is not None and not (np.isfinite(self.psi_min_speed) and self.psi_min_speed >= 0):
-            raise ValueError(
-                f"curriculum 2: psi_min_speed must be None or a finite speed >= 0, got {self.psi_min_speed}"
-            )
+        v = self.psi_min_speed
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < np.inf):
+            raise ValueError(f"curriculum 2: psi_min_speed must be None or a finite speed > 0 [m/s], got {v!r}")
 
 
 class Curriculum:
@@ -58,8 +59,8 @@ class Curriculum:
 
     def drop(self, action: np.ndarray | None, speed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(E, N) bools of future states to drop and (E,) reward bonus, for actions (E, A) or
-        None at reset; ``speed`` (E,) is the ego's speed after the action (read by curriculum 2's
-        ``psi_min_speed`` only)."""
+        None at reset; ``speed`` (E,) is the ego's signed speed after the action (read by curriculum
+        2's ``psi_min_speed`` only)."""
         raise NotImplementedError
 
     def set_phase(self, phase: int, lead: float = 0.0, seed: int = 0) -> None:
@@ -127,13 +128,13 @@ class PredictedDropout(Curriculum):
             return (np.ones((1, N), dtype=bool) if self.evaluation else np.zeros((1, N), dtype=bool)), np.zeros(1)
         pred = np.clip(action[:, 2], -1.0, 1.0)
         mask = pred[:, None] >= self.kappa[None, :]
+        if self.evaluation:
+            return np.ones_like(mask), np.zeros(len(action))
         bonus = (mask * self.psi).sum(axis=1)
         if self.config.psi_min_speed is not None:
             if speed is None:
                 raise ValueError("curriculum 2 with psi_min_speed needs the ego's speed in drop()")
             bonus = np.where(np.asarray(speed) >= self.config.psi_min_speed, bonus, 0.0)
-        if self.evaluation:
-            return np.ones_like(mask), np.zeros(len(action))
         return mask, bonus
 
 
