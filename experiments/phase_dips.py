@@ -59,11 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         rate, phase = read(path)
         changes = [i for i in range(1, len(phase)) if phase[i] != phase[i - 1]]
         dips = [(i + 1, dip(rate, i)) for i in changes]
-        floor = [
-            d
-            for i in range(max(args.start - 1, 3), len(rate))
-            if all(abs(i - c) >= args.margin for c in changes) and (d := dip(rate, i)) is not None
-        ]
+        # iterations from --from on, at least --margin from every change: the noise floor's windows
+        quiet = [i for i in range(max(args.start - 1, 3), len(rate)) if all(abs(i - c) >= args.margin for c in changes)]
+        floor = [d for i in quiet if (d := dip(rate, i)) is not None]
         shown = ", ".join(f"it {it}: {d:.1f}" for it, d in dips if d is not None) or "none measurable"
         print(f"{path}: dips at the phase changes {shown}")
         falls = [(i + 1, first(rate, i)) for i in changes]
@@ -75,11 +73,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"  no change (iterations >= {args.start}, {len(floor)} windows): median "
                 f"{statistics.median(floor):.1f} points, {over:.0f} % of windows at 5 or more"
             )
-            ones = [
-                d
-                for i in range(max(args.start - 1, 3), len(rate))
-                if all(abs(i - c) >= args.margin for c in changes) and (d := first(rate, i)) is not None
-            ]
+            ones = [d for i in quiet if (d := first(rate, i)) is not None]
             if len(ones) >= 2:
                 print(
                     f"  one iteration, no change: median {statistics.median(ones):.1f} points, "
