@@ -59,7 +59,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
     old = TrainConfig().to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["env"]["ego_v_min"]
-    del old["c2"]["psi_min_speed"]
+    del old["c2"]["psi_min_speed"], old["env"]["reward"]["moving"], old["env"]["reward"]["moving_speed"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(TrainConfig()) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
     # a smaller batch stored the same 16384 (then too the whole batch): its table's hash holds as well
@@ -74,8 +74,20 @@ def test_settings_added_later_keep_an_older_tables_hash():
         {"mid_start": 0.25},
         {"env": {"ego_v_min": 0.0}},
         {"c2": {"psi_min_speed": 1.0}},
+        {"env": {"reward": {"moving": 1.0}}},
+        {"env": {"reward": {"moving_speed": 2.0}}},
     ):
         assert config_hash(from_dict(TrainConfig, changed)) != config_hash(TrainConfig())
+
+
+@pytest.mark.parametrize(
+    "bad", [{"moving": float("nan")}, {"moving": "1"}, {"moving_speed": 0.0}, {"moving_speed": float("inf")}]
+)
+def test_bad_moving_reward_settings_are_refused_by_name(bad):
+    from env.task.config import RewardConfig
+
+    with pytest.raises(ValueError, match=r"reward\.moving"):
+        RewardConfig(**bad)
 
 
 @pytest.mark.parametrize("bad", [{"use_sde": "yes"}, {"sde_sample_freq": 0}, {"sde_sample_freq": 2.5}])
@@ -97,7 +109,11 @@ def test_baseline_reports_keep_their_hash_while_a_later_env_setting_is_unset():
 
     for name in ("ttc", "random"):
         settings, digest = baseline_settings(name, TrainConfig())
-        old = {**settings, "env": {k: v for k, v in TrainConfig().env.to_dict().items() if k != "ego_v_min"}}
+        env = {k: v for k, v in TrainConfig().env.to_dict().items() if k != "ego_v_min"}
+        env["reward"] = {k: v for k, v in env["reward"].items() if k not in ("moving", "moving_speed")}
+        old = {**settings, "env": env}
         assert digest == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
         no_reverse = from_dict(TrainConfig, {"env": {"ego_v_min": 0.0}})
         assert baseline_settings(name, no_reverse)[1] != digest
+        moving = from_dict(TrainConfig, {"env": {"reward": {"moving": 1.0}}})
+        assert baseline_settings(name, moving)[1] != digest

@@ -125,6 +125,28 @@ def test_c2_psi_min_speed_pays_no_bonus_to_a_standing_ego(fourway_set, closing):
     assert bonuses[0] == 0.0 and bonuses[-1] == pytest.approx(1.0)  # both sides of the gate were seen
 
 
+def test_moving_reward_is_paid_only_to_a_moving_ego(fourway_set, closing):
+    """``reward.moving``: standard PPO (no psi) earns it as the step's bonus on steps where the ego's
+    speed after the action is at least ``moving_speed``, and never while it stands."""
+    from env.task.config import EnvConfig, RewardConfig
+
+    cfg = EnvConfig(reward=RewardConfig(moving=0.7, moving_speed=2.0))
+    env = closing(JunctionEnv(fourway_set, curriculum="none", config=cfg))
+    env.reset(seed=0)
+    obs, reward, _, _, info = env.step(act(0.0, 0.0))
+    assert info["dropout_bonus"] == 0.0 and obs[S["ego"]][0] == 0.0
+    check_reward(reward, info)
+    bonuses = []
+    for _ in range(20):
+        obs, reward, terminated, _, info = env.step(act(0.0, 0.3))
+        assert not terminated
+        check_reward(reward, info)
+        speed = float(obs[S["ego"]][0])
+        assert info["dropout_bonus"] == (pytest.approx(0.7) if speed >= 2.0 else 0.0), speed
+        bonuses.append(info["dropout_bonus"])
+    assert bonuses[0] == 0.0 and bonuses[-1] == pytest.approx(0.7)
+
+
 def test_evaluation_mode_never_shows_the_future(fourway_set, closing):
     env = closing(JunctionEnv(fourway_set, curriculum="c2", evaluation=True))
     obs, _ = env.reset(seed=0)

@@ -107,6 +107,8 @@ _ADDED_SETTINGS = {
     ("mid_start",): 0.0,
     ("env", "ego_v_min"): -13.9,
     ("c2", "psi_min_speed"): None,
+    ("env", "reward", "moving"): 0.0,
+    ("env", "reward", "moving_speed"): 1.0,
 }
 
 

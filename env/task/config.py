@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from sumo_net.config_io import from_dict
 
 
@@ -18,6 +20,21 @@ class RewardConfig:
     dynamics: float = -1000.0  # sigma1 (friction circle violated)
     time_out: float = -100.0  # sigma2
     goal: float = 2000.0  # phi
+    #: [per step] a reward for motion, paid on steps where the ego's signed speed is at least
+    #: ``moving_speed`` (so neither standing nor reversing earns it). 0 (the default) is the paper's
+    #: reward; a value > 0 is a deviation, the ablation of docs/results.md item 45. It is added to the
+    #: step's bonus (the ``dropout_bonus`` column), on top of curriculum 2's psi.
+    moving: float = 0.0
+    moving_speed: float = 1.0  # [m/s]
+
+    def __post_init__(self) -> None:
+        for name in ("rho_long", "rho_lat", "collision", "off_road", "dynamics", "time_out", "goal", "moving"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ValueError(f"reward.{name} must be a finite number, got {v!r}")
+        v = self.moving_speed
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < np.inf:
+            raise ValueError(f"reward.moving_speed must be a finite speed > 0 [m/s], got {v!r}")
 
 
 @dataclass(frozen=True)

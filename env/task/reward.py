@@ -13,7 +13,7 @@ from env.task.termination import OUTCOMES
 
 #: The terms :class:`env.task.core.JunctionCore` computes, in this order.
 TERMS = ("advance_long", "advance_lat", "terminal")
-#: The curriculum's term (curriculum 2's psi; zero otherwise).
+#: The step's bonus: curriculum 2's psi, plus ``RewardConfig.moving`` where set (zero otherwise).
 BONUS = "dropout_bonus"
 #: Every term of a step's reward: the keys of the info dicts and the columns of a recording.
 REWARD_TERMS = (*TERMS, BONUS)
