@@ -1,7 +1,8 @@
 """Train success per goal direction over training, one panel per direction, one line per run
 (the per-direction columns of progress.csv, averaged over a moving window of iterations).
 
-Usage: python experiments/plot_directions.py RUN_DIR... --out IMAGE [--window 10]
+Usage: python experiments/plot_directions.py RUN_DIR... --out IMAGE [--window 10] [--labels A,B,...]
+(default labels: the run directories' names)
 """
 
 from __future__ import annotations
@@ -35,7 +36,11 @@ def main() -> None:
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--window", type=int, default=10)
+    ap.add_argument("--labels", help="comma-separated, one per run (default: the run directories' names)")
     a = ap.parse_args()
+    labels = a.labels.split(",") if a.labels else [run.name for run in a.runs]
+    if len(labels) != len(a.runs):
+        ap.error(f"--labels: {len(labels)} labels for {len(a.runs)} runs")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -43,9 +48,9 @@ def main() -> None:
 
     fig, axes = plt.subplots(1, len(DIRECTIONS), figsize=(13, 3.8), sharey=True)
     for ax, d in zip(axes, DIRECTIONS, strict=True):
-        for run in a.runs:
+        for run, label in zip(a.runs, labels, strict=True):
             its, ys = curve(run, d, a.window)
-            ax.plot(its, ys, label=run.name)
+            ax.plot(its, ys, label=label)
         ax.set(title=f"goal {d}", xlabel="iteration", ylim=(0, 100))
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(f"train success [%] ({a.window}-iteration mean)")
