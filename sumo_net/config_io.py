@@ -9,6 +9,7 @@ dataclasses' own ``__post_init__``.
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from typing import Any, TypeVar
 
@@ -20,6 +21,11 @@ def _hints(cls: type) -> dict[str, Any]:
         return typing.get_type_hints(cls)
     except (NameError, TypeError):  # a hint that cannot be resolved: use the fields' raw types
         return {f.name: f.type for f in dataclasses.fields(cls)}
+
+
+def is_finite_number(v) -> bool:
+    """A finite int or float (not a bool, not a string): the check of numeric config and header values."""
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def check_keys(

@@ -181,9 +181,7 @@ class Engine:
         s = self.scenario
         states, present = self.source.windows(s, self.step_index)
         drop, bonus = self.curriculum.drop(act, speed=core.x[:, 3])
-        rew = self.config.reward
-        if rew.moving:
-            bonus = bonus + np.where(core.x[:, 3] >= rew.moving_speed, rew.moving, 0.0)
+        bonus = bonus + reward.moving_bonus(self.config.reward, core.x[:, 3])
         res = core.observe(states, present, self.source.sizes(s), bonus=bonus)
         self.dropped[:] = drop
         obs = LAYOUT.drop_future(res.obs, drop)

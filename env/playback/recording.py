@@ -37,6 +37,7 @@ from env.physics.dynamics import VEHICLE1, center_pose
 from env.task.reward import REWARD_TERMS
 from generate.paths import pid_alive
 from generate.scenario import scenario_set_hash
+from sumo_net.config_io import is_finite_number
 from sumo_net.errors import JunctionError
 
 FORMAT = "sumo-junction-rl/episode"
@@ -394,12 +395,9 @@ def _check_header(path: Path, header) -> None:
     for key, ok in _HEADER_TYPES.items():
         if not ok(header[key]):
             raise EpisodeFormatError(f"{path}: header {key!r} has a bad value {header[key]!r}")
-    if "path_resolution" in header and not (_number(header["path_resolution"]) and header["path_resolution"] > 0):
-        raise EpisodeFormatError(f"{path}: header 'path_resolution' has a bad value {header['path_resolution']!r}")
-
-
-def _number(v) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
+    resolution = header.get("path_resolution", 1.0)  # optional in the header
+    if not (is_finite_number(resolution) and resolution > 0):
+        raise EpisodeFormatError(f"{path}: header 'path_resolution' has a bad value {resolution!r}")
 
 
 def _count(v) -> bool:
@@ -410,12 +408,12 @@ _HEADER_TYPES = {
     "scenario": lambda v: isinstance(v, str) and v != "",
     "scenarios_dir": lambda v: isinstance(v, str),
     "scenario_set_hash": lambda v: isinstance(v, str),
-    "step_length": lambda v: _number(v) and v > 0,
+    "step_length": lambda v: is_finite_number(v) and v > 0,
     "lookahead": _count,
     "steps": _count,
     "outcome": lambda v: isinstance(v, str),
-    "total_reward": _number,
-    "ego": lambda v: isinstance(v, dict) and all(_number(v.get(k)) and v[k] > 0 for k in ("length", "width")),
+    "total_reward": is_finite_number,
+    "ego": lambda v: isinstance(v, dict) and all(is_finite_number(v.get(k)) and v[k] > 0 for k in ("length", "width")),
     "reward_terms": lambda v: v == list(REWARD_TERMS),
 }
 

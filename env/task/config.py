@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-import numpy as np
-
-from sumo_net.config_io import from_dict
+from sumo_net.config_io import from_dict, is_finite_number
 
 
 @dataclass(frozen=True)
@@ -30,11 +28,10 @@ class RewardConfig:
     def __post_init__(self) -> None:
         for name in ("rho_long", "rho_lat", "collision", "off_road", "dynamics", "time_out", "goal", "moving"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            if not is_finite_number(v):
                 raise ValueError(f"reward.{name} must be a finite number, got {v!r}")
-        v = self.moving_speed
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < np.inf:
-            raise ValueError(f"reward.moving_speed must be a finite speed > 0 [m/s], got {v!r}")
+        if not (is_finite_number(self.moving_speed) and self.moving_speed > 0):
+            raise ValueError(f"reward.moving_speed must be a finite speed > 0 [m/s], got {self.moving_speed!r}")
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from env.task.reward import while_moving
+from sumo_net.config_io import is_finite_number
+
 N = 4
 
 
@@ -44,7 +47,7 @@ class C2Config:
             if any(not (a > b) for a, b in itertools.pairwise(v)):
                 raise ValueError(f"curriculum 2: {name} must be strictly decreasing in i (paper eqs. 1-2), got {v}")
         v = self.psi_min_speed
-        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < np.inf):
+        if v is not None and not (is_finite_number(v) and v > 0):
             raise ValueError(f"curriculum 2: psi_min_speed must be None or a finite speed > 0 [m/s], got {v!r}")
 
 
@@ -134,7 +137,7 @@ class PredictedDropout(Curriculum):
         if self.config.psi_min_speed is not None:
             if speed is None:
                 raise ValueError("curriculum 2 with psi_min_speed needs the ego's speed in drop()")
-            bonus = np.where(np.asarray(speed) >= self.config.psi_min_speed, bonus, 0.0)
+            bonus = while_moving(bonus, speed, self.config.psi_min_speed)
         return mask, bonus
 
 

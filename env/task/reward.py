@@ -45,6 +45,18 @@ def reward_terms(
     return np.stack(terms(cfg, table, d_long, d_lat, code), axis=-1)
 
 
+def while_moving(value, speed, min_speed: float) -> np.ndarray:
+    """(E,) ``value`` where the ego's signed speed (E,) is at least ``min_speed``, else 0: the one gate
+    of curriculum 2's ``psi_min_speed`` and of :func:`moving_bonus`."""
+    return np.where(np.asarray(speed) >= min_speed, value, 0.0)
+
+
+def moving_bonus(cfg: RewardConfig, speed: np.ndarray) -> np.ndarray | float:
+    """(E,) ``RewardConfig.moving`` on the steps the ego drives at ``moving_speed`` or more; 0 when
+    the setting is off (the paper's reward), without touching the speeds."""
+    return while_moving(cfg.moving, speed, cfg.moving_speed) if cfg.moving else 0.0
+
+
 def total(values, bonus):
     """The reward: the :data:`TERMS` values (one float or (E,) array each, in that order) summed
     left to right, then the bonus. That is numpy's order for ``terms.sum(axis=-1) + bonus``."""
