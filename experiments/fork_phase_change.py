@@ -29,18 +29,14 @@ import json
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from phase_dips import dip  # a sibling script: python puts experiments/ on the path
 
-from phase_dips import dip  # noqa: E402
-
-from train.checkpoint import CheckpointError, checkpoint_dir, read_state  # noqa: E402
-from train.config import TrainConfig  # noqa: E402
-from train.overrides import apply_overrides, parse_overrides  # noqa: E402
+from train.checkpoint import CheckpointError, checkpoint_dir, read_state
+from train.config import TrainConfig
+from train.overrides import apply_overrides, parse_overrides
 
 RUN_FILES = ("config.json", "run.json", "progress.csv")
 
@@ -104,8 +100,18 @@ def fork(snapshot: Path, arm: str, sets: list[str], stop: int, poll: float) -> i
         cfg = apply_overrides(cfg, parse_overrides(sets))
     cfg.save(dest / "config.json")
     (dest / "fork.json").write_text(json.dumps({"snapshot": str(snapshot), "arm": arm, "set": sets}) + "\n")
-    cmd = ["nice", "-n", "10", shutil.which("junction") or "junction", "train", "--resume", str(dest), "--threads", "1",
-           "--no-progress"]
+    cmd = [
+        "nice",
+        "-n",
+        "10",
+        shutil.which("junction") or "junction",
+        "train",
+        "--resume",
+        str(dest),
+        "--threads",
+        "1",
+        "--no-progress",
+    ]
     with (dest.with_suffix(".log")).open("w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
         while proc.poll() is None:
@@ -120,14 +126,17 @@ def fork(snapshot: Path, arm: str, sets: list[str], stop: int, poll: float) -> i
 
 def report(root: Path) -> int:
     """For every snapshot under ``root``: each arm's dip at the phase change after the snapshot."""
-    for snapshot in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.endswith(".tmp") and "-" not in p.name.split("_at")[-1]):
+    snapshots = [p for p in root.iterdir() if p.is_dir() and p.name.split("_at")[-1].isdigit()]
+    for snapshot in sorted(snapshots):
         arms = sorted(p for p in root.glob(f"{snapshot.name}-*") if p.is_dir())
         if not arms:
             continue
         start = read_state(snapshot)["iteration"]
         table = {a.name[len(snapshot.name) + 1 :]: _rows(a) for a in arms}
-        rates = {k: [float(r["success_rate"]) if r["success_rate"] not in ("", "nan") else None for r in v]
-                 for k, v in table.items()}
+        rates = {
+            k: [float(r["success_rate"]) if r["success_rate"] not in ("", "nan") else None for r in v]
+            for k, v in table.items()
+        }
         phases = next(iter(table.values()))
         change = next((i for i in range(start, len(phases)) if phases[i]["phase"] != phases[i - 1]["phase"]), None)
         if change is None:
@@ -143,8 +152,10 @@ def report(root: Path) -> int:
                 continue
             before = [x for x in rate[differ - 3 : differ] if x is not None]
             whole = 100 * (sum(before) / len(before) - min(after))
-            print(f"  {name:>10}: dip {dip(rate, change):5.1f}  from start {whole:5.1f}  "
-                  f"mean of the 10 after {100 * sum(after) / len(after):5.1f} %")
+            print(
+                f"  {name:>10}: dip {dip(rate, change):5.1f}  from start {whole:5.1f}  "
+                f"mean of the 10 after {100 * sum(after) / len(after):5.1f} %"
+            )
     return 0
 
 
