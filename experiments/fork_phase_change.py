@@ -152,9 +152,11 @@ def report(root: Path) -> int:
                 continue
             before = [x for x in rate[differ - 3 : differ] if x is not None]
             whole = 100 * (sum(before) / len(before) - min(after))
+            ten = [x for x in rate[differ - 10 : differ] if x is not None]
             print(
                 f"  {name:>10}: dip {dip(rate, change):5.1f}  from start {whole:5.1f}  "
-                f"mean of the 10 after {100 * sum(after) / len(after):5.1f} %"
+                f"mean of the 10 before the arms differ {100 * sum(ten) / len(ten):5.1f} %, "
+                f"of the 10 after the change {100 * sum(after) / len(after):5.1f} %"
             )
     return 0
 
