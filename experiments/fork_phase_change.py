@@ -124,8 +124,9 @@ def fork(snapshot: Path, arm: str, sets: list[str], stop: int, poll: float) -> i
     return 0 if len(_rows(dest)) >= stop else 1
 
 
-def report(root: Path) -> int:
-    """For every snapshot under ``root``: each arm's dip at the phase change after the snapshot."""
+def report(root: Path, markdown: bool = False) -> int:
+    """For every snapshot under ``root``: each arm's dip at the phase change after the snapshot
+    (``markdown``: as rows of a table, run | change | arm | dip | from start | before | after)."""
     snapshots = [p for p in root.iterdir() if p.is_dir() and p.name.split("_at")[-1].isdigit()]
     for snapshot in sorted(snapshots):
         arms = sorted(p for p in root.glob(f"{snapshot.name}-*") if p.is_dir())
@@ -144,7 +145,8 @@ def report(root: Path) -> int:
             continue
         n = min(len(r) for r in rates.values())
         differ = next((i for i in range(start, n) if len({str(r[i]) for r in rates.values()}) > 1), change)
-        print(f"{snapshot.name}: phase change at iteration {change + 1}, arms differ from {differ + 1}")
+        if not markdown:
+            print(f"{snapshot.name}: phase change at iteration {change + 1}, arms differ from {differ + 1}")
         for name, rate in rates.items():
             after = [x for x in rate[change : change + 10] if x is not None]
             if len(rate) < change + 10 or not after:
@@ -153,6 +155,13 @@ def report(root: Path) -> int:
             before = [x for x in rate[differ - 3 : differ] if x is not None]
             whole = 100 * (sum(before) / len(before) - min(after))
             ten = [x for x in rate[differ - 10 : differ] if x is not None]
+            if markdown:
+                cells = (f"{dip(rate, change):.1f}", f"{whole:.1f}", f"{100 * sum(ten) / len(ten):.1f}")
+                run = snapshot.name.rsplit("_at", 1)[0]
+                mean_after = 100 * sum(after) / len(after)
+                label = f"{run}, change at {change + 1} (fork from {start})"
+                print(f"| {label} | {name} | " + " | ".join(cells) + f" | {mean_after:.1f} |")
+                continue
             print(
                 f"  {name:>10}: dip {dip(rate, change):5.1f}  from start {whole:5.1f}  "
                 f"mean of the 10 before the arms differ {100 * sum(ten) / len(ten):5.1f} %, "
@@ -175,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--stop", type=int, required=True, help="stop once progress.csv has this many rows")
     r = sub.add_parser("report", help="the dips of every arm of every snapshot under a directory")
     r.add_argument("root", type=Path)
+    r.add_argument("--markdown", action="store_true", help="print rows of a markdown table")
     for p in (s, f):
         p.add_argument("--poll", type=float, default=5.0, help="seconds between looks")
     args = ap.parse_args(argv)
@@ -182,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         return snap(args.run, [int(x) for x in args.at.split(",")], args.out, args.poll)
     if args.cmd == "fork":
         return fork(args.snapshot, args.arm, args.set, args.stop, args.poll)
-    return report(args.root)
+    return report(args.root, args.markdown)
 
 
 if __name__ == "__main__":
