@@ -141,7 +141,8 @@ def report(root: Path, markdown: bool = False) -> int:
         phases = next(iter(table.values()))
         change = next((i for i in range(start, len(phases)) if phases[i]["phase"] != phases[i - 1]["phase"]), None)
         if change is None:
-            print(f"{snapshot.name}: no phase change in the forks yet")
+            if not markdown:
+                print(f"{snapshot.name}: no phase change in the forks yet")
             continue
         n = min(len(r) for r in rates.values())
         differ = next((i for i in range(start, n) if len({str(r[i]) for r in rates.values()}) > 1), change)
