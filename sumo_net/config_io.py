@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import typing
 from typing import Any, TypeVar
 
@@ -24,8 +25,12 @@ def _hints(cls: type) -> dict[str, Any]:
 
 
 def is_finite_number(v) -> bool:
-    """A finite int or float (not a bool, not a string): the check of numeric config and header values."""
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    """A finite real number (not a bool, not a string): the check of numeric config and header values.
+
+    ``numbers.Real`` admits NumPy's scalars (``np.float32``, ``np.int64``), which a value computed
+    with NumPy often is; NumPy's ``bool_`` is not a ``numbers.Real``, Python's ``bool`` is refused
+    by name."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def check_keys(

@@ -117,3 +117,14 @@ def test_baseline_reports_keep_their_hash_while_a_later_env_setting_is_unset():
         assert baseline_settings(name, no_reverse)[1] != digest
         moving = from_dict(TrainConfig, {"env": {"reward": {"moving": 1.0}}})
         assert baseline_settings(name, moving)[1] != digest
+
+
+def test_numpy_scalars_are_finite_numbers_and_bools_nans_strings_are_not():
+    import numpy as np
+
+    from sumo_net.config_io import is_finite_number
+
+    for good in (1, 2.5, np.float32(0.5), np.float64(3.0), np.int64(7)):
+        assert is_finite_number(good), repr(good)
+    for bad in (True, np.bool_(True), float("nan"), np.float32("inf"), "1", None, np.array([1.0])):
+        assert not is_finite_number(bad), repr(bad)
