@@ -128,3 +128,36 @@ def test_numpy_scalars_are_finite_numbers_and_bools_nans_strings_are_not():
         assert is_finite_number(good), repr(good)
     for bad in (True, np.bool_(True), float("nan"), np.float32("inf"), "1", None, np.array([1.0])):
         assert not is_finite_number(bad), repr(bad)
+
+
+def test_a_stored_config_without_a_later_setting_reads_it_as_its_old_value(tmp_path, monkeypatch):
+    """A ``config.json`` written before a setting existed resumes with the behaviour it was trained
+    with, even once the setting's default has changed (here a made-up entry whose old value is not
+    the default, so the test shows the old value wins)."""
+    import train.config as tc
+
+    monkeypatch.setitem(tc.ADDED_SETTINGS, ("env", "path_resolution"), 0.5)
+    data = tc.TrainConfig().to_dict()
+    del data["env"]["path_resolution"], data["env"]["reward"]["moving"], data["c1_ramp"]
+    path = tmp_path / "config.json"
+    path.write_text(json.dumps(data))
+    cfg = tc.TrainConfig.load(path)
+    assert cfg.env.path_resolution == 0.5 != tc.TrainConfig().env.path_resolution
+    assert cfg.env.reward.moving == tc.ADDED_SETTINGS[("env", "reward", "moving")]
+    assert cfg.c1_ramp == tc.ADDED_SETTINGS[("c1_ramp",)]
+    # a setting the file does hold is read as written
+    data["env"]["path_resolution"] = 0.3
+    path.write_text(json.dumps(data))
+    assert tc.TrainConfig.load(path).env.path_resolution == 0.3
+
+
+def test_the_committed_paper_reward_agents_read_as_the_paper_reward():
+    """``results/agents`` was trained before ``env.reward.moving`` existed: it reads as 0 (off)."""
+    from pathlib import Path
+
+    from train.config import TrainConfig
+
+    root = Path(__file__).resolve().parents[1] / "results" / "agents"
+    stored = json.loads((root / "four-way_none_seed0" / "config.json").read_text())
+    assert "moving" not in stored["env"]["reward"]
+    assert TrainConfig.load(root / "four-way_none_seed0" / "config.json").env.reward.moving == 0.0

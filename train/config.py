@@ -23,6 +23,37 @@ PAPER_ITERATIONS = {"four-way": 650, "t-junction": 600}
 CURRICULA = ("none", "c1", "c2")
 VEC_KINDS = ("batched", "workers", "subproc", "dummy")
 
+#: Settings added after runs and tables were first stored, with the value that reproduces the
+#: behaviour from before each existed. A stored ``config.json`` that lacks one was written before it
+#: existed, so :meth:`TrainConfig.load` reads it as this old value, not as today's default (a later
+#: change of a default must not change what an old run, agent or table resumes with); and
+#: ``train.reproduce.config_hash`` leaves a setting out while it holds this value, so that an older
+#: table's record and runs still match.
+ADDED_SETTINGS = {
+    ("ppo", "use_sde"): False,
+    ("ppo", "sde_sample_freq"): -1,
+    ("c1_ramp",): 0,
+    ("oversample_failures",): 0.0,
+    ("mid_start",): 0.0,
+    ("env", "ego_v_min"): -13.9,
+    ("c2", "psi_min_speed"): None,
+    ("env", "reward", "moving"): 0.0,
+    ("env", "reward", "moving_speed"): 1.0,
+}
+
+
+def fill_added_settings(data: dict) -> dict:
+    """``data`` (a stored config dict, changed in place and returned) with every setting of
+    :data:`ADDED_SETTINGS` that it lacks set to its old value. A group that is missing as a whole is
+    left alone (the dataclass's default fills it, or its absence is reported)."""
+    for (*path, key), old in ADDED_SETTINGS.items():
+        group = data
+        for name in path:
+            group = group.get(name) if isinstance(group, dict) else None
+        if isinstance(group, dict) and key not in group:
+            group[key] = old
+    return data
+
 
 @dataclass(frozen=True)
 class PPOConfig:
@@ -164,7 +195,9 @@ class TrainConfig:
 
     @classmethod
     def load(cls, path: Path) -> TrainConfig:
-        """Read a ``config.json``; any problem raises :class:`ConfigError` naming the file."""
+        """Read a ``config.json``; any problem raises :class:`ConfigError` naming the file. A setting
+        the file lacks because it was written before the setting existed reads as its old value
+        (:data:`ADDED_SETTINGS`), any other as its default."""
         path = Path(path)
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
@@ -175,7 +208,7 @@ class TrainConfig:
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: expected a JSON object, got {type(data).__name__}")
         try:
-            return cls._from_dict(data, path)
+            return cls._from_dict(fill_added_settings(data), path)
         except ConfigError:
             raise
         except (TypeError, ValueError, AttributeError) as exc:

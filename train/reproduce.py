@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from sumo_net.errors import JunctionError, UsageError
-from train.config import PAPER_ITERATIONS, TrainConfig
+from train.config import ADDED_SETTINGS, PAPER_ITERATIONS, TrainConfig
 from train.table import METHODS
 
 RECORD = "reproduce.json"
@@ -97,21 +97,6 @@ def _csv(text: str, kind=str) -> list:
     return [kind(x.strip()) for x in text.split(",") if x.strip()]
 
 
-#: Settings added after tables were started, with the value that reproduces the old behaviour: left out
-#: of the hash while they hold it, so that an older table's record and runs still match.
-_ADDED_SETTINGS = {
-    ("ppo", "use_sde"): False,
-    ("ppo", "sde_sample_freq"): -1,
-    ("c1_ramp",): 0,
-    ("oversample_failures",): 0.0,
-    ("mid_start",): 0.0,
-    ("env", "ego_v_min"): -13.9,
-    ("c2", "psi_min_speed"): None,
-    ("env", "reward", "moving"): 0.0,
-    ("env", "reward", "moving_speed"): 1.0,
-}
-
-
 def config_hash(cfg: TrainConfig) -> str:
     data = cfg.to_dict()
     # the whole batch (None) hashes as what tables stored before None meant it: the default 16384, which
@@ -126,8 +111,8 @@ def config_hash(cfg: TrainConfig) -> str:
 
 def _drop_unset_added(data: dict) -> None:
     """Remove from a config dict (or a part of one, such as ``{"env": ...}``) every setting of
-    ``_ADDED_SETTINGS`` still at its old value, so that hashes made before it existed hold."""
-    for (*path, key), old in _ADDED_SETTINGS.items():
+    ``ADDED_SETTINGS`` still at its old value, so that hashes made before it existed hold."""
+    for (*path, key), old in ADDED_SETTINGS.items():
         group = data
         for name in path:
             group = group.get(name) if isinstance(group, dict) else None
