@@ -236,6 +236,7 @@ def test_refuses_another_scenario_set_or_config_in_the_same_dir(reproduced, tmp_
     r = junction(*reproduce_args(reproduced["scenarios"], reproduced["out"], "--set", "env.time_out=30"))
     assert r.returncode == 2 and "another run config" in r.stderr, r.stderr
     assert "it differs in env.time_out (stored 150.0, now 30.0)" in r.stderr, r.stderr  # names what differs
+    assert "to continue it, --set env.time_out=150.0" in r.stderr, r.stderr  # and how to match it
     r = junction(*reproduce_args(reproduced["scenarios"], tmp_path / "o", "--set", "ppo.batch_size=big"))
     assert r.returncode == 2
     assert r.stderr.startswith("junction reproduce: error: --set ppo.batch_size=big: not a valid int"), r.stderr
@@ -408,3 +409,26 @@ def test_a_finished_run_without_its_checkpoint_stands_on_its_report_and_exported
     r = junction(*reproduce_args(reproduced["scenarios"], out))
     assert r.returncode != 0 and "finished (COMPLETE) but has neither its checkpoint" in r.stderr, r.stderr
     assert str(out / "runs" / name) in r.stderr
+
+
+def test_a_record_of_another_config_names_the_set_that_continues_it(tmp_path):
+    """Pure unit test of ``check_record`` (a hand-written record, no SUMO): the error names each
+    differing field and the ``--set`` that matches the stored value; a field the record lacks
+    because it was written before the field existed counts as its old value."""
+    from train.config import TrainConfig
+    from train.overrides import apply_overrides
+    from train.reproduce import ReproduceError, check_record, config_hash
+
+    stored = apply_overrides(TrainConfig(), {"env.waypoint_offsets": "1,5,10,15,25", "ppo.use_sde": "true"})
+    config = stored.to_dict()
+    del config["env"]["reward"]["moving"]  # written before the setting existed: read as 0.0
+    record = {"scenario_hashes": {}, "config_hash": config_hash(stored), "overrides": {}, "config": config}
+    (tmp_path / "reproduce.json").write_text(json.dumps(record))
+    now = apply_overrides(TrainConfig(), {"env.reward.moving": "2.0"})
+    with pytest.raises(ReproduceError) as err:
+        check_record(tmp_path, {}, now, {"env.reward.moving": "2.0"})
+    msg = str(err.value)
+    assert "env.reward.moving (stored 0.0, now 2.0)" in msg and "env.waypoint_offsets (stored [1.0" in msg, msg
+    assert "to continue it, --set env.reward.moving=0.0 --set env.waypoint_offsets=1.0,5.0,10.0,15.0,25.0" in msg, msg
+    assert "--set ppo.use_sde=true" in msg and msg.endswith("(or use another --out)"), msg
+    assert len(msg.splitlines()) == 1

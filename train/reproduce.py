@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from sumo_net.errors import JunctionError, UsageError
-from train.config import ADDED_SETTINGS, PAPER_ITERATIONS, TrainConfig
+from train.config import ADDED_SETTINGS, PAPER_ITERATIONS, TrainConfig, fill_added_settings
 from train.table import METHODS
 
 RECORD = "reproduce.json"
@@ -204,11 +204,15 @@ def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig
     record = read_json(path) if path.exists() else {"scenario_hashes": {}}
     if "config_hash" in record and record["config_hash"] != config_hash(base):
         was = " ".join(f"--set {k}={v}" for k, v in record.get("overrides", {}).items()) or "no --set"
-        diff = _differences(record.get("config", {}), base.to_dict())
-        detail = f"; it differs in {diff}" if diff else ""
-        raise ReproduceError(
-            f"{path}: this directory was made with another run config ({was}{detail}); use another --out"
-        )
+        stored = record.get("config")
+        diff = _differences(fill_added_settings(stored), base.to_dict()) if isinstance(stored, dict) else []
+        if diff:
+            detail = "; it differs in " + ", ".join(f"{k} (stored {a}, now {b})" for k, a, b in diff)
+            detail += "; to continue it, " + " ".join(f"--set {k}={_set_text(json.loads(a))}" for k, a, _ in diff)
+            detail += " (or use another --out)"
+        else:
+            detail = "; use another --out"
+        raise ReproduceError(f"{path}: this directory was made with another run config ({was}){detail}")
     for layout, (root, digest) in sets.items():
         old = record["scenario_hashes"].get(layout)
         if old is not None and old != digest:
@@ -223,17 +227,28 @@ def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig
     return record
 
 
-def _differences(stored: dict, now: dict, prefix: str = "") -> str:
-    """``"ppo.batch_size (stored 16384, now null)"``: the fields whose values differ (JSON forms)."""
+def _set_text(value) -> str:
+    """A stored JSON value as ``--set`` reads it (``true``, ``none``, ``2,5,10``)."""
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, list):
+        return ",".join(_set_text(v) for v in value)
+    return str(value)
+
+
+def _differences(stored: dict, now: dict, prefix: str = "") -> list[tuple[str, str, str]]:
+    """``[("ppo.batch_size", "16384", "null")]``: the dotted fields whose values differ, with the
+    stored and the current value in their JSON forms."""
     out = []
     for key in sorted(set(stored) | set(now)):
         a, b = stored.get(key), now.get(key)
         if isinstance(a, dict) and isinstance(b, dict):
-            inner = _differences(a, b, f"{prefix}{key}.")
-            out += [inner] if inner else []
+            out += _differences(a, b, f"{prefix}{key}.")
         elif json.dumps(a) != json.dumps(b):
-            out.append(f"{prefix}{key} (stored {json.dumps(a)}, now {json.dumps(b)})")
-    return ", ".join(out)
+            out.append((f"{prefix}{key}", json.dumps(a), json.dumps(b)))
+    return out
 
 
 def prepare_run(run: Run, root: Path, digest: str) -> None:
