@@ -47,6 +47,14 @@ def test_values_are_still_checked_by_the_dataclass():
         from_dict(EnvConfig, {"waypoint_offsets": [1.0, 2.0]})
 
 
+def _merged(base: dict, changed: dict) -> dict:
+    """``base`` with the nested ``changed`` values set (a new dict)."""
+    out = dict(base)
+    for k, v in changed.items():
+        out[k] = _merged(base[k], v) if isinstance(v, dict) else v
+    return out
+
+
 def test_settings_added_later_keep_an_older_tables_hash():
     """``junction reproduce`` compares config hashes: the settings added after the table started
     are left out of the hash while they are off, and count as soon as they change anything."""
@@ -56,18 +64,21 @@ def test_settings_added_later_keep_an_older_tables_hash():
     from train.config import TrainConfig
     from train.reproduce import config_hash
 
-    old = TrainConfig().to_dict()
+    paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}})  # the paper's reward
+
+    old = paper.to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["env"]["ego_v_min"]
     del old["c2"]["psi_min_speed"], old["env"]["reward"]["moving"], old["env"]["reward"]["moving_speed"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
-    assert config_hash(TrainConfig()) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
+    assert config_hash(paper) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
     # a smaller batch stored the same 16384 (then too the whole batch): its table's hash holds as well
-    small = from_dict(TrainConfig, {"ppo": {"n_envs": 16}})
+    small = from_dict(TrainConfig, {"ppo": {"n_envs": 16}, "env": {"reward": {"moving": 0.0}}})
     old_small = {**old, "ppo": {**old["ppo"], "n_envs": 16}}
     assert config_hash(small) == hashlib.sha256(json.dumps(old_small, sort_keys=True).encode()).hexdigest()
     sde = from_dict(TrainConfig, {"ppo": {"use_sde": True}})
     assert config_hash(sde) != config_hash(TrainConfig())
+    assert config_hash(TrainConfig()) != config_hash(paper)  # the reward for motion (the default) counts
     for changed in (
         {"c1_ramp": 5},
         {"oversample_failures": 0.5},
@@ -77,7 +88,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
         {"env": {"reward": {"moving": 1.0}}},
         {"env": {"reward": {"moving_speed": 2.0}}},
     ):
-        assert config_hash(from_dict(TrainConfig, changed)) != config_hash(TrainConfig())
+        assert config_hash(from_dict(TrainConfig, _merged(paper.to_dict(), changed))) != config_hash(paper)
 
 
 @pytest.mark.parametrize(
@@ -107,13 +118,14 @@ def test_baseline_reports_keep_their_hash_while_a_later_env_setting_is_unset():
     from train.config import TrainConfig
     from train.reproduce import baseline_settings
 
+    paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}})  # the paper's reward
     for name in ("ttc", "random"):
-        settings, digest = baseline_settings(name, TrainConfig())
-        env = {k: v for k, v in TrainConfig().env.to_dict().items() if k != "ego_v_min"}
+        settings, digest = baseline_settings(name, paper)
+        env = {k: v for k, v in paper.env.to_dict().items() if k != "ego_v_min"}
         env["reward"] = {k: v for k, v in env["reward"].items() if k not in ("moving", "moving_speed")}
         old = {**settings, "env": env}
         assert digest == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
-        no_reverse = from_dict(TrainConfig, {"env": {"ego_v_min": 0.0}})
+        no_reverse = from_dict(TrainConfig, {"env": {"ego_v_min": 0.0, "reward": {"moving": 0.0}}})
         assert baseline_settings(name, no_reverse)[1] != digest
         moving = from_dict(TrainConfig, {"env": {"reward": {"moving": 1.0}}})
         assert baseline_settings(name, moving)[1] != digest

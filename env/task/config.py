@@ -19,10 +19,12 @@ class RewardConfig:
     time_out: float = -100.0  # sigma2
     goal: float = 2000.0  # phi
     #: [per step] a reward for motion, paid on steps where the ego's signed speed is at least
-    #: ``moving_speed`` (so neither standing nor reversing earns it). 0 (the default) is the paper's
-    #: reward; a value > 0 is a deviation, the ablation of docs/results.md item 45. It is added to the
-    #: step's bonus (the ``dropout_bonus`` column), on top of curriculum 2's psi.
-    moving: float = 0.0
+    #: ``moving_speed`` (so neither standing nor reversing earns it). It is added to the step's bonus
+    #: (the ``dropout_bonus`` column), on top of curriculum 2's psi. The default 1.0 is a deviation
+    #: from the paper's reward (0 is the paper's, ``--set env.reward.moving=0``): on the paper's
+    #: reward 5 of the 18 table runs lost a goal direction, 3 of them by waiting before the turn until
+    #: the time-out; with it no run of 18 timed out (docs/results.md items 45, 47, 48; README).
+    moving: float = 1.0
     moving_speed: float = 1.0  # [m/s]
 
     def __post_init__(self) -> None:

@@ -137,9 +137,12 @@ def make_sets(root: Path) -> dict[str, Path]:
 
 
 def _config(time_out):
-    from env.task.config import EnvConfig
+    from env.task.config import EnvConfig, RewardConfig
 
-    return EnvConfig() if time_out is None else EnvConfig(time_out=time_out)
+    # recorded on the paper's reward (before the reward for motion became the default): pinned, so
+    # that a default's change cannot pass for a change of the step math
+    paper = RewardConfig(moving=0.0)
+    return EnvConfig(reward=paper) if time_out is None else EnvConfig(time_out=time_out, reward=paper)
 
 
 def run_live(sets: dict[str, Path], golden: dict | None = None) -> dict[str, np.ndarray]:
