@@ -209,7 +209,7 @@ def test_collision_with_a_crossing_target(fw_env):
     """Straight ahead at 90 % throttle into the junction: some scenario's crossing target is hit."""
     sc, trace = search(fw_env, lambda o, k: act(0.0, 0.9), "collision")
     info = check_final(trace, "collision", -1000.0)
-    assert trace[-1][1] == pytest.approx(-1000.0 + info["advance_long"] + info["advance_lat"])
+    assert trace[-1][1] == pytest.approx(-1000.0 + info["advance_long"] + info["advance_lat"] + info["dropout_bonus"])
     # independent check: the footprints intersect (shapely), in the target's "now" state
     ego = ego_polygon(fw_env)
     states, present = fw_env.target_window()
@@ -303,7 +303,7 @@ def test_scripted_drive_reaches_the_goal(fw_env, direction, v_target, look):
     sc, trace = search(fw_env, pursuit(v_target, look), "goal", direction=direction)
     info = check_final(trace, "goal", 2000.0)
     obs, reward = trace[-1][0], trace[-1][1]
-    assert reward == pytest.approx(2000.0 + info["advance_long"] + info["advance_lat"])
+    assert reward == pytest.approx(2000.0 + info["advance_long"] + info["advance_lat"] + info["dropout_bonus"])
     assert reward > 2000.0 - 10.0
     assert abs(obs[S["goal"]][0]) <= sc.goal.heading_tolerance
     assert abs(obs[S["road"]][1]) <= 1.75

@@ -107,9 +107,13 @@ def test_c2_pred_chooses_the_dropout_and_earns_psi(fourway_set, closing):
 def test_c2_psi_min_speed_pays_no_bonus_to_a_standing_ego(fourway_set, closing):
     """Through the env: the four-way ego starts at rest, so with ``psi_min_speed`` it earns no
     bonus until it drives at that speed; full throttle gets there within 2 s."""
+    from env.task.config import EnvConfig, RewardConfig
     from env.task.curriculum import PredictedDropout
 
-    env = closing(JunctionEnv(fourway_set, curriculum=PredictedDropout(config=C2Config(psi_min_speed=2.0))))
+    paper = EnvConfig(reward=RewardConfig(moving=0.0))  # psi alone, without the reward for motion
+    env = closing(
+        JunctionEnv(fourway_set, curriculum=PredictedDropout(config=C2Config(psi_min_speed=2.0)), config=paper)
+    )
     env.reset(seed=0)
     obs, reward, _, _, info = env.step(act(0.0, 0.0, 1.0))
     assert info["dropped"].all() and info["dropout_bonus"] == 0.0 and obs[S["ego"]][0] == 0.0
