@@ -3,8 +3,8 @@ each table's best of its seeds, mean, least, the weakest goal direction of any s
 seeds keep every direction at ``--bound`` % or more; the seeds each table holds are named, so a
 table still in progress is read as such.
 
-    python experiments/compare_tables.py reproduce/table.json reproduce-moving/table.json \\
-        --labels "paper's reward" "env.reward.moving=1.0"
+    python experiments/compare_tables.py results/paper-reward/reproduce/table.json reproduce/table.json \\
+        --labels "paper's reward" "reward for motion"
 """
 
 from __future__ import annotations

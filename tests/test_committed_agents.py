@@ -1,8 +1,8 @@
 """The committed agents reproduce their committed test reports, episode for episode.
 
 Every agent exported by ``junction reproduce --export`` under ``results/agents/`` (and the
-archived first whole-batch table's, ``results/default-init/agents/``, and the reward-for-motion table's,
-``results/agents-moving/``) has its run's test report
+archived tables': the paper's reward, ``results/paper-reward/agents/``, and the first whole-batch
+table's, ``results/default-init/agents/``) has its run's test report
 beside the table (``<runs>/<source>/eval-test.episodes.jsonl``). On the scenario set that
 ``junction generate`` makes on its defaults (the same content hash as the report's), the agent's
 first test episodes, run by the function ``junction eval AGENT --scenarios DIR`` runs (and once
@@ -30,8 +30,8 @@ REPO = Path(__file__).resolve().parents[1]
 #: (agents directory, the runs directory holding their reports)
 ARCHIVES = [
     (REPO / "results" / "agents", REPO / "reproduce" / "runs"),
+    (REPO / "results" / "paper-reward" / "agents", REPO / "results" / "paper-reward" / "reproduce" / "runs"),
     (REPO / "results" / "default-init" / "agents", REPO / "results" / "default-init" / "reproduce" / "runs"),
-    (REPO / "results" / "agents-moving", REPO / "reproduce-moving" / "runs"),  # env.reward.moving=1.0
 ]
 #: episodes checked per agent: the first ones of the test split
 LIMIT = 10

@@ -164,12 +164,13 @@ def test_a_stored_config_without_a_later_setting_reads_it_as_its_old_value(tmp_p
 
 
 def test_the_committed_paper_reward_agents_read_as_the_paper_reward():
-    """``results/agents`` was trained before ``env.reward.moving`` existed: it reads as 0 (off)."""
+    """``results/paper-reward/agents`` was trained before ``env.reward.moving`` existed: it reads as 0
+    (the paper's reward), not as today's default."""
     from pathlib import Path
 
     from train.config import TrainConfig
 
-    root = Path(__file__).resolve().parents[1] / "results" / "agents"
+    root = Path(__file__).resolve().parents[1] / "results" / "paper-reward" / "agents"
     stored = json.loads((root / "four-way_none_seed0" / "config.json").read_text())
     assert "moving" not in stored["env"]["reward"]
     assert TrainConfig.load(root / "four-way_none_seed0" / "config.json").env.reward.moving == 0.0
