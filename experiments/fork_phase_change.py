@@ -8,7 +8,7 @@ before a change, resume a copy of it unchanged (the arm ``hard``) and one copy p
 ``--set c1_ramp=8``), stop both some iterations after the change, and compare their dips.
 
     # wait for the live run's checkpoints at 110, 230, ... and copy each (the run is not disturbed)
-    python experiments/fork_phase_change.py snap reproduce-moving/runs/t-junction_c1_seed1 \\
+    python experiments/fork_phase_change.py snap reproduce/runs/t-junction_c1_seed1 \\
         --at 110,230,350,470 --out /work/data/forks
     # resume a copy unchanged and one with the ramp, each to iteration 135 (its budget unchanged)
     python experiments/fork_phase_change.py fork /work/data/forks/t-junction_c1_seed1_at110 --stop 135
