@@ -174,3 +174,20 @@ def test_the_committed_paper_reward_agents_read_as_the_paper_reward():
     stored = json.loads((root / "four-way_none_seed0" / "config.json").read_text())
     assert "moving" not in stored["env"]["reward"]
     assert TrainConfig.load(root / "four-way_none_seed0" / "config.json").env.reward.moving == 0.0
+
+
+def test_the_committed_tables_are_the_defaults_and_the_papers_reward():
+    """``junction reproduce`` on today's defaults continues the committed table ``reproduce/`` (its
+    record's config hash is the default config's, so the record check passes with no ``--set``), and
+    the archived ``results/paper-reward/reproduce/`` is the defaults with ``env.reward.moving=0``.
+    A default changed without moving the tables fails here, not in a user's first command."""
+    from pathlib import Path
+
+    from train.reproduce import config_hash
+
+    root = Path(__file__).resolve().parents[1]
+    table = json.loads((root / "reproduce" / "reproduce.json").read_text())
+    assert table["config_hash"] == config_hash(TrainConfig())
+    paper = json.loads((root / "results" / "paper-reward" / "reproduce" / "reproduce.json").read_text())
+    assert paper["config_hash"] == config_hash(from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}}))
+    assert paper["config_hash"] != table["config_hash"]
