@@ -15,6 +15,7 @@ it is printed beside the dip, with its own noise floor.
 
     python experiments/phase_dips.py reproduce/runs/four-way_c1_seed0/progress.csv \\
         results/default-init/reproduce/runs/four-way_c1_seed0/progress.csv
+    python experiments/phase_dips.py reproduce-c1-ramp40/runs/four-way_c1_seed0/progress.csv --ramp 40
 """
 
 from __future__ import annotations
@@ -41,6 +42,18 @@ def dip(rate: list[float | None], i: int) -> float | None:
     return 100 * (sum(before) / len(before) - min(after))
 
 
+def dip_from(rate: list[float | None], i: int, k: int) -> float | None:
+    """Points lost from the 3 iterations before a ramp of ``k`` iterations (``c1_ramp=k``, which
+    begins at index ``i - k``) to the least from the ramp's start to 10 after the change at ``i``: a
+    ramp that moved the fall before the change does not hide it."""
+    start = max(i - k, 0)
+    before = [x for x in rate[max(start - 3, 0) : start] if x is not None]
+    during = [x for x in rate[start : i + 10] if x is not None]
+    if not before or not during:
+        return None
+    return 100 * (sum(before) / len(before) - min(during))
+
+
 def first(rate: list[float | None], i: int) -> float | None:
     """Points lost from the 3 iterations before index ``i`` to iteration ``i`` alone."""
     before = [x for x in rate[max(i - 3, 0) : i] if x is not None]
@@ -54,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("progress", nargs="+", type=Path, help="progress.csv files of curriculum-1 runs")
     ap.add_argument("--from", dest="start", type=int, default=300, help="first iteration of the noise floor")
     ap.add_argument("--margin", type=int, default=14, help="iterations kept clear of a change for the floor")
+    ap.add_argument("--ramp", type=int, default=0, help="the run's c1_ramp: also print each dip from the ramp's start")
     args = ap.parse_args(argv)
     for path in args.progress:
         rate, phase = read(path)
@@ -64,6 +78,10 @@ def main(argv: list[str] | None = None) -> int:
         floor = [d for i in quiet if (d := dip(rate, i)) is not None]
         shown = ", ".join(f"it {it}: {d:.1f}" for it, d in dips if d is not None) or "none measurable"
         print(f"{path}: dips at the phase changes {shown}")
+        if args.ramp > 0:
+            ramped = [(i + 1, dip_from(rate, i, args.ramp)) for i in changes]
+            shown = ", ".join(f"it {it}: {d:.1f}" for it, d in ramped if d is not None) or "none measurable"
+            print(f"  from the ramp's start ({args.ramp} iterations before each change) {shown}")
         falls = [(i + 1, first(rate, i)) for i in changes]
         shown = ", ".join(f"it {it}: {d:.1f}" for it, d in falls if d is not None) or "none measurable"
         print(f"  of which the first iteration alone (the unchanged policy) {shown}")
