@@ -35,11 +35,7 @@ def read(path: Path) -> tuple[list[float | None], list[str]]:
 
 def dip(rate: list[float | None], i: int) -> float | None:
     """Points lost from the 3 iterations before index ``i`` to the least of the 10 from it on."""
-    before = [x for x in rate[max(i - 3, 0) : i] if x is not None]
-    after = [x for x in rate[i : i + 10] if x is not None]
-    if not before or len(rate[i : i + 10]) < 10 or not after:
-        return None
-    return 100 * (sum(before) / len(before) - min(after))
+    return dip_from(rate, i, 0)
 
 
 def dip_from(rate: list[float | None], i: int, k: int) -> float | None:

@@ -42,16 +42,23 @@ ADDED_SETTINGS = {
 }
 
 
-def fill_added_settings(data: dict) -> dict:
-    """``data`` (a stored config dict, changed in place and returned) with every setting of
-    :data:`ADDED_SETTINGS` that it lacks set to its old value. A group that is missing as a whole is
-    left alone (the dataclass's default fills it, or its absence is reported)."""
+def added_settings_in(data: dict):
+    """``(group, key, old)`` for every setting of :data:`ADDED_SETTINGS` whose group (the dict that
+    holds it) ``data`` has; a group missing as a whole is skipped."""
     for (*path, key), old in ADDED_SETTINGS.items():
         group = data
         for name in path:
             group = group.get(name) if isinstance(group, dict) else None
-        if isinstance(group, dict) and key not in group:
-            group[key] = old
+        if isinstance(group, dict):
+            yield group, key, old
+
+
+def fill_added_settings(data: dict) -> dict:
+    """``data`` (a stored config dict, changed in place and returned) with every setting of
+    :data:`ADDED_SETTINGS` that it lacks set to its old value. A group that is missing as a whole is
+    left alone (the dataclass's default fills it, or its absence is reported)."""
+    for group, key, old in added_settings_in(data):
+        group.setdefault(key, old)
     return data
 
 

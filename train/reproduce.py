@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from sumo_net.errors import JunctionError, UsageError
-from train.config import ADDED_SETTINGS, PAPER_ITERATIONS, TrainConfig, fill_added_settings
+from train.config import PAPER_ITERATIONS, TrainConfig, added_settings_in, fill_added_settings
 from train.table import METHODS
 
 RECORD = "reproduce.json"
@@ -112,11 +112,8 @@ def config_hash(cfg: TrainConfig) -> str:
 def _drop_unset_added(data: dict) -> None:
     """Remove from a config dict (or a part of one, such as ``{"env": ...}``) every setting of
     ``ADDED_SETTINGS`` still at its old value, so that hashes made before it existed hold."""
-    for (*path, key), old in ADDED_SETTINGS.items():
-        group = data
-        for name in path:
-            group = group.get(name) if isinstance(group, dict) else None
-        if isinstance(group, dict) and key in group and group[key] == old:
+    for group, key, old in added_settings_in(data):
+        if key in group and group[key] == old:
             del group[key]
 
 
