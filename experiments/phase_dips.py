@@ -15,7 +15,8 @@ it is printed beside the dip, with its own noise floor.
 
     python experiments/phase_dips.py reproduce/runs/four-way_c1_seed0/progress.csv \\
         results/default-init/reproduce/runs/four-way_c1_seed0/progress.csv
-    python experiments/phase_dips.py reproduce-c1-ramp40/runs/four-way_c1_seed0/progress.csv --ramp 40
+    python experiments/phase_dips.py reproduce/runs/*_c1_seed*/progress.csv --ramp 40
+    python experiments/phase_dips.py results/c1-hard-switch/reproduce/runs/*_c1_seed*/progress.csv --ramp 40
 """
 
 from __future__ import annotations
@@ -65,10 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--margin", type=int, default=14, help="iterations kept clear of a change for the floor")
     ap.add_argument("--ramp", type=int, default=0, help="the run's c1_ramp: also print each dip from the ramp's start")
     args = ap.parse_args(argv)
+    pooled: dict[str, list[float]] = {"after the change": [], "from the ramp's start": []}
     for path in args.progress:
         rate, phase = read(path)
         changes = [i for i in range(1, len(phase)) if phase[i] != phase[i - 1]]
         dips = [(i + 1, dip(rate, i)) for i in changes]
+        pooled["after the change"] += [d for _, d in dips if d is not None]
         # iterations from --from on, at least --margin from every change: the noise floor's windows
         quiet = [i for i in range(max(args.start - 1, 3), len(rate)) if all(abs(i - c) >= args.margin for c in changes)]
         floor = [d for i in quiet if (d := dip(rate, i)) is not None]
@@ -76,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{path}: dips at the phase changes {shown}")
         if args.ramp > 0:
             ramped = [(i + 1, dip_from(rate, i, args.ramp)) for i in changes]
+            pooled["from the ramp's start"] += [d for _, d in ramped if d is not None]
             shown = ", ".join(f"it {it}: {d:.1f}" for it, d in ramped if d is not None) or "none measurable"
             print(f"  from the ramp's start ({args.ramp} iterations before each change) {shown}")
         falls = [(i + 1, first(rate, i)) for i in changes]
@@ -92,6 +96,13 @@ def main(argv: list[str] | None = None) -> int:
                 print(
                     f"  one iteration, no change: median {statistics.median(ones):.1f} points, "
                     f"90th percentile {statistics.quantiles(ones, n=10)[-1]:.1f}"
+                )
+    if len(args.progress) > 1:
+        for name, values in pooled.items():
+            if values:
+                print(
+                    f"all {len(args.progress)} runs, {name}: {sum(d < 5 for d in values)} of {len(values)} changes "
+                    f"under 5 points, median {statistics.median(values):.1f}, largest {max(values):.1f}"
                 )
     return 0
 

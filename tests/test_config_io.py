@@ -64,7 +64,8 @@ def test_settings_added_later_keep_an_older_tables_hash():
     from train.config import TrainConfig
     from train.reproduce import config_hash
 
-    paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}})  # the paper's reward
+    # the paper's reward and hard switch
+    paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}, "c1_ramp": 0})
 
     old = paper.to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
@@ -73,12 +74,12 @@ def test_settings_added_later_keep_an_older_tables_hash():
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(paper) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
     # a smaller batch stored the same 16384 (then too the whole batch): its table's hash holds as well
-    small = from_dict(TrainConfig, {"ppo": {"n_envs": 16}, "env": {"reward": {"moving": 0.0}}})
+    small = from_dict(TrainConfig, {"ppo": {"n_envs": 16}, "env": {"reward": {"moving": 0.0}}, "c1_ramp": 0})
     old_small = {**old, "ppo": {**old["ppo"], "n_envs": 16}}
     assert config_hash(small) == hashlib.sha256(json.dumps(old_small, sort_keys=True).encode()).hexdigest()
     sde = from_dict(TrainConfig, {"ppo": {"use_sde": True}})
     assert config_hash(sde) != config_hash(TrainConfig())
-    assert config_hash(TrainConfig()) != config_hash(paper)  # the reward for motion (the default) counts
+    assert config_hash(TrainConfig()) != config_hash(paper)  # the reward for motion and the ramp (defaults) count
     for changed in (
         {"c1_ramp": 5},
         {"oversample_failures": 0.5},
@@ -118,7 +119,8 @@ def test_baseline_reports_keep_their_hash_while_a_later_env_setting_is_unset():
     from train.config import TrainConfig
     from train.reproduce import baseline_settings
 
-    paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}})  # the paper's reward
+    # the paper's reward and hard switch
+    paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}, "c1_ramp": 0})
     for name in ("ttc", "random"):
         settings, digest = baseline_settings(name, paper)
         env = {k: v for k, v in paper.env.to_dict().items() if k != "ego_v_min"}
@@ -176,18 +178,36 @@ def test_the_committed_paper_reward_agents_read_as_the_paper_reward():
     assert TrainConfig.load(root / "four-way_none_seed0" / "config.json").env.reward.moving == 0.0
 
 
-def test_the_committed_tables_are_the_defaults_and_the_papers_reward():
-    """``junction reproduce`` on today's defaults continues the committed table ``reproduce/`` (its
-    record's config hash is the default config's, so the record check passes with no ``--set``), and
-    the archived ``results/paper-reward/reproduce/`` is the defaults with ``env.reward.moving=0``.
-    A default changed without moving the tables fails here, not in a user's first command."""
+def test_the_committed_tables_are_the_defaults_and_the_papers_settings():
+    """``junction reproduce`` on today's defaults continues the committed table ``reproduce/``: its
+    record's config hash is the default config's (so the record check passes with no ``--set``) and
+    every run's stored config is the one the default command plans for it (so no run is refused or
+    retrained). The archived ``results/paper-reward/reproduce/`` is the defaults with the paper's
+    reward and hard switch (``env.reward.moving=0``, ``c1_ramp=0``), ``results/c1-hard-switch/reproduce/``
+    the defaults with the hard switch. A default changed without moving the tables fails here, not in
+    a user's first command."""
+    import argparse
     from pathlib import Path
 
-    from train.reproduce import config_hash
+    from train.reproduce import add_parsers, config_hash, plan
 
     root = Path(__file__).resolve().parents[1]
     table = json.loads((root / "reproduce" / "reproduce.json").read_text())
     assert table["config_hash"] == config_hash(TrainConfig())
+    parser = argparse.ArgumentParser()
+    add_parsers(parser.add_subparsers())
+    runs, _, _ = plan(parser.parse_args(["reproduce", "--out", str(root / "reproduce")]))
+    assert len(runs) == 18
+    for run in runs:
+        assert TrainConfig.load(run.run_dir / "config.json") == run.config, run.run_dir.name
     paper = json.loads((root / "results" / "paper-reward" / "reproduce" / "reproduce.json").read_text())
-    assert paper["config_hash"] == config_hash(from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}}))
-    assert paper["config_hash"] != table["config_hash"]
+    settings = {"env": {"reward": {"moving": 0.0}}, "c1_ramp": 0}
+    assert paper["config_hash"] == config_hash(from_dict(TrainConfig, settings))
+    hard = json.loads((root / "results" / "c1-hard-switch" / "reproduce" / "reproduce.json").read_text())
+    assert hard["config_hash"] == config_hash(from_dict(TrainConfig, {"c1_ramp": 0}))
+    assert len({paper["config_hash"], hard["config_hash"], table["config_hash"]}) == 3
+    # a table without curriculum 1 (the paused reproduce-c2-moving/) needs no --set of curriculum 1's ramp
+    c2 = json.loads((root / "reproduce-c2-moving" / "reproduce.json").read_text())
+    args = ["reproduce", "--methods", "c2", "--set", "c2.psi_min_speed=1.0", "--set", "env.reward.moving=0"]
+    _, _, base = plan(parser.parse_args(args))
+    assert base.c1_ramp == 0 and c2["config_hash"] == config_hash(base)

@@ -159,8 +159,11 @@ class TrainConfig:
     c1_phase_shares: tuple[float, ...] = (0.2, 0.2, 0.2, 0.2, 0.2)  # share of the budget per phase 0..N
     # curriculum 1's ramp [iterations]: over the last c1_ramp iterations before each phase change, the future
     # state the change drops is dropped already in k / (c1_ramp + 1) of the steps (k = 1..c1_ramp), so the
-    # change itself moves little. 0: the paper's hard switch (Algorithm 1)
-    c1_ramp: int = 0
+    # change itself moves little. 0: the paper's hard switch (Algorithm 1). The default 40 is a deviation
+    # (README, Training): on the 6 curriculum-1 runs of the table, 19 of 24 phase changes fell under 5 points
+    # in the 10 iterations after them against 1 of 24 with the hard switch, and test success was higher
+    # (docs/results.md items 49-50). Only curriculum 1 reads it
+    c1_ramp: int = 40
     # share of training episodes whose scenario is drawn in proportion to its recent failure rate
     # (train/prioritize.py); 0: uniformly, as the paper. A deviation, for the lost-direction mode
     oversample_failures: float = 0.0

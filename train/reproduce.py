@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from sumo_net.errors import JunctionError, UsageError
-from train.config import PAPER_ITERATIONS, TrainConfig, added_settings_in, fill_added_settings
+from train.config import ADDED_SETTINGS, PAPER_ITERATIONS, TrainConfig, added_settings_in, fill_added_settings
 from train.table import METHODS
 
 RECORD = "reproduce.json"
@@ -183,6 +183,8 @@ def plan(args) -> tuple[list[Run], dict, TrainConfig]:
         if key in RESERVED:
             raise UsageError(f"--set {key}: set by {RESERVED[key]}, not --set")
     base = apply_overrides(TrainConfig(), given)
+    if "c1" not in methods:  # only curriculum 1 reads its ramp: a table without it records the old value
+        base = dataclasses.replace(base, c1_ramp=ADDED_SETTINGS[("c1_ramp",)])
     runs = []
     # seed-major: Ray starts tasks in this order, so a table cut short holds every method and layout
     # for the first seeds rather than every seed of the first method
@@ -191,6 +193,8 @@ def plan(args) -> tuple[list[Run], dict, TrainConfig]:
             iterations = args.iterations or PAPER_ITERATIONS[layout]
             for method in methods:
                 cfg = dataclasses.replace(base, curriculum=method, seed=seed, iterations=iterations)
+                if method != "c1":  # only curriculum 1 reads its ramp: other methods' runs hold the old value
+                    cfg = dataclasses.replace(cfg, c1_ramp=ADDED_SETTINGS[("c1_ramp",)])
                 runs.append(Run(layout, method, seed, cfg, args.out / "runs" / f"{layout}_{method}_seed{seed}"))
     return runs, {"layouts": layouts, "methods": methods, "seeds": seeds}, base
 
