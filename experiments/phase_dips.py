@@ -43,6 +43,8 @@ def dip_from(rate: list[float | None], i: int, k: int) -> float | None:
     """Points lost from the 3 iterations before a ramp of ``k`` iterations (``c1_ramp=k``, which
     begins at index ``i - k``) to the least from the ramp's start to 10 after the change at ``i``: a
     ramp that moved the fall before the change does not hide it."""
+    if i + 10 > len(rate):  # a window cut short by the run's end is not measured
+        return None
     start = max(i - k, 0)
     before = [x for x in rate[max(start - 3, 0) : start] if x is not None]
     during = [x for x in rate[start : i + 10] if x is not None]

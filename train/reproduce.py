@@ -163,6 +163,15 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
     return sets
 
 
+def _unread_at_old_values(cfg: TrainConfig, methods: list[str]) -> TrainConfig:
+    """``cfg`` with curriculum 1's ramp at its old value (:data:`ADDED_SETTINGS`) unless one of
+    ``methods`` is curriculum 1, the only method that reads it: a run or table of the other methods
+    then keeps the config and hash it had before the ramp's default changed."""
+    if "c1" in methods:
+        return cfg
+    return dataclasses.replace(cfg, c1_ramp=ADDED_SETTINGS[("c1_ramp",)])
+
+
 def plan(args) -> tuple[list[Run], dict, TrainConfig]:
     """Every run of the grid, its resolved config and directory; checks against earlier records."""
     from train.overrides import apply_overrides, parse_overrides
@@ -182,9 +191,7 @@ def plan(args) -> tuple[list[Run], dict, TrainConfig]:
     for key in given:
         if key in RESERVED:
             raise UsageError(f"--set {key}: set by {RESERVED[key]}, not --set")
-    base = apply_overrides(TrainConfig(), given)
-    if "c1" not in methods:  # only curriculum 1 reads its ramp: a table without it records the old value
-        base = dataclasses.replace(base, c1_ramp=ADDED_SETTINGS[("c1_ramp",)])
+    base = _unread_at_old_values(apply_overrides(TrainConfig(), given), methods)
     runs = []
     # seed-major: Ray starts tasks in this order, so a table cut short holds every method and layout
     # for the first seeds rather than every seed of the first method
@@ -193,8 +200,7 @@ def plan(args) -> tuple[list[Run], dict, TrainConfig]:
             iterations = args.iterations or PAPER_ITERATIONS[layout]
             for method in methods:
                 cfg = dataclasses.replace(base, curriculum=method, seed=seed, iterations=iterations)
-                if method != "c1":  # only curriculum 1 reads its ramp: other methods' runs hold the old value
-                    cfg = dataclasses.replace(cfg, c1_ramp=ADDED_SETTINGS[("c1_ramp",)])
+                cfg = _unread_at_old_values(cfg, [method])
                 runs.append(Run(layout, method, seed, cfg, args.out / "runs" / f"{layout}_{method}_seed{seed}"))
     return runs, {"layouts": layouts, "methods": methods, "seeds": seeds}, base
 
