@@ -163,13 +163,28 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
     return sets
 
 
+#: Settings that only one method reads, with that method and the value the setting held before its
+#: default changed. A run of another method, and a table without that method, keep the old value, so
+#: their stored configs and hashes still match: a changed default retrains only the method that reads it.
+READ_BY_ONE_METHOD = {
+    ("c1_ramp",): ("c1", ADDED_SETTINGS[("c1_ramp",)]),
+}
+
+
+def _replaced(cfg, path: tuple[str, ...], value):
+    """A copy of the frozen dataclass ``cfg`` with the field at the dotted ``path`` set to ``value``."""
+    head, *rest = path
+    return dataclasses.replace(cfg, **{head: _replaced(getattr(cfg, head), tuple(rest), value) if rest else value})
+
+
 def _unread_at_old_values(cfg: TrainConfig, methods: list[str]) -> TrainConfig:
-    """``cfg`` with curriculum 1's ramp at its old value (:data:`ADDED_SETTINGS`) unless one of
-    ``methods`` is curriculum 1, the only method that reads it: a run or table of the other methods
-    then keeps the config and hash it had before the ramp's default changed."""
-    if "c1" in methods:
-        return cfg
-    return dataclasses.replace(cfg, c1_ramp=ADDED_SETTINGS[("c1_ramp",)])
+    """``cfg`` with each setting of :data:`READ_BY_ONE_METHOD` at its old value unless one of
+    ``methods`` reads it: a run or table of the other methods then keeps the config and hash it had
+    before that setting's default changed."""
+    for path, (method, old) in READ_BY_ONE_METHOD.items():
+        if method not in methods:
+            cfg = _replaced(cfg, path, old)
+    return cfg
 
 
 def plan(args) -> tuple[list[Run], dict, TrainConfig]:
