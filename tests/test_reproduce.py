@@ -432,3 +432,13 @@ def test_a_record_of_another_config_names_the_set_that_continues_it(tmp_path):
     assert "to continue it, --set env.reward.moving=0.0 --set env.waypoint_offsets=1.0,5.0,10.0,15.0,25.0" in msg, msg
     assert "--set ppo.use_sde=true" in msg and msg.endswith("(or use another --out)"), msg
     assert len(msg.splitlines()) == 1
+
+
+def test_the_table_names_scenario_sets_below_the_working_directory_relative(tmp_path, monkeypatch):
+    """A table committed from one clone must not name that clone's location (pure path logic)."""
+    from train.reproduce import _shown
+
+    monkeypatch.chdir(tmp_path)
+    assert _shown(tmp_path.resolve() / "scenarios" / "four-way") == "scenarios/four-way"
+    outside = tmp_path.resolve().parent / "elsewhere" / "t-junction"
+    assert _shown(outside) == str(outside)

@@ -249,6 +249,15 @@ def check_record(out: Path, sets: dict[str, tuple[Path, str]], base: TrainConfig
     return record
 
 
+def _shown(path: Path) -> str:
+    """``path`` (absolute) relative to the working directory where it lies below it, so that a table
+    committed from one clone names ``scenarios/four-way``, not the clone's own location; else as is."""
+    try:
+        return path.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def _set_text(value) -> str:
     """A stored JSON value as ``--set`` reads it (``true``, ``none``, ``2,5,10``)."""
     if value is None:
@@ -424,7 +433,7 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict, 
         "command": shlex.join(["junction", *sys.argv[1:]]),
         "overrides": record["overrides"],
         "iterations": {r.layout: r.config.iterations for r in runs},
-        "scenarios": {lay: {"path": str(p), "sha256": d} for lay, (p, d) in sets.items()},
+        "scenarios": {lay: {"path": _shown(p), "sha256": d} for lay, (p, d) in sets.items()},
         "config_hash": record["config_hash"],
         "config": record["config"],
         "pending": list(pending),
