@@ -178,36 +178,58 @@ def test_the_committed_paper_reward_agents_read_as_the_paper_reward():
     assert TrainConfig.load(root / "four-way_none_seed0" / "config.json").env.reward.moving == 0.0
 
 
-def test_the_committed_tables_are_the_defaults_and_the_papers_settings():
-    """``junction reproduce`` on today's defaults continues the committed table ``reproduce/``: its
-    record's config hash is the default config's (so the record check passes with no ``--set``) and
-    every run's stored config is the one the default command plans for it (so no run is refused or
-    retrained). The archived ``results/paper-reward/reproduce/`` is the defaults with the paper's
-    reward and hard switch (``env.reward.moving=0``, ``c1_ramp=0``), ``results/c1-hard-switch/reproduce/``
-    the defaults with the hard switch. A default changed without moving the tables fails here, not in
-    a user's first command."""
+#: Every committed table, with the ``junction reproduce`` arguments that continue it (its README line).
+OLD_KAPPA = "c2.kappa=0.75,0.25,-0.25,-0.75"
+COMMITTED_TABLES = {
+    "reproduce": "",
+    "results/paper-reward/reproduce": f"--set env.reward.moving=0 --set c1_ramp=0 --set {OLD_KAPPA}",
+    "results/c1-hard-switch/reproduce": "--methods c1 --set c1_ramp=0",
+    "results/c2-kappa-even/reproduce": f"--methods c2 --set {OLD_KAPPA}",
+    "reproduce-c2-moving": f"--methods c2 --set c2.psi_min_speed=1.0 --set env.reward.moving=0 --set {OLD_KAPPA}",
+}
+
+
+@pytest.mark.parametrize("table", sorted(COMMITTED_TABLES))
+def test_the_committed_tables_continue_with_their_documented_command(table):
+    """``junction reproduce`` with the arguments the README gives continues each committed table: its
+    record's config hash is the planned base config's (so the record check passes) and every run's
+    stored config is the one the command plans for it (so no run is refused or retrained); the main
+    table ``reproduce/`` on today's defaults, with no ``--set``. A default changed without moving the
+    tables fails here, not in a user's first command."""
     import argparse
     from pathlib import Path
 
     from train.reproduce import add_parsers, config_hash, plan
 
     root = Path(__file__).resolve().parents[1]
-    table = json.loads((root / "reproduce" / "reproduce.json").read_text())
-    assert table["config_hash"] == config_hash(TrainConfig())
+    out = root / table
     parser = argparse.ArgumentParser()
     add_parsers(parser.add_subparsers())
-    runs, _, _ = plan(parser.parse_args(["reproduce", "--out", str(root / "reproduce")]))
-    assert len(runs) == 18
-    for run in runs:
+    runs, _, base = plan(parser.parse_args(["reproduce", "--out", str(out), *COMMITTED_TABLES[table].split()]))
+    assert json.loads((out / "reproduce.json").read_text())["config_hash"] == config_hash(base)
+    stored = [run for run in runs if (run.run_dir / "config.json").exists()]
+    assert len(stored) == len(runs) == (6 if "--methods" in COMMITTED_TABLES[table] else 18)
+    for run in stored:
         assert TrainConfig.load(run.run_dir / "config.json") == run.config, run.run_dir.name
-    paper = json.loads((root / "results" / "paper-reward" / "reproduce" / "reproduce.json").read_text())
-    settings = {"env": {"reward": {"moving": 0.0}}, "c1_ramp": 0}
-    assert paper["config_hash"] == config_hash(from_dict(TrainConfig, settings))
-    hard = json.loads((root / "results" / "c1-hard-switch" / "reproduce" / "reproduce.json").read_text())
-    assert hard["config_hash"] == config_hash(from_dict(TrainConfig, {"c1_ramp": 0}))
-    assert len({paper["config_hash"], hard["config_hash"], table["config_hash"]}) == 3
-    # a table without curriculum 1 (the paused reproduce-c2-moving/) needs no --set of curriculum 1's ramp
-    c2 = json.loads((root / "reproduce-c2-moving" / "reproduce.json").read_text())
-    args = ["reproduce", "--methods", "c2", "--set", "c2.psi_min_speed=1.0", "--set", "env.reward.moving=0"]
-    _, _, base = plan(parser.parse_args(args))
-    assert base.c1_ramp == 0 and c2["config_hash"] == config_hash(base)
+    if table == "reproduce":
+        assert base == TrainConfig() and config_hash(base) == config_hash(TrainConfig())
+
+
+def test_a_table_pins_what_none_of_its_methods_reads_at_its_old_value():
+    """A table without curriculum 1 keeps curriculum 1's ramp at 0, one without curriculum 2 keeps
+    the old kappa: a changed default of one method retrains only that method's runs."""
+    import argparse
+
+    from train.reproduce import add_parsers, plan
+
+    parser = argparse.ArgumentParser()
+    add_parsers(parser.add_subparsers())
+
+    def base(*args):
+        return plan(parser.parse_args(["reproduce", *args]))[2]
+
+    assert base("--methods", "c2").c1_ramp == 0 and base("--methods", "c2").c2.kappa == TrainConfig().c2.kappa
+    assert base("--methods", "none,c1").c2.kappa == (0.75, 0.25, -0.25, -0.75)
+    assert base("--methods", "none,c1").c1_ramp == TrainConfig().c1_ramp
+    assert base("--methods", "none").c1_ramp == 0
+    assert base() == TrainConfig()

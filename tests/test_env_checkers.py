@@ -82,12 +82,14 @@ def test_c2_pred_chooses_the_dropout_and_earns_psi(fourway_set, closing):
     assert env.action_space.shape == (3,)
     obs, _ = env.reset(seed=0)
     assert all(_has_target_rows(obs, f"targets_future_{i}") for i in range(1, 5))  # no pred yet at reset
-    # kappa = (0.75, 0.25, -0.25, -0.75): a growing pred drops the farthest future states first
+    # kappa = (0.25, 0, -0.25, -0.75): a growing pred drops the farthest future states first
+    assert cfg.kappa == (0.25, 0.0, -0.25, -0.75)
     for pred, dropped in (
         (1.0, [True] * 4),
-        (0.0, [False, False, True, True]),
+        (0.0, [False, True, True, True]),
         (-1.0, [False] * 4),
-        (0.5, [False, True, True, True]),
+        (0.1, [False, True, True, True]),
+        (0.5, [True] * 4),
         (-0.5, [False, False, False, True]),
         (-0.25, [False, False, True, True]),
         (3.0, [True] * 4),

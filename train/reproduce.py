@@ -168,6 +168,7 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
 #: their stored configs and hashes still match: a changed default retrains only the method that reads it.
 READ_BY_ONE_METHOD = {
     ("c1_ramp",): ("c1", ADDED_SETTINGS[("c1_ramp",)]),
+    ("c2", "kappa"): ("c2", (0.75, 0.25, -0.25, -0.75)),
 }
 
 

@@ -30,9 +30,15 @@ N = 4
 
 @dataclass(frozen=True)
 class C2Config:
-    """Curriculum 2 thresholds and bonuses (defaults: evenly spaced over pred's range)."""
+    """Curriculum 2 thresholds and bonuses. The paper gives neither (only eqs. 1-2: both strictly
+    decrease in i), and CommonRoad-RL has no curriculum 2, so both are choices of this project."""
 
-    kappa: tuple[float, ...] = (0.75, 0.25, -0.25, -0.75)  # pred >= kappa_i drops future state i
+    # pred >= kappa_i drops future state i. Evenly spaced over pred's range, (0.75, 0.25, -0.25, -0.75),
+    # until round 28: there the agents' pred drifted to 0.5-0.7, below kappa_1, so they trained with
+    # future state 1 in view and were tested without it (docs/results.md items 41, 52, 53); with kappa_1
+    # = 0.25 the same drift drops every state, as at test. ``--set c2.kappa=0.75,0.25,-0.25,-0.75``
+    # restores the old thresholds.
+    kappa: tuple[float, ...] = (0.25, 0.0, -0.25, -0.75)
     psi: tuple[float, ...] = (0.4, 0.3, 0.2, 0.1)  # reward for dropping future state i (per step)
     #: None: psi is paid on every step (the paper's constant bonus). A speed > 0 [m/s]: psi is paid only
     #: on steps where the ego's signed speed is at least this, so that neither standing nor reversing
