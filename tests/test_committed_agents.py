@@ -33,6 +33,7 @@ ARCHIVES = [
     (REPO / "results" / "paper-reward" / "agents", REPO / "results" / "paper-reward" / "reproduce" / "runs"),
     (REPO / "results" / "default-init" / "agents", REPO / "results" / "default-init" / "reproduce" / "runs"),
     (REPO / "results" / "c1-hard-switch" / "agents", REPO / "results" / "c1-hard-switch" / "reproduce" / "runs"),
+    (REPO / "results" / "c2-kappa-even" / "agents", REPO / "results" / "c2-kappa-even" / "reproduce" / "runs"),
 ]
 #: episodes checked per agent: the first ones of the test split
 LIMIT = 10
