@@ -97,7 +97,7 @@ def test_c2_pred_chooses_the_dropout_and_earns_psi(fourway_set, closing):
         obs, reward, terminated, _, info = env.step(act(0.0, 0.0, pred))
         assert not terminated
         assert info["dropped"].tolist() == dropped
-        assert info["pred"] == max(-1.0, min(1.0, pred))
+        assert info["pred"] == pytest.approx(max(-1.0, min(1.0, pred)))  # float32
         assert info["dropout_bonus"] == pytest.approx(sum(p for p, d in zip(cfg.psi, dropped, strict=True) if d))
         check_reward(reward, info)
         for i in range(1, 5):
