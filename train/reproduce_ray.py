@@ -66,6 +66,11 @@ def init_ray(args):
             )
             raise ClusterError(f"cannot join the Ray cluster at {args.address}: {detail}{hint}") from None
     else:
+        # Ray runs its workers at nice 15 by default (ray-project/ray#24928): next to any other busy
+        # process they starve (4 % of a core measured here against two `junction train` jobs), so a
+        # reproduce would crawl where `junction train` does not. The cluster we start runs them at
+        # the driver's priority; set RAY_worker_niceness yourself to choose another.
+        os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(num_cpus=args.cpus or os.cpu_count() or 1, **kw)
     return ray
 
