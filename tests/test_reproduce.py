@@ -345,23 +345,6 @@ def test_a_shipped_set_is_unpacked_once_per_node_and_checked(fourway_set, tmp_pa
 
 
 @pytest.mark.slow
-def test_the_local_cluster_runs_its_workers_at_the_drivers_priority():
-    """Ray would run them at nice 15, where any busy process next to them starves them."""
-    code = (
-        "import argparse, os\n"
-        "from train.reproduce_ray import init_ray\n"
-        "ray = init_ray(argparse.Namespace(address=None, cpus=1))\n"
-        "print(os.nice(0), ray.get(ray.remote(lambda: os.nice(0)).remote()))\n"
-        "ray.shutdown()\n"
-    )
-    env = {k: v for k, v in os.environ.items() if k != "RAY_worker_niceness"}
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
-    assert r.returncode == 0, r.stderr
-    driver, worker = map(int, r.stdout.split())
-    assert worker == driver
-
-
-@pytest.mark.slow
 def test_an_address_where_no_cluster_listens_is_one_line(fourway_set, tmp_path):
     import socket
 

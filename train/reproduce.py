@@ -26,6 +26,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from env.task.curriculum import EVEN_KAPPA
 from sumo_net.errors import JunctionError, UsageError
 from train.config import ADDED_SETTINGS, PAPER_ITERATIONS, TrainConfig, added_settings_in, fill_added_settings
 from train.table import METHODS
@@ -168,7 +169,7 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
 #: their stored configs and hashes still match: a changed default retrains only the method that reads it.
 READ_BY_ONE_METHOD = {
     ("c1_ramp",): ("c1", ADDED_SETTINGS[("c1_ramp",)]),
-    ("c2", "kappa"): ("c2", (0.75, 0.25, -0.25, -0.75)),
+    ("c2", "kappa"): ("c2", EVEN_KAPPA),
 }
 
 

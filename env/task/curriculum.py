@@ -28,12 +28,16 @@ from sumo_net.config_io import is_finite_number
 N = 4
 
 
+#: curriculum 2's thresholds until round 28, evenly spaced over pred's range (see C2Config.kappa)
+EVEN_KAPPA = (0.75, 0.25, -0.25, -0.75)
+
+
 @dataclass(frozen=True)
 class C2Config:
     """Curriculum 2 thresholds and bonuses. The paper gives neither (only eqs. 1-2: both strictly
     decrease in i), and CommonRoad-RL has no curriculum 2, so both are choices of this project."""
 
-    # pred >= kappa_i drops future state i. Evenly spaced over pred's range, (0.75, 0.25, -0.25, -0.75),
+    # pred >= kappa_i drops future state i. Evenly spaced over pred's range (EVEN_KAPPA)
     # until round 28: there the agents' pred drifted to 0.5-0.7, below kappa_1, so they trained with
     # future state 1 in view and were tested without it (docs/results.md items 41, 52, 53); with kappa_1
     # = 0.25 the same drift drops every state, as at test. ``--set c2.kappa=0.75,0.25,-0.25,-0.75``
