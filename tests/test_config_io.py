@@ -69,7 +69,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
 
     old = paper.to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
-    del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["env"]["ego_v_min"]
+    del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["obs_noise"], old["env"]["ego_v_min"]
     del old["c2"]["psi_min_speed"], old["env"]["reward"]["moving"], old["env"]["reward"]["moving_speed"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(paper) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
@@ -84,6 +84,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
         {"c1_ramp": 5},
         {"oversample_failures": 0.5},
         {"mid_start": 0.25},
+        {"obs_noise": 0.1},
         {"env": {"ego_v_min": 0.0}},
         {"c2": {"psi_min_speed": 1.0}},
         {"env": {"reward": {"moving": 1.0}}},

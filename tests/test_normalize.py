@@ -120,3 +120,51 @@ def test_the_whole_batch_follows_the_batch_and_hashes_as_the_number_it_was_store
     assert apply_overrides(TrainConfig(), parse_overrides(both)).ppo.minibatch == 16384
     with pytest.raises(ValueError, match="whole number >= 2 or null"):
         PPOConfig(batch_size=1)
+
+
+def test_observation_noise_reaches_observed_entries_in_training_only_and_not_the_pickle():
+    """Pure unit test on a DummyVecEnv of a fake env that returns a fixed observation (no SUMO)."""
+    import pickle
+
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.normalize import MaskedVecNormalize
+
+    fixed = _batch(np.random.default_rng(2), 1)[0].astype(np.float32)
+    fixed[F1] = 0.0  # future 1 dropped
+
+    class Fixed(gym.Env):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (LAYOUT.size,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            return fixed.copy(), {}
+
+        def step(self, action):
+            return fixed.copy(), 0.0, False, False, {}
+
+    def run(sd: float, training: bool = True) -> np.ndarray:
+        venv = MaskedVecNormalize(DummyVecEnv([Fixed, Fixed]), norm_reward=False)
+        venv.reset()
+        venv.set_obs_noise(sd, seed=3)
+        venv.training = training
+        return np.stack([venv.step(np.zeros((2, 2), np.float32))[0] for _ in range(200)]), venv
+
+    clean, _ = run(0.0)
+    noisy, venv = run(0.5)
+    again, _ = run(0.5)
+    assert np.array_equal(noisy, again)  # seeded
+    assert np.all(noisy[:, :, F1] == 0.0) and np.all(clean[:, :, F1] == 0.0)  # dropped blocks stay exactly 0
+    diff = (noisy - clean)[:, :, : F1.start]
+    assert abs(diff.std() - 0.5) < 0.02 and abs(diff.mean()) < 0.02
+    frozen, _ = run(0.5, training=False)  # evaluation: the statistics are frozen and no noise is added
+    assert np.allclose(frozen[1:], frozen[:1])
+    restored = pickle.loads(pickle.dumps(venv))
+    assert restored.obs_noise == 0.0  # a saved normaliser never carries the training noise to evaluation
+    with pytest.raises(ValueError, match="obs_noise"):
+        TrainConfig(obs_noise=-0.1)
+    with pytest.raises(ValueError, match="mask_unobserved"):
+        TrainConfig(obs_noise=0.1, ppo=PPOConfig(mask_unobserved=False))
+    cfg = apply_overrides(TrainConfig(), parse_overrides(["obs_noise=0.2"]))
+    assert cfg.obs_noise == 0.2

@@ -35,6 +35,7 @@ ADDED_SETTINGS = {
     ("c1_ramp",): 0,
     ("oversample_failures",): 0.0,
     ("mid_start",): 0.0,
+    ("obs_noise",): 0.0,
     ("env", "ego_v_min"): -13.9,
     ("c2", "psi_min_speed"): None,
     ("env", "reward", "moving"): 0.0,
@@ -171,6 +172,10 @@ class TrainConfig:
     # (env.adapters.adapter.Engine.set_mid_start); 0: every ego starts where its scenario puts it, as the paper.
     # A deviation, for the lost-direction mode: it puts the ego into turns it would otherwise stop before
     mid_start: float = 0.0
+    # sd of Gaussian noise added, in training only, to the observed inputs after normalisation (unobserved ones
+    # stay exactly 0; train/normalize.py), as data augmentation against memorising the training scenarios.
+    # 0: none, as the paper. A deviation, for the T-junction's generalisation gap (docs/results.md item 58)
+    obs_noise: float = 0.0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     c2: C2Config = field(default_factory=C2Config)
@@ -187,6 +192,14 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value < 1.0:
                 raise ValueError(f"{name} must be in [0, 1), got {value!r}")
+        if (
+            isinstance(self.obs_noise, bool)
+            or not isinstance(self.obs_noise, int | float)
+            or not (0.0 <= self.obs_noise <= 10.0)
+        ):
+            raise ValueError(f"obs_noise must be a number in [0, 10] (sd in normalised units), got {self.obs_noise!r}")
+        if self.obs_noise > 0 and not (self.ppo.norm_obs and self.ppo.mask_unobserved):
+            raise ValueError("obs_noise needs ppo.norm_obs and ppo.mask_unobserved (it is added in normalised space)")
         if self.curriculum not in CURRICULA:
             raise ValueError(f"curriculum must be one of {', '.join(CURRICULA)}, got {self.curriculum!r}")
         if self.split not in ("train", "fit"):

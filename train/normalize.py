@@ -12,6 +12,9 @@ An empty target slot or a dropped future state is written as zeros by the env (s
 Chosen over a presence flag per block because it keeps the paper's 129 inputs, and because 0
 in normalised space is the input a dropped block must carry: the mean, i.e. "nothing known".
 The same arithmetic serves evaluation (:func:`normalize_observation`).
+
+With :meth:`MaskedVecNormalize.set_obs_noise` (``TrainConfig.obs_noise``), training observations get
+Gaussian noise on their observed entries after normalisation; evaluation never does.
 """
 
 from __future__ import annotations
@@ -67,6 +70,25 @@ class MaskedVecNormalize(VecNormalize):
         super().__init__(venv, **kwargs)
         if self.norm_obs:
             self.obs_rms = MaskedRunningMeanStd(shape=self.observation_space.shape)
+        self.set_obs_noise(0.0)
+
+    def set_obs_noise(self, sd: float, seed: int = 0) -> None:
+        """Add N(0, sd) to every observed entry of the normalised observations while ``training``
+        (not stored in the normaliser's pickle: the run sets it again on resume, from a fresh stream)."""
+        if not 0.0 <= sd < float("inf"):
+            raise ValueError(f"observation noise sd must be >= 0, got {sd}")
+        self.obs_noise = float(sd)
+        self._noise_rng = np.random.default_rng([seed, 0x0B5])
 
     def _normalize_obs(self, obs: np.ndarray, obs_rms: RunningMeanStd) -> np.ndarray:
-        return normalize_observation(obs, obs_rms.mean, obs_rms.var, self.clip_obs, self.epsilon)
+        z = normalize_observation(obs, obs_rms.mean, obs_rms.var, self.clip_obs, self.epsilon)
+        if getattr(self, "obs_noise", 0.0) > 0 and self.training:
+            noise = self._noise_rng.normal(0.0, self.obs_noise, z.shape).astype(np.float32)
+            z = np.where(LAYOUT.observed(obs), z + noise, 0.0).astype(np.float32)
+        return z
+
+    def __getstate__(self):
+        state = super().__getstate__()
+        state.pop("_noise_rng", None)
+        state["obs_noise"] = 0.0
+        return state

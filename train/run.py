@@ -379,6 +379,8 @@ def train(
         )
         if cfg.mid_start > 0:
             venv.env_method("set_mid_start", cfg.mid_start)
+        if cfg.obs_noise > 0:
+            venv.set_obs_noise(cfg.obs_noise, seed=cfg.seed * 1_000_003 + start_iteration)
         if cfg.oversample_failures > 0:  # its averages start afresh on resume
             from train.prioritize import FailureSampler
 
