@@ -144,7 +144,7 @@ def test_observation_noise_reaches_observed_entries_in_training_only_and_not_the
         def step(self, action):
             return fixed.copy(), 0.0, False, False, {}
 
-    def run(sd: float, training: bool = True) -> np.ndarray:
+    def run(sd: float, training: bool = True) -> tuple[np.ndarray, MaskedVecNormalize]:
         venv = MaskedVecNormalize(DummyVecEnv([Fixed, Fixed]), norm_reward=False)
         venv.reset()
         venv.set_obs_noise(sd, seed=3)

@@ -10,7 +10,7 @@ from pathlib import Path
 from env.task.config import EnvConfig
 from env.task.curriculum import C2Config
 from sumo_net.atomic import atomic_write
-from sumo_net.config_io import from_dict
+from sumo_net.config_io import from_dict, is_finite_number
 from sumo_net.errors import JunctionError
 
 
@@ -192,11 +192,7 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value < 1.0:
                 raise ValueError(f"{name} must be in [0, 1), got {value!r}")
-        if (
-            isinstance(self.obs_noise, bool)
-            or not isinstance(self.obs_noise, int | float)
-            or not (0.0 <= self.obs_noise <= 10.0)
-        ):
+        if not is_finite_number(self.obs_noise) or not 0.0 <= self.obs_noise <= 10.0:
             raise ValueError(f"obs_noise must be a number in [0, 10] (sd in normalised units), got {self.obs_noise!r}")
         if self.obs_noise > 0 and not (self.ppo.norm_obs and self.ppo.mask_unobserved):
             raise ValueError("obs_noise needs ppo.norm_obs and ppo.mask_unobserved (it is added in normalised space)")

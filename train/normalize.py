@@ -56,10 +56,13 @@ class MaskedRunningMeanStd(RunningMeanStd):
 
 
 def normalize_observation(
-    obs: np.ndarray, mean: np.ndarray, var: np.ndarray, clip: float, epsilon: float
+    obs: np.ndarray, mean: np.ndarray, var: np.ndarray, clip: float, epsilon: float, noise: np.ndarray | None = None
 ) -> np.ndarray:
-    """``clip((obs - mean) / sqrt(var + epsilon))`` with unobserved entries exactly 0 (float32)."""
+    """``clip((obs - mean) / sqrt(var + epsilon))`` (``+ noise`` if given) with unobserved entries
+    exactly 0 (float32)."""
     z = np.clip((obs - mean) / np.sqrt(var + epsilon), -clip, clip)
+    if noise is not None:
+        z = z + noise
     return np.where(LAYOUT.observed(obs), z, 0.0).astype(np.float32)
 
 
@@ -81,14 +84,16 @@ class MaskedVecNormalize(VecNormalize):
         self._noise_rng = np.random.default_rng([seed, 0x0B5])
 
     def _normalize_obs(self, obs: np.ndarray, obs_rms: RunningMeanStd) -> np.ndarray:
-        z = normalize_observation(obs, obs_rms.mean, obs_rms.var, self.clip_obs, self.epsilon)
-        if getattr(self, "obs_noise", 0.0) > 0 and self.training:
-            noise = self._noise_rng.normal(0.0, self.obs_noise, z.shape).astype(np.float32)
-            z = np.where(LAYOUT.observed(obs), z + noise, 0.0).astype(np.float32)
-        return z
+        noise = None
+        if self.obs_noise > 0 and self.training:
+            noise = self._noise_rng.normal(0.0, self.obs_noise, obs.shape)
+        return normalize_observation(obs, obs_rms.mean, obs_rms.var, self.clip_obs, self.epsilon, noise)
 
     def __getstate__(self):
         state = super().__getstate__()
-        state.pop("_noise_rng", None)
-        state["obs_noise"] = 0.0
+        del state["obs_noise"], state["_noise_rng"]
         return state
+
+    def __setstate__(self, state) -> None:  # also a normaliser pickled before the noise existed
+        super().__setstate__(state)
+        self.set_obs_noise(0.0)
