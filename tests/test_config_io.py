@@ -68,7 +68,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
     paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}, "c1_ramp": 0})
 
     old = paper.to_dict()
-    del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"]
+    del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"], old["ppo"]["weight_decay"], old["ppo"]["lr_schedule"]
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["obs_noise"], old["env"]["ego_v_min"]
     del old["c2"]["psi_min_speed"], old["env"]["reward"]["moving"], old["env"]["reward"]["moving_speed"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
@@ -85,6 +85,8 @@ def test_settings_added_later_keep_an_older_tables_hash():
         {"oversample_failures": 0.5},
         {"mid_start": 0.25},
         {"obs_noise": 0.1},
+        {"ppo": {"weight_decay": 1e-4}},
+        {"ppo": {"lr_schedule": "linear"}},
         {"env": {"ego_v_min": 0.0}},
         {"c2": {"psi_min_speed": 1.0}},
         {"env": {"reward": {"moving": 1.0}}},
@@ -108,6 +110,17 @@ def test_bad_gsde_settings_are_refused_by_name(bad):
     from train.config import PPOConfig
 
     with pytest.raises(ValueError, match=r"ppo\.(use_sde|sde_sample_freq)"):
+        PPOConfig(**bad)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [{"weight_decay": -1e-4}, {"weight_decay": float("nan")}, {"weight_decay": "0"}, {"lr_schedule": "cosine"}],
+)
+def test_bad_regulariser_settings_are_refused_by_name(bad):
+    from train.config import PPOConfig
+
+    with pytest.raises(ValueError, match=r"ppo\.(weight_decay|lr_schedule)"):
         PPOConfig(**bad)
 
 

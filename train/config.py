@@ -32,6 +32,8 @@ VEC_KINDS = ("batched", "workers", "subproc", "dummy")
 ADDED_SETTINGS = {
     ("ppo", "use_sde"): False,
     ("ppo", "sde_sample_freq"): -1,
+    ("ppo", "weight_decay"): 0.0,
+    ("ppo", "lr_schedule"): "constant",
     ("c1_ramp",): 0,
     ("oversample_failures",): 0.0,
     ("mid_start",): 0.0,
@@ -80,6 +82,13 @@ class PPOConfig:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     learning_rate: float = 5e-4
+    # "constant" (the paper's Table II gives one learning rate); "linear": from ``learning_rate`` at the
+    # first iteration to 0 at the last (SB3's progress_remaining, which counts the whole run across
+    # resumes). A deviation for ablation only (round 33, docs/results.md).
+    lr_schedule: str = "constant"
+    # L2 penalty on the network's weights through Adam's ``weight_decay`` (Cobbe et al. 2019 found it
+    # narrows the train/test gap of procedurally generated levels); 0 is the paper's (and Adam's default).
+    weight_decay: float = 0.0
     ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
@@ -135,6 +144,10 @@ class PPOConfig:
                 f"ppo.batch_size {self.batch_size} must divide the {n} samples of an iteration "
                 f"(n_envs {self.n_envs} x n_steps {self.n_steps})"
             )
+        if self.lr_schedule not in ("constant", "linear"):
+            raise ValueError(f"ppo.lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
+        if not (is_finite_number(self.weight_decay) and self.weight_decay >= 0):
+            raise ValueError(f"ppo.weight_decay must be a finite number >= 0, got {self.weight_decay!r}")
         if self.activation not in ("tanh", "relu"):
             raise ValueError(f"ppo.activation must be 'tanh' or 'relu', got {self.activation!r}")
 

@@ -257,6 +257,19 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
     p = cfg.ppo
     activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
     arch = [p.hidden_units] * p.hidden_layers
+    policy_kwargs = {
+        "net_arch": {"pi": arch, "vf": arch},
+        "activation_fn": activation,
+        "log_std_init": p.log_std_init,
+        "ortho_init": p.ortho_init,
+    }
+    if p.weight_decay > 0:  # SB3's own Adam kwargs (eps 1e-5) plus the L2 penalty; at 0 SB3's defaults, untouched
+        policy_kwargs["optimizer_kwargs"] = {"eps": 1e-5, "weight_decay": p.weight_decay}
+    learning_rate = p.learning_rate
+    if p.lr_schedule == "linear":  # to 0 at the run's last iteration (progress_remaining spans resumes)
+        from stable_baselines3.common.utils import LinearSchedule
+
+        learning_rate = LinearSchedule(p.learning_rate, 0.0, 1.0)
     return PPO(
         "MlpPolicy",
         venv,
@@ -266,7 +279,7 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
         gamma=p.gamma,
         gae_lambda=p.gae_lambda,
         clip_range=p.clip_range,
-        learning_rate=p.learning_rate,
+        learning_rate=learning_rate,
         ent_coef=p.ent_coef,
         vf_coef=p.vf_coef,
         max_grad_norm=p.max_grad_norm,
@@ -275,12 +288,7 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
         seed=cfg.seed,
         verbose=0,
         device="cpu",
-        policy_kwargs={
-            "net_arch": {"pi": arch, "vf": arch},
-            "activation_fn": activation,
-            "log_std_init": p.log_std_init,
-            "ortho_init": p.ortho_init,
-        },
+        policy_kwargs=policy_kwargs,
     )
 
 
