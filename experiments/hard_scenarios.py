@@ -1,6 +1,6 @@
 """Are held-out failures spread over the scenarios, or concentrated on a few that most agents fail?
 
-Reads the per-episode reports (``junction eval ... --out R.json`` writes ``R.episodes.jsonl``) of
+Reads the reports (``junction eval ... --out R.json``, with its rows in ``R.episodes.jsonl``) of
 several agents on the same scenarios, counts per scenario how many agents failed it, compares that
 with what independent failures at the same overall rate would give (binomial), and describes each
 group by a constant-speed arrival gap: the smallest |t_target - t_ego| over the targets, where t is
@@ -8,7 +8,7 @@ the distance left on the vehicle's first edge divided by its start speed (the ti
 the junction at its start speed; a description, not a prediction).
 
     python experiments/hard_scenarios.py /work/data/data/t-junction-s1-380 \\
-        results/ablation/xeval/*_c1_*s1set.episodes.jsonl --ttc results/ablation/xeval/ttc-s1set-train.episodes.jsonl
+        results/ablation/xeval/*_c1_*s1set.json --ttc results/ablation/xeval/ttc-s1set-train.json
 
 A diagnosis on held-out scenarios (never the test split), never a choice.
 """
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import math
 import sys
 from pathlib import Path
@@ -27,18 +26,18 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from generate.scenario import load_scenario_set
+from train.report_io import read_report
 
 
 def _outcomes(path: str) -> dict[str, str]:
-    with open(path) as f:
-        return {r["scenario"]: r["outcome"] for r in map(json.loads, f)}
+    return {r["scenario"]: r["outcome"] for r in read_report(path)["results"]}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("scenarios", help="the scenario set the reports were evaluated on")
-    ap.add_argument("reports", nargs="+", help="per-episode reports (.episodes.jsonl), one per agent")
-    ap.add_argument("--ttc", help="the TTC driver's per-episode report on the same scenarios")
+    ap.add_argument("reports", nargs="+", help="`junction eval` reports (.json), one per agent")
+    ap.add_argument("--ttc", help="the TTC driver's report on the same scenarios")
     args = ap.parse_args(argv)
     import sumolib
 
