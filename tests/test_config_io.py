@@ -70,6 +70,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
     old = paper.to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"], old["ppo"]["weight_decay"], old["ppo"]["lr_schedule"]
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["obs_noise"], old["env"]["ego_v_min"]
+    del old["snapshot_every"]
     del old["c2"]["psi_min_speed"], old["env"]["reward"]["moving"], old["env"]["reward"]["moving_speed"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(paper) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from train.checkpoint import CHECKPOINT, checkpoint_dir, save_checkpoint
+from train.checkpoint import CHECKPOINT, checkpoint_dir, save_checkpoint, save_snapshot
 from train.config import TrainConfig, c1_lead, c1_phase
 from train.progress import CSV_FIELDS, DIRECTION_FIELDS, TRAIN_FIELDS, ProgressLog
 
@@ -119,8 +119,11 @@ class TrainingMonitor(BaseCallback):
         if self.iteration > self._written:  # the previous iteration's update has run
             self._write_row(now - self._t_update)
             self._written = self.iteration
-            if self.iteration % self.cfg.checkpoint_every == 0:
+            snapshot = self.cfg.snapshot_every and self.iteration % self.cfg.snapshot_every == 0
+            if snapshot or self.iteration % self.cfg.checkpoint_every == 0:
                 save_checkpoint(self.run_dir, self.model, self.iteration, self.phase)
+            if snapshot:
+                save_snapshot(self.run_dir, self.iteration)
         self._set_phase()
         if self.sampler is not None:
             self.training_env.env_method("set_weights", self.sampler.weights())

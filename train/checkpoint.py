@@ -17,6 +17,7 @@ from sumo_net.atomic import atomic_dir, complete_dir
 from sumo_net.errors import JunctionError
 
 CHECKPOINT = "checkpoint"  # directory holding model.zip, vecnormalize.pkl, state.json
+SNAPSHOTS = "snapshots"  # RUN/snapshots/itNNNN: copies of the checkpoint (TrainConfig.snapshot_every)
 MODEL, NORMALIZER, STATE = "model.zip", "vecnormalize.pkl", "state.json"
 
 
@@ -53,6 +54,25 @@ def save_checkpoint(run_dir: Path, model, iteration: int, phase: int) -> Path:
         }
         (tmp / STATE).write_text(json.dumps(state, indent=1) + "\n", encoding="utf-8")
     return Path(run_dir) / CHECKPOINT
+
+
+def snapshot_dir(run_dir: Path, iteration: int) -> Path:
+    return Path(run_dir) / SNAPSHOTS / f"it{int(iteration):04d}"
+
+
+def save_snapshot(run_dir: Path, iteration: int) -> Path:
+    """Copy the run's current checkpoint, ``config.json`` and ``run.json`` to ``RUN/snapshots/itNNNN``
+    as one atomic unit: a run-like directory that :class:`train.policies.RunPolicy` (so ``junction
+    eval``) reads. Only files are copied, so training continues exactly as it would without it."""
+    import shutil
+
+    run_dir = Path(run_dir)
+    with atomic_dir(snapshot_dir(run_dir, iteration)) as tmp:
+        for name in ("config.json", "run.json"):
+            if (run_dir / name).exists():
+                shutil.copyfile(run_dir / name, tmp / name)
+        shutil.copytree(checkpoint_dir(run_dir), tmp / CHECKPOINT)
+    return snapshot_dir(run_dir, iteration)
 
 
 def read_state(run_dir: Path) -> dict:

@@ -20,6 +20,7 @@ SUBCOMMANDS = (
     "generate.cli",
     "train.run",
     "train.evaluate",
+    "train.select",
     "train.plot",
     "env.playback.replay_cli",
     "train.reproduce",

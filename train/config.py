@@ -38,6 +38,7 @@ ADDED_SETTINGS = {
     ("oversample_failures",): 0.0,
     ("mid_start",): 0.0,
     ("obs_noise",): 0.0,
+    ("snapshot_every",): 0,
     ("env", "ego_v_min"): -13.9,
     ("c2", "psi_min_speed"): None,
     ("env", "reward", "moving"): 0.0,
@@ -170,6 +171,10 @@ class TrainConfig:
     seed: int = 0
     split: str = "train"  # scenarios trained on: train, or fit (train without the val split) when tuning
     checkpoint_every: int = 10  # [iterations]
+    # [iterations] keep a copy of the checkpoint every so many iterations in RUN/snapshots/itNNNN (a run-like
+    # directory `junction eval` and `junction select` read); 0: none. It only copies files: the training is
+    # the same with or without it
+    snapshot_every: int = 0
     c1_phase_shares: tuple[float, ...] = (0.2, 0.2, 0.2, 0.2, 0.2)  # share of the budget per phase 0..N
     # curriculum 1's ramp [iterations]: over the last c1_ramp iterations before each phase change, the future
     # state the change drops is dropped already in k / (c1_ramp + 1) of the steps (k = 1..c1_ramp), so the
@@ -197,7 +202,14 @@ class TrainConfig:
         shares = self.c1_phase_shares
         if len(shares) != 5 or abs(sum(shares) - 1.0) > 1e-6 or min(shares) < 0:
             raise ValueError(f"c1_phase_shares needs 5 shares summing to 1, got {self.c1_phase_shares}")
-        for name, low in (("iterations", 1), ("checkpoint_every", 1), ("workers", 1), ("seed", 0), ("c1_ramp", 0)):
+        for name, low in (
+            ("iterations", 1),
+            ("checkpoint_every", 1),
+            ("snapshot_every", 0),
+            ("workers", 1),
+            ("seed", 0),
+            ("c1_ramp", 0),
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
