@@ -46,7 +46,8 @@ def main() -> None:
     np.savez(args.out / "weights.npz", **weights)
     meta = json.loads((args.out / "agent.json").read_text())
     meta["sha256"]["weights.npz"] = hashlib.sha256((args.out / "weights.npz").read_bytes()).hexdigest()
-    meta["source"] = f"{args.run.name}: mean of the policy weights of snapshots {min(snaps)}-{max(snaps)} ({len(snaps)})"
+    span = f"{min(snaps)}-{max(snaps)} ({len(snaps)})"
+    meta["source"] = f"{args.run.name}: mean of the policy weights of snapshots {span}"
     (args.out / "agent.json").write_text(json.dumps(meta, indent=1) + "\n")
     print(f"{args.out}: policy weights averaged over {len(snaps)} snapshots ({min(snaps)}-{max(snaps)})")
 
