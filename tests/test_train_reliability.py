@@ -244,6 +244,35 @@ def test_train_success_per_direction_is_logged_and_an_old_log_resumes(tiny_set, 
     assert_tb_matches_csv(run)
 
 
+@pytest.mark.slow
+def test_failure_sampler_averages_continue_on_resume(tmp_path):
+    """``oversample_failures``: the sampler's per-scenario averages are in the checkpoint and a resume
+    continues from them (a foreign state is refused, naming state.json)."""
+    from generate.sampling import default_settings
+    from generate.writer import generate_set
+
+    sset = generate_set(default_settings("four-way", count=30, seed=0), tmp_path / "s30")
+    proc = junction("train", "--scenarios", sset, "--curriculum", "none", "--iterations", "1", "--out", tmp_path,
+                    "--name", "f", "--set", "oversample_failures=0.5", "--envs", "2", "--n-steps", "128",
+                    "--batch-size", "64", "--no-progress")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    state_file = tmp_path / "f" / "checkpoint" / "state.json"
+    state = json.loads(state_file.read_text())
+    ids = state["sampler"]["ids"]
+    assert len(ids) == 21 and len(state["sampler"]["failure"]) == 21  # the train split's 21 scenarios
+    # mark every average 0.25: after one more iteration those of scenarios it did not draw are still 0.25
+    state["sampler"]["failure"] = [0.25] * 21
+    state_file.write_text(json.dumps(state))
+    proc = junction("train", "--resume", tmp_path / "f", "--iterations", "2", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    after = json.loads(state_file.read_text())["sampler"]
+    assert after["ids"] == ids and after["failure"].count(0.25) >= 10 and set(after["failure"]) != {0.25}
+    after["ids"] = ids[:-1]
+    state_file.write_text(json.dumps({**json.loads(state_file.read_text()), "sampler": after}))
+    proc = junction("train", "--resume", tmp_path / "f", "--iterations", "3", "--no-progress")
+    assert proc.returncode == 2 and str(state_file) in proc.stderr and "not for this run's 21 scenarios" in proc.stderr
+
+
 def test_c1_phase_floor_never_goes_back():
     shares = TrainConfig().c1_phase_shares
     assert c1_phase(10, 30, shares) == 1  # what a plain recomputation would give after 10 of 30

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
@@ -147,6 +148,30 @@ def test_failure_sampler_weighs_failing_scenarios_up_and_keeps_a_uniform_share()
     s.record("unknown", False)  # another split's scenario: ignored
     with pytest.raises(ValueError, match="oversample_failures"):
         FailureSampler(["a"], share=1.0)
+
+
+def test_failure_sampler_state_round_trips_and_a_foreign_one_is_refused():
+    """Pure unit test of train/prioritize.py (no SUMO): what a checkpoint keeps of the sampler."""
+    from train.prioritize import FailureSampler
+
+    s = FailureSampler(["a", "b", "c"], share=0.5)
+    s.record("a", True)
+    s.record("b", True)
+    s.record("b", True)
+    state = json.loads(json.dumps(s.state()))  # it is plain JSON
+    t = FailureSampler(["a", "b", "c"], share=0.5)
+    t.load_state(state, "ck/state.json")
+    assert t.weights() == s.weights() and t.failure.tolist() == [0.5, 0.25, 1.0]
+    for bad, message in (
+        ({**state, "ids": ["a", "b"]}, "not for this run's 3 scenarios"),
+        ([1], "not for this run's 3 scenarios"),
+        ({**state, "failure": [0.5]}, "one rate per scenario"),
+        ({**state, "failure": [0.5, 2.0, 1.0]}, r"numbers in \[0, 1\]"),
+        ({**state, "failure": [0.5, "x", 1.0]}, r"numbers in \[0, 1\]"),
+    ):
+        with pytest.raises(ValueError, match=message) as info:
+            t.load_state(bad, "ck/state.json")
+        assert "ck/state.json" in str(info.value)
 
 
 def test_worker_processes_give_the_same_as_one_batched_env(fourway_set):

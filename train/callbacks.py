@@ -111,6 +111,9 @@ class TrainingMonitor(BaseCallback):
                 total=self.cfg.iterations, initial=self.iteration, unit="it", dynamic_ncols=True, smoothing=0.1
             )
 
+    def sampler_state(self) -> dict | None:
+        return None if self.sampler is None else self.sampler.state()
+
     def _request_stop(self, signum, frame) -> None:
         self.stop_requested = signal.Signals(signum).name
 
@@ -121,7 +124,7 @@ class TrainingMonitor(BaseCallback):
             self._written = self.iteration
             snapshot = self.cfg.snapshot_every and self.iteration % self.cfg.snapshot_every == 0
             if snapshot or self.iteration % self.cfg.checkpoint_every == 0:
-                save_checkpoint(self.run_dir, self.model, self.iteration, self.phase)
+                save_checkpoint(self.run_dir, self.model, self.iteration, self.phase, self.sampler_state())
             if snapshot:
                 save_snapshot(self.run_dir, self.iteration)
         self._set_phase()

@@ -38,8 +38,9 @@ def checkpoint_dir(run_dir: Path) -> Path:
     return complete_dir(Path(run_dir) / CHECKPOINT) or Path(run_dir) / CHECKPOINT
 
 
-def save_checkpoint(run_dir: Path, model, iteration: int, phase: int) -> Path:
-    """Write model, normaliser and state to ``run_dir/checkpoint`` as one atomic unit."""
+def save_checkpoint(run_dir: Path, model, iteration: int, phase: int, sampler: dict | None = None) -> Path:
+    """Write model, normaliser and state to ``run_dir/checkpoint`` as one atomic unit; ``sampler``
+    (:meth:`train.prioritize.FailureSampler.state`) goes into ``state.json`` with the rest."""
     with atomic_dir(Path(run_dir) / CHECKPOINT) as tmp:
         model.save(tmp / MODEL)
         venv = model.get_env()
@@ -52,6 +53,8 @@ def save_checkpoint(run_dir: Path, model, iteration: int, phase: int) -> Path:
             "phase": int(phase),
             "files": files,
         }
+        if sampler is not None:
+            state["sampler"] = sampler
         (tmp / STATE).write_text(json.dumps(state, indent=1) + "\n", encoding="utf-8")
     return Path(run_dir) / CHECKPOINT
 

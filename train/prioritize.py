@@ -33,6 +33,23 @@ class FailureSampler:
         if i is not None:
             self.failure[i] += self.rate * (float(not success) - self.failure[i])
 
+    def state(self) -> dict:
+        """What a checkpoint keeps (plain JSON): the pool's ids and their failure averages."""
+        return {"ids": list(self.ids), "failure": [float(x) for x in self.failure]}
+
+    def load_state(self, state: object, where: str) -> None:
+        """Restore :meth:`state`; anything that is not the same pool with averages in [0, 1] raises
+        ``ValueError`` naming ``where``."""
+        if not isinstance(state, dict) or state.get("ids") != self.ids:
+            raise ValueError(f"{where}: the failure sampler's state is not for this run's {len(self.ids)} scenarios")
+        failure = state.get("failure")
+        if not isinstance(failure, list) or len(failure) != len(self.ids):
+            raise ValueError(f"{where}: the failure sampler's 'failure' must list one rate per scenario")
+        values = np.asarray([x if isinstance(x, int | float) and not isinstance(x, bool) else np.nan for x in failure])
+        if not np.all((values >= 0.0) & (values <= 1.0)):
+            raise ValueError(f"{where}: the failure sampler's rates must be numbers in [0, 1]")
+        self.failure = values.astype(float)
+
     def weights(self) -> dict[str, float]:
         """Drawing weights over the pool (sum 1): uniform plus ``share`` in proportion to failure."""
         n = len(self.ids)

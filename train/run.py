@@ -311,6 +311,21 @@ def _resume_state(run_dir: Path, cfg: TrainConfig) -> dict:
     return state
 
 
+def _failure_sampler(run_dir: Path, cfg: TrainConfig, pool: list[str], state: dict):
+    """The run's :class:`train.prioritize.FailureSampler`; on resume its averages continue from the
+    checkpoint (one written before it kept them has none: they start afresh)."""
+    from train.checkpoint import STATE, CheckpointError, checkpoint_dir
+    from train.prioritize import FailureSampler
+
+    sampler = FailureSampler(pool, cfg.oversample_failures)
+    if "sampler" in state:
+        try:
+            sampler.load_state(state["sampler"], str(checkpoint_dir(run_dir) / STATE))
+        except ValueError as exc:
+            raise CheckpointError(str(exc)) from None
+    return sampler
+
+
 def train(
     run_dir: Path,
     cfg: TrainConfig,
@@ -389,10 +404,8 @@ def train(
             venv.env_method("set_mid_start", cfg.mid_start)
         if cfg.obs_noise > 0:
             venv.set_obs_noise(cfg.obs_noise, seed=cfg.seed * 1_000_003 + start_iteration)
-        if cfg.oversample_failures > 0:  # its averages start afresh on resume
-            from train.prioritize import FailureSampler
-
-            monitor.sampler = FailureSampler([sc.id for sc in pool], cfg.oversample_failures)
+        if cfg.oversample_failures > 0:
+            monitor.sampler = _failure_sampler(run_dir, cfg, [sc.id for sc in pool], state)
         remaining = (cfg.iterations - start_iteration) * p.samples_per_iteration
         if remaining > 0:
             model.learn(
@@ -404,7 +417,7 @@ def train(
             )
             monitor.finish()
         model.num_timesteps = monitor.iteration * p.samples_per_iteration  # whole iterations only
-        save_checkpoint(run_dir, model, monitor.iteration, monitor.phase)
+        save_checkpoint(run_dir, model, monitor.iteration, monitor.phase, monitor.sampler_state())
         if cfg.snapshot_every and monitor.iteration % cfg.snapshot_every == 0:
             save_snapshot(run_dir, monitor.iteration)
         if monitor.stop_requested and monitor.iteration < cfg.iterations:
