@@ -92,7 +92,13 @@ def test_select_refuses_what_would_choose_on_seen_or_missing_snapshots(runs, tin
     assert r.returncode == 2 and "invalid choice: 'test'" in r.stderr
     r = junction("select", snap, "--scenarios", tiny_set, "--split", "train", "--from-iteration", "5")
     assert r.returncode == 2 and "no snapshot at or after iteration 5 (last: 4)" in r.stderr
-    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    keep = tmp_path / "keep"
+    keep.mkdir()
+    (keep / "notes.txt").write_text("mine")
+    r = junction("select", snap, "--scenarios", tiny_set, "--split", "train", "--export", keep, "--out", tmp_path / "c")
+    assert r.returncode == 2 and "not an agent (it would be replaced)" in r.stderr
+    assert (keep / "notes.txt").read_text() == "mine"
+    assert not any((tmp_path / name).exists() for name in ("a", "b", "c"))
 
 
 def test_choose_takes_the_best_rate_and_the_later_of_ties():

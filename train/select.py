@@ -97,6 +97,12 @@ def _check(args: argparse.Namespace) -> tuple[dict[int, Path], int, Path]:
                 f"{args.run_dir} trained on the whole train split, val included: selecting on val would "
                 "choose on scenarios it trained on (train with --split fit, or select on another set)"
             )
+    if args.export is not None:
+        from train.export import is_agent_dir
+
+        check_output_dir(args.export, what="--export")
+        if args.export.exists() and any(args.export.iterdir()) and not is_agent_dir(args.export):
+            raise UsageError(f"--export {args.export}: a non-empty directory, not an agent (it would be replaced)")
     out = args.out or args.run_dir / f"select-{args.split}"
     check_output_dir(out, what="--out")
     return chosen, start, out
