@@ -1,0 +1,73 @@
+"""Issue 12, a diagnostic beyond the paper's method: an ensemble of exported agents that drives with the mean of
+their deterministic actions (each agent normalises the observation with its own statistics). Not a default and not
+in the table: it measures how much of the held-out gap is one agent's idiosyncratic errors (item 59: failures that
+one agent makes and the others do not) rather than scenarios every agent gets wrong.
+
+Usage: python experiments/ensemble_eval.py --scenarios DIR --split SPLIT --out REPORT.json AGENT...
+(the report is a `junction eval` report: train.report_io, readable by experiments/hard_scenarios.py)
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+class EnsemblePolicy:
+    def __init__(self, members: list):
+        self.members = members
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        actions = [np.asarray(m.predict(obs, deterministic=True)[0]) for m in self.members]
+        return np.mean(actions, axis=0), None
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("agents", nargs="+", type=Path)
+    p.add_argument("--scenarios", type=Path, required=True)
+    p.add_argument("--split", default="val", choices=("train", "val", "fit"))
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args()
+
+    import train.policies
+    from generate.scenario import load_scenario_set
+    from train.evaluate import evaluate_chunk, summarize
+    from train.report_io import write_report
+
+    loaded = [train.policies.load_policy(str(a)) for a in args.agents]
+    curricula = {c for _, c, _ in loaded}
+    configs = {cfg for _, _, cfg in loaded}
+    if len(curricula) != 1 or len(configs) != 1:
+        sys.exit(f"the agents must share one curriculum and one env config, got {sorted(curricula)}")
+    ensemble = (EnsemblePolicy([pol for pol, _, _ in loaded]), curricula.pop(), configs.pop())
+    train.policies.load_policy = lambda spec, seed=0, env_config=None: ensemble  # evaluate_chunk's loader
+    sset = load_scenario_set(args.scenarios)
+    ids = [s.id for s in sset.split(args.split)]
+    results = evaluate_chunk("ensemble", str(args.scenarios), ids)
+    direction = {s.id: s.goal.direction for s in sset.scenarios}
+    for r in results:
+        r["goal"] = direction[r["scenario"]]
+    report = {
+        "policy": "ensemble: " + ", ".join(map(str, args.agents)),
+        "scenarios": str(args.scenarios),
+        "layout": sset.layout.kind,
+        "split": args.split,
+        "split_size": len(ids),
+        "complete": True,
+        "limit": None,
+        "command": shlex.join(["python", *sys.argv]),
+        **summarize(results),
+        "results": results,
+    }
+    write_report(args.out, report)
+    by_goal = ", ".join(f"{g} {100 * sub['success_rate']:.2f}" for g, sub in report.get("by_goal", {}).items())
+    print(f"{report['policy']} on {args.scenarios} [{args.split}]: {100 * report['success_rate']:.2f} % ({by_goal})")
+
+
+if __name__ == "__main__":
+    main()
