@@ -56,12 +56,12 @@ def main() -> None:
     p.add_argument("--shield", action="store_true", help="TTC's brake overrides the longitudinal action")
     args = p.parse_args()
 
-    import train.policies
     from generate.scenario import load_scenario_set
-    from train.evaluate import evaluate_chunk, summarize
+    from train.evaluate import build_report, evaluate_policy
+    from train.policies import load_policy
     from train.report_io import write_report
 
-    loaded = [train.policies.load_policy(str(a)) for a in args.agents]
+    loaded = [load_policy(str(a)) for a in args.agents]
     curricula = {c for _, c, _ in loaded}
     configs = {cfg for _, _, cfg in loaded}
     if len(curricula) != 1 or len(configs) != 1:
@@ -72,26 +72,12 @@ def main() -> None:
         from train.ttc import TTCPolicy
 
         policy = ShieldPolicy(policy, TTCPolicy(waypoint_offsets=config.waypoint_offsets))
-    ensemble = (policy, curricula.pop(), config)
-    train.policies.load_policy = lambda spec, seed=0, env_config=None: ensemble  # evaluate_chunk's loader
     sset = load_scenario_set(args.scenarios)
     ids = [s.id for s in sset.split(args.split)]
-    results = evaluate_chunk("ensemble", str(args.scenarios), ids)
-    direction = {s.id: s.goal.direction for s in sset.scenarios}
-    for r in results:
-        r["goal"] = direction[r["scenario"]]
-    report = {
-        "policy": ("shielded " if args.shield else "") + "ensemble: " + ", ".join(map(str, args.agents)),
-        "scenarios": str(args.scenarios),
-        "layout": sset.layout.kind,
-        "split": args.split,
-        "split_size": len(ids),
-        "complete": True,
-        "limit": None,
-        "command": shlex.join(["python", *sys.argv]),
-        **summarize(results),
-        "results": results,
-    }
+    results = evaluate_policy(policy, curricula.pop(), config, str(args.scenarios), ids)
+    name = ("shielded " if args.shield else "") + "ensemble: " + ", ".join(map(str, args.agents))
+    command = shlex.join(["python", *sys.argv])
+    report = build_report(name, args.scenarios, sset, args.split, len(ids), results, None, command)
     if args.shield:
         report["shield_overrides"] = policy.overrides  # steps on which TTC's brake replaced the agents' action
     write_report(args.out, report)

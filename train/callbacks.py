@@ -111,8 +111,17 @@ class TrainingMonitor(BaseCallback):
                 total=self.cfg.iterations, initial=self.iteration, unit="it", dynamic_ncols=True, smoothing=0.1
             )
 
-    def sampler_state(self) -> dict | None:
-        return None if self.sampler is None else self.sampler.state()
+    def _snapshot_due(self) -> bool:
+        return bool(self.cfg.snapshot_every) and self.iteration % self.cfg.snapshot_every == 0
+
+    def save(self, model) -> None:
+        """``model``'s checkpoint after the current iteration (with the failure sampler's state), and a
+        snapshot of it when ``snapshot_every`` says so. ``model`` is explicit: with no iteration left,
+        ``learn`` never runs and SB3 never sets ``self.model``."""
+        sampler = None if self.sampler is None else self.sampler.state()
+        save_checkpoint(self.run_dir, model, self.iteration, self.phase, sampler)
+        if self._snapshot_due():
+            save_snapshot(self.run_dir, self.iteration)
 
     def _request_stop(self, signum, frame) -> None:
         self.stop_requested = signal.Signals(signum).name
@@ -122,11 +131,8 @@ class TrainingMonitor(BaseCallback):
         if self.iteration > self._written:  # the previous iteration's update has run
             self._write_row(now - self._t_update)
             self._written = self.iteration
-            snapshot = self.cfg.snapshot_every and self.iteration % self.cfg.snapshot_every == 0
-            if snapshot or self.iteration % self.cfg.checkpoint_every == 0:
-                save_checkpoint(self.run_dir, self.model, self.iteration, self.phase, self.sampler_state())
-            if snapshot:
-                save_snapshot(self.run_dir, self.iteration)
+            if self._snapshot_due() or self.iteration % self.cfg.checkpoint_every == 0:
+                self.save(self.model)
         self._set_phase()
         if self.sampler is not None:
             self.training_env.env_method("set_weights", self.sampler.weights())

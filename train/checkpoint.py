@@ -63,18 +63,28 @@ def snapshot_dir(run_dir: Path, iteration: int) -> Path:
     return Path(run_dir) / SNAPSHOTS / f"it{int(iteration):04d}"
 
 
-def save_snapshot(run_dir: Path, iteration: int) -> Path:
-    """Copy the run's current checkpoint, ``config.json`` and ``run.json`` to ``RUN/snapshots/itNNNN``
-    as one atomic unit: a run-like directory that :class:`train.policies.RunPolicy` (so ``junction
-    eval``) reads. Only files are copied, so training continues exactly as it would without it."""
+def copy_run(run_dir: Path, dest: Path) -> Path:
+    """Copy a run's ``config.json``, ``run.json`` and complete checkpoint to ``dest``: a run-like
+    directory that :class:`train.policies.RunPolicy` (so ``junction eval``) reads."""
     import shutil
 
-    run_dir = Path(run_dir)
+    run_dir, dest = Path(run_dir), Path(dest)
+    ck = checkpoint_dir(run_dir)
+    if not ck.exists():
+        raise FileNotFoundError(f"no checkpoint in {run_dir}")
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in ("config.json", "run.json"):
+        if (run_dir / name).exists():
+            shutil.copyfile(run_dir / name, dest / name)
+    shutil.copytree(ck, dest / CHECKPOINT)
+    return dest
+
+
+def save_snapshot(run_dir: Path, iteration: int) -> Path:
+    """:func:`copy_run` to ``RUN/snapshots/itNNNN`` as one atomic unit. Only files are copied, so
+    training continues exactly as it would without it."""
     with atomic_dir(snapshot_dir(run_dir, iteration)) as tmp:
-        for name in ("config.json", "run.json"):
-            if (run_dir / name).exists():
-                shutil.copyfile(run_dir / name, tmp / name)
-        shutil.copytree(checkpoint_dir(run_dir), tmp / CHECKPOINT)
+        copy_run(run_dir, tmp)
     return snapshot_dir(run_dir, iteration)
 
 

@@ -58,11 +58,18 @@ def evaluate_chunk(
     ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines."""
     import torch
 
-    from env.adapters.junction_env import JunctionEnv
     from train.policies import load_policy
 
     torch.set_num_threads(1)
     policy, curriculum, config = load_policy(spec, seed, env_config)
+    return evaluate_policy(policy, curriculum, config, scenarios, ids, record)
+
+
+def evaluate_policy(policy, curriculum: str, config, scenarios: str, ids: list[str], record: str | None = None):
+    """Run the scenarios ``ids`` once each with ``policy`` (``predict(obs) -> (actions, _)`` on raw
+    observations, as :func:`train.policies.load_policy` gives) on ``config``'s task; one result dict each."""
+    from env.adapters.junction_env import JunctionEnv
+
     env = JunctionEnv(scenarios, split=None, curriculum=curriculum, evaluation=True, config=config)
     recorder = None
     if record:
@@ -131,6 +138,28 @@ def summarize(results: list[dict]) -> dict:
             },
         }
     return report
+
+
+def build_report(
+    policy: str, scenarios, sset, split: str, split_size: int, results: list[dict], limit: int | None, command: str
+) -> dict:
+    """A ``junction eval`` report of ``results`` (each row gets its scenario's goal direction)."""
+    direction = {s.id: s.goal.direction for s in sset.scenarios}
+    for r in results:
+        r["goal"] = direction[r["scenario"]]
+    return {
+        "policy": policy,
+        "scenarios": str(scenarios),
+        "layout": sset.layout.kind,
+        "split": split,
+        # a --limit run covers part of the split: plots label it partial
+        "split_size": split_size,
+        "complete": len(results) == split_size,
+        "limit": limit,
+        "command": command,
+        **summarize(results),
+        "results": results,
+    }
 
 
 def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
@@ -204,22 +233,9 @@ def run_eval(args: argparse.Namespace) -> int:
         results.sort(key=lambda r: order[r["scenario"]])
     if snapshot is not None:
         snapshot.cleanup()
-    direction = {s.id: s.goal.direction for s in sset.scenarios}
-    for r in results:
-        r["goal"] = direction[r["scenario"]]
-    report = {
-        "policy": str(args.run_dir) if args.run_dir else spec,
-        "scenarios": str(args.scenarios),
-        "layout": sset.layout.kind,
-        "split": args.split,
-        # a --limit run covers part of the split: plots label it partial
-        "split_size": len(split),
-        "complete": len(ids) == len(split),
-        "limit": args.limit,
-        "command": shlex.join(["junction", *sys.argv[1:]]),
-        **summarize(results),
-        "results": results,
-    }
+    policy = str(args.run_dir) if args.run_dir else spec
+    command = shlex.join(["junction", *sys.argv[1:]])
+    report = build_report(policy, args.scenarios, sset, args.split, len(split), results, args.limit, command)
     if args.run_dir is not None:
         report["curriculum"] = run_policy.curriculum
         report["iteration"] = run_policy.state["iteration"]

@@ -70,18 +70,9 @@ def load_policy(spec: str | Path, seed: int = 0, env_config: EnvConfig | None = 
 def snapshot_run(run_dir: Path, dest: Path) -> Path:
     """Copy a run's config and checkpoint to ``dest`` (a run that is still training swaps its
     checkpoint; evaluation workers must all read the same one)."""
-    import shutil
-
+    from train.checkpoint import copy_run
     from train.export import is_agent_dir
 
     if is_agent_dir(run_dir):  # an exported agent never changes: read it in place
         return Path(run_dir)
-    dest.mkdir(parents=True, exist_ok=True)
-    for name in ("config.json", "run.json"):
-        if (run_dir / name).exists():
-            shutil.copyfile(run_dir / name, dest / name)
-    ck = checkpoint_dir(run_dir)
-    if not ck.exists():
-        raise FileNotFoundError(f"no checkpoint in {run_dir}")
-    shutil.copytree(ck, dest / "checkpoint")
-    return dest
+    return copy_run(run_dir, dest)

@@ -347,7 +347,7 @@ def train(
 
     from sumo_net.atomic import atomic_write
     from train.callbacks import CHECKPOINT, TrainingMonitor, save_checkpoint
-    from train.checkpoint import load_model, load_normalizer, save_snapshot
+    from train.checkpoint import load_model, load_normalizer
     from train.config import c1_phase
     from train.envs import make_vec_env
     from train.normalize import MaskedVecNormalize
@@ -417,9 +417,7 @@ def train(
             )
             monitor.finish()
         model.num_timesteps = monitor.iteration * p.samples_per_iteration  # whole iterations only
-        save_checkpoint(run_dir, model, monitor.iteration, monitor.phase, monitor.sampler_state())
-        if cfg.snapshot_every and monitor.iteration % cfg.snapshot_every == 0:
-            save_snapshot(run_dir, monitor.iteration)
+        monitor.save(model)
         if monitor.stop_requested and monitor.iteration < cfg.iterations:
             print(
                 f"\n{monitor.stop_requested}: saved the checkpoint after iteration {monitor.iteration} in "

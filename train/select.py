@@ -58,11 +58,9 @@ def snapshots(run_dir: Path) -> dict[int, Path]:
     return found
 
 
-def default_from(run_dir: Path) -> int:
-    """The first iteration of the run's last fifth (curriculum 1's last phase with the default shares)."""
-    from train.config import TrainConfig
-
-    cfg = TrainConfig.load(Path(run_dir) / "config.json")
+def default_from(cfg) -> int:
+    """The first iteration of a run's (``TrainConfig``) last phase share: its last fifth, curriculum 1's
+    last phase with the default shares."""
     return math.ceil((1.0 - cfg.c1_phase_shares[-1]) * cfg.iterations)
 
 
@@ -73,15 +71,17 @@ def choose(candidates: list[dict]) -> dict:
 
 def _check(args: argparse.Namespace) -> tuple[dict[int, Path], int, Path]:
     from generate.paths import check_output_dir
+    from train.config import TrainConfig
 
     if not (args.run_dir / "config.json").exists():
         raise UsageError(f"{args.run_dir} is not a run directory (config.json missing)")
+    cfg = TrainConfig.load(args.run_dir / "config.json")
     snaps = snapshots(args.run_dir)
     if not snaps:
         raise UsageError(
             f"{args.run_dir} has no snapshots in {args.run_dir / 'snapshots'} (train with --set snapshot_every=N)"
         )
-    start = default_from(args.run_dir) if args.from_iteration is None else args.from_iteration
+    start = default_from(cfg) if args.from_iteration is None else args.from_iteration
     if start < 0:
         raise UsageError(f"--from-iteration must be >= 0, got {start}")
     if args.workers < 1:
@@ -89,14 +89,11 @@ def _check(args: argparse.Namespace) -> tuple[dict[int, Path], int, Path]:
     chosen = {i: d for i, d in snaps.items() if i >= start}
     if not chosen:
         raise UsageError(f"{args.run_dir}: no snapshot at or after iteration {start} (last: {max(snaps)})")
-    if args.split == "val":
-        from train.config import TrainConfig
-
-        if TrainConfig.load(args.run_dir / "config.json").split != "fit":
-            raise UsageError(
-                f"{args.run_dir} trained on the whole train split, val included: selecting on val would "
-                "choose on scenarios it trained on (train with --split fit, or select on another set)"
-            )
+    if args.split == "val" and cfg.split != "fit":
+        raise UsageError(
+            f"{args.run_dir} trained on the whole train split, val included: selecting on val would "
+            "choose on scenarios it trained on (train with --split fit, or select on another set)"
+        )
     if args.export is not None:
         from train.export import is_agent_dir
 
@@ -108,27 +105,34 @@ def _check(args: argparse.Namespace) -> tuple[dict[int, Path], int, Path]:
     return chosen, start, out
 
 
+def _reusable(report: Path, args: argparse.Namespace, iteration: int) -> dict | None:
+    """The summary of an earlier evaluation of this snapshot on the same scenarios and split, whole;
+    None (evaluate again) for a missing, damaged, partial or other request's report."""
+    from train.report_io import ReportError, read_summary
+
+    if not report.exists():
+        return None
+    try:
+        summary = read_summary(report)
+    except ReportError:
+        return None
+    wanted = {"scenarios": str(args.scenarios), "split": args.split, "complete": True, "iteration": iteration}
+    return summary if all(summary.get(k) == v for k, v in wanted.items()) else None
+
+
 def run_select(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from sumo_net.atomic import atomic_write
     from train.evaluate import run_eval
-    from train.report_io import ReportError, read_summary
+    from train.report_io import read_summary
 
     snaps, start, out = _check(args)
     out.mkdir(parents=True, exist_ok=True)
     candidates = []
     for it, snap in tqdm(sorted(snaps.items()), desc="snapshots", unit="snap", dynamic_ncols=True):
         report = out / f"it{it:04d}.json"
-        summary = None
-        if report.exists():
-            try:
-                summary = read_summary(report)
-            except ReportError:
-                summary = None  # damaged: evaluate again
-            same = (summary or {}).get("scenarios") == str(args.scenarios) and summary.get("split") == args.split
-            if not (same and summary.get("complete") and summary.get("iteration") == it):
-                summary = None  # another request's, or partial: evaluate again
+        summary = _reusable(report, args, it)
         if summary is None:
             ns = argparse.Namespace(
                 run_dir=snap, policy=None, scenarios=args.scenarios, split=args.split, limit=None,
