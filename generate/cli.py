@@ -56,9 +56,48 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "non-empty directory is always refused",
     )
     g.set_defaults(func=run_generate)
+    c = sub.add_parser(
+        "import-commonroad",
+        help="CommonRoad 2020a scenarios (e.g. ZAM_Tjunction, the paper's T-junction) as a scenario set",
+        description="Read CommonRoad 2020a XML files (files or directories of them; all of one map) with "
+        "commonroad-io and write a scenario set that every other command uses like a generated one. "
+        "CommonRoad publishes its scenarios at https://commonroad.in.tum.de/scenarios.",
+    )
+    c.add_argument("sources", nargs="+", type=Path, metavar="FILE_OR_DIR")
+    c.add_argument("--out", type=Path, required=True, help="output directory of the set")
+    c.add_argument("--train", type=int, help="scenarios in the train split (default: 70 %%; the paper: 380 of 544)")
+    c.add_argument("--seed", type=int, default=0, help="seed of the split's permutation (default 0)")
+    c.add_argument("--name", help="the layout's name (default: from the map, e.g. zam-tjunction)")
+    c.add_argument("--force", action="store_true", help="replace an existing scenario set")
+    c.set_defaults(func=run_import)
     i = sub.add_parser("info", help="summarise a scenario set")
     i.add_argument("dir", type=Path)
     i.set_defaults(func=run_info)
+
+
+def run_import(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from generate.commonroad import import_set
+
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    out = import_set(
+        args.sources,
+        args.out,
+        n_train=args.train,
+        seed=args.seed,
+        kind=args.name,
+        force=args.force,
+        progress=lambda it, total: tqdm(it, total=total, desc="import", unit="file"),
+    )
+    sset = load_scenario_set(out)
+    n_train = len(sset.split("train"))
+    print(
+        f"wrote {len(sset.scenarios)} {sset.layout.kind} scenarios ({n_train} train, "
+        f"{len(sset.scenarios) - n_train} test, split seed {args.seed}) to {out}"
+    )
+    return 0
 
 
 def run_generate(args: argparse.Namespace) -> int:

@@ -18,6 +18,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
 from lxml import etree
 
 from sumo_net.errors import JunctionError
@@ -27,6 +28,7 @@ SCHEMA = "sumo-junction-rl/scenario-set"
 SCHEMA_VERSION = 1
 MANIFEST = "manifest.json"
 NET_FILE = "net.net.xml"
+MAP_FILE = "map.json"
 SPLITS = ("train", "test")
 #: parts of the train split for tuning without the test split: ``fit`` to train on, ``val`` to select on
 DERIVED_SPLITS = ("fit", "val")
@@ -73,6 +75,11 @@ class Ego:
     lane: str
     s: float  # [m]
     speed: float = 0.0  # [m/s]
+    # an exact start pose (CommonRoad planning problems): the centre [m] and heading [rad]; None: on the
+    # lane's centre line at ``s``, heading along it
+    x: float | None = None
+    y: float | None = None
+    heading: float | None = None
 
 
 @dataclass(frozen=True)
@@ -87,6 +94,50 @@ class Goal:
 
 
 @dataclass(frozen=True)
+class RecordedTask:
+    """What a CommonRoad scenario adds to a scenario: its source, route and goal region.
+
+    Attributes:
+        source: the CommonRoad file's name and ``sha256`` its SHA-256 (provenance).
+        route: lanelet ids from the ego's start lanelet through the goal lanelet (and the goal's
+            successor, so that the reference path goes on past the goal).
+        goal_polygons: the goal region (the planning problem's goal position): the ego's centre
+            inside any of them reaches the goal.
+        time_steps: the goal's time window [steps], inclusive; its end is the episode's length.
+        speed: the goal's speed window [m/s] (None: none given); with ``time_steps`` the strict goal.
+    """
+
+    source: str
+    sha256: str
+    route: tuple[str, ...]
+    goal_polygons: tuple[tuple[tuple[float, float], ...], ...]
+    time_steps: tuple[int, int]
+    speed: tuple[float, float] | None = None
+
+    def to_dict(self) -> dict:
+        return {
+            "source": self.source,
+            "sha256": self.sha256,
+            "route": list(self.route),
+            "goal_polygons": [[list(p) for p in poly] for poly in self.goal_polygons],
+            "time_steps": list(self.time_steps),
+            "speed": None if self.speed is None else list(self.speed),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RecordedTask:
+        speed = d.get("speed")
+        return cls(
+            source=str(d["source"]),
+            sha256=str(d["sha256"]),
+            route=tuple(str(x) for x in d["route"]),
+            goal_polygons=tuple(tuple((float(x), float(y)) for x, y in poly) for poly in d["goal_polygons"]),
+            time_steps=(int(d["time_steps"][0]), int(d["time_steps"][1])),
+            speed=None if speed is None else (float(speed[0]), float(speed[1])),
+        )
+
+
+@dataclass(frozen=True)
 class Scenario:
     id: str
     split: str
@@ -95,6 +146,9 @@ class Scenario:
     targets: tuple[Target, ...]
     vtypes: tuple[VType, ...] = field(default_factory=lambda: (VType(),))
     routes_file: str = ""  # relative to the set's directory
+    # recorded targets (CommonRoad): their states at every time step, relative to the set's directory
+    tracks_file: str = ""
+    recorded: RecordedTask | None = None
 
 
 # ---------------------------------------------------------------- routes files (lxml)
@@ -215,7 +269,103 @@ def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[T
     return vtypes, tuple(targets)
 
 
+# ---------------------------------------------------------------- recorded tracks (CommonRoad obstacles)
+
+TRACKS_HEADER = "obstacle,time_step,x,y,v,heading,length,width"
+
+
+def write_tracks(rows: list[tuple], path: Path) -> None:
+    """One CSV line per obstacle and time step: id, step, centre x/y [m], speed [m/s], heading [rad],
+    length and width [m] (the obstacle's shape, the same on each of its lines)."""
+    lines = [TRACKS_HEADER]
+    lines += [f"{o},{k},{x!r},{y!r},{v!r},{h!r},{ln!r},{w!r}" for o, k, x, y, v, h, ln, w in rows]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def read_tracks(path: Path, max_targets: int, frames: int | None = None):
+    """The recorded targets of a tracks file: states (T, M, 4) [x, y, v, heading], presence (T, M)
+    and sizes (M, 2), slots in order of first appearance (then id); T = last time step + 1 (or
+    ``frames``, later steps cut, missing ones absent).
+
+    Raises:
+        ScenarioError: the file is missing or malformed, or holds more than ``max_targets`` obstacles.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the tracks file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a tracks file (not UTF-8 text: {exc})") from None
+    lines = text.splitlines()
+    if not lines or lines[0].strip() != TRACKS_HEADER:
+        raise ScenarioError(f"{path}: not a tracks file (its first line must be {TRACKS_HEADER!r})")
+    ids, steps, values = [], [], []
+    for n, line in enumerate(lines[1:], start=2):
+        parts = line.split(",")
+        try:
+            if len(parts) != 8:
+                raise ValueError(f"{len(parts)} fields, expected 8")
+            k = int(parts[1])
+            vals = [float(v) for v in parts[2:]]
+        except ValueError as exc:
+            raise ScenarioError(f"{path}: line {n}: {exc}") from None
+        if k < 0 or not all(math.isfinite(v) for v in vals) or vals[4] <= 0 or vals[5] <= 0:
+            raise ScenarioError(f"{path}: line {n}: a negative time step, a non-finite value or a size <= 0")
+        ids.append(parts[0])
+        steps.append(k)
+        values.append(vals)
+    if not ids:
+        raise ScenarioError(f"{path}: holds no obstacle")
+    first: dict[str, int] = {}
+    for o, k in zip(ids, steps, strict=True):
+        first[o] = min(first.get(o, k), k)
+    order = sorted(first, key=lambda o: (first[o], o))
+    if len(order) > max_targets:
+        raise ScenarioError(f"{path}: holds {len(order)} obstacles, the environment observes at most {max_targets}")
+    slot = {o: i for i, o in enumerate(order)}
+    t = max(steps) + 1 if frames is None else frames
+    states = np.zeros((t, max_targets, 4))
+    present = np.zeros((t, max_targets), dtype=bool)
+    sizes = np.zeros((max_targets, 2))
+    for o, k, vals in zip(ids, steps, values, strict=True):
+        m = slot[o]
+        if present[min(k, t - 1), m] and k < t:
+            raise ScenarioError(f"{path}: obstacle {o} has two lines for time step {k}")
+        sizes[m] = vals[4], vals[5]
+        if k < t:
+            states[k, m] = vals[:4]
+            present[k, m] = True
+    return states, present, sizes
+
+
 # ---------------------------------------------------------------- manifest
+
+
+@dataclass(frozen=True)
+class MapLayout:
+    """The layout of a set imported from CommonRoad: a lanelet map (``map.json`` in the set) named
+    ``kind`` (e.g. ``zam-tjunction``), used by reports and agents as a generated layout's kind is."""
+
+    kind: str
+    name: str  # the CommonRoad map's name, e.g. ZAM_Tjunction-1
+    map_file: str = MAP_FILE
+    source: str = "commonroad"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> MapLayout:
+        unknown = set(data) - {"kind", "name", "map_file", "source"}
+        if unknown:
+            raise LayoutError(f"unknown field(s) {sorted(unknown)}")
+        lay = cls(**data)
+        if not (isinstance(lay.kind, str) and lay.kind and lay.kind.replace("-", "").replace("_", "").isalnum()):
+            raise LayoutError(f"kind must be a name of letters, digits, '-' and '_', got {lay.kind!r}")
+        if lay.kind in ("four-way", "t-junction"):
+            raise LayoutError(f"kind {lay.kind!r} is a generated layout's; name the imported map otherwise")
+        return lay
 
 
 @dataclass(frozen=True)
@@ -223,13 +373,33 @@ class ScenarioSet:
     """A loaded, validated scenario directory."""
 
     root: Path
-    layout: Layout
+    layout: Layout | MapLayout
     settings: dict
     scenarios: tuple[Scenario, ...]
 
     @property
     def net_file(self) -> Path:
         return self.root / NET_FILE
+
+    @property
+    def recorded(self) -> bool:
+        """True for a set imported from CommonRoad: recorded targets, a lanelet map."""
+        return isinstance(self.layout, MapLayout)
+
+    @property
+    def lanelet_map(self):
+        """The set's :class:`sumo_net.lanelets.LaneletMap` (None for a generated set)."""
+        if not self.recorded:
+            return None
+        from sumo_net.lanelets import LaneletMap
+
+        return LaneletMap.read(self.root / self.layout.map_file)
+
+    @property
+    def time_out(self) -> float | None:
+        """The episode length [s] the set prescribes (CommonRoad: the goals' time-window end), or None."""
+        value = self.settings.get("time_out")
+        return None if value is None else float(value)
 
     def split(self, name: str | None) -> tuple[Scenario, ...]:
         """The scenarios of split ``name``: ``train``, ``test``, or one of the two parts of the
@@ -251,17 +421,29 @@ class ScenarioSet:
         raise ScenarioError(f"no scenario {scenario_id!r} in {self.root / MANIFEST}")
 
 
-def manifest_dict(layout: Layout, settings: dict, scenarios: list[Scenario]) -> dict:
+def _entry(s: Scenario) -> dict:
+    """A scenario's manifest entry (an optional field only where it is set, so that the manifests of
+    generated sets, and so their hashes, are as before these fields existed)."""
+    ego = {k: v for k, v in asdict(s.ego).items() if v is not None}
+    entry = {"id": s.id, "split": s.split}
+    if s.tracks_file:
+        entry["tracks"] = s.tracks_file
+    else:
+        entry["routes"] = s.routes_file
+    entry["ego"], entry["goal"] = ego, asdict(s.goal)
+    if s.recorded is not None:
+        entry["commonroad"] = s.recorded.to_dict()
+    return entry
+
+
+def manifest_dict(layout: Layout | MapLayout, settings: dict, scenarios: list[Scenario]) -> dict:
     return {
         "schema": SCHEMA,
         "version": SCHEMA_VERSION,
         "layout": layout.to_dict(),
         "net": NET_FILE,
         "settings": settings,
-        "scenarios": [
-            {"id": s.id, "split": s.split, "routes": s.routes_file, "ego": asdict(s.ego), "goal": asdict(s.goal)}
-            for s in scenarios
-        ],
+        "scenarios": [_entry(s) for s in scenarios],
     }
 
 
@@ -302,9 +484,13 @@ def load_scenario_set(root: str | Path) -> ScenarioSet:
             "regenerate the set with `junction generate`"
         )
     try:
-        layout = Layout.from_dict(data["layout"])
+        lay = data["layout"]
+        recorded = isinstance(lay, dict) and lay.get("source") == "commonroad"
+        layout = MapLayout.from_dict(lay) if recorded else Layout.from_dict(lay)
     except (KeyError, TypeError, LayoutError) as exc:
         raise ScenarioError(f"{mpath}: field 'layout': {exc}") from None
+    if recorded:
+        return _load_recorded(root, mpath, data, layout)
     if not isinstance(data.get("net", NET_FILE), str):
         raise ScenarioError(f"{mpath}: field 'net' must be a file name, got {data.get('net')!r}")
     net_file = root / data.get("net", NET_FILE)
@@ -321,6 +507,57 @@ def load_scenario_set(root: str | Path) -> ScenarioSet:
     if len(set(ids)) != len(ids):
         raise ScenarioError(f"{mpath}: field 'scenarios' has duplicate ids")
     return ScenarioSet(root, layout, data.get("settings", {}), tuple(scenarios))
+
+
+def _load_recorded(root: Path, mpath: Path, data: dict, layout: MapLayout) -> ScenarioSet:  # noqa: C901 (one check a field)
+    """A set imported from CommonRoad: the lanelet map, the tracks files, the goal regions."""
+    from sumo_net.lanelets import LaneletMap, LaneletMapError
+
+    try:
+        lmap = LaneletMap.read(root / layout.map_file)
+    except LaneletMapError as exc:
+        raise ScenarioError(f"{exc} (named by {mpath} field 'layout.map_file')") from None
+    if not (root / data.get("net", NET_FILE)).exists():
+        raise ScenarioError(f"net file missing: {root / data.get('net', NET_FILE)} (named by {mpath} field 'net')")
+    settings = data.get("settings", {})
+    t_out = settings.get("time_out") if isinstance(settings, dict) else None
+    if not (isinstance(t_out, int | float) and math.isfinite(t_out) and t_out > 0):
+        raise ScenarioError(f"{mpath}: field 'settings.time_out' must be a time > 0 [s], got {t_out!r}")
+    entries = data.get("scenarios", [])
+    if not isinstance(entries, list) or not entries:
+        raise ScenarioError(f"{mpath}: field 'scenarios' must be a non-empty list")
+    scenarios = []
+    for i, entry in enumerate(entries):
+        where = f"{mpath}: scenarios[{i}]"
+        try:
+            sid, split, tracks = str(entry["id"]), entry["split"], entry["tracks"]
+            ego, goal = Ego(**entry["ego"]), Goal(**entry["goal"])
+            task = RecordedTask.from_dict(entry["commonroad"])
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise ScenarioError(f"{where}: missing or malformed field: {type(exc).__name__}: {exc}") from None
+        if split not in SPLITS:
+            raise ScenarioError(f"{where}.split = {split!r}; must be one of {SPLITS}")
+        for name, lane in (("ego", ego.lane), ("goal", goal.lane), *(("commonroad.route", r) for r in task.route)):
+            if lane not in lmap.lanelets:
+                raise ScenarioError(f"{where}.{name}: {lane!r} is not a lanelet of {root / layout.map_file}")
+        if task.route[0] != ego.lane or goal.lane not in task.route:
+            raise ScenarioError(f"{where}.commonroad.route must start at ego.lane and pass goal.lane")
+        pose = (ego.x, ego.y, ego.heading, ego.speed, ego.s)
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in pose) or ego.speed < 0:
+            raise ScenarioError(f"{where}.ego: x, y, heading, s must be finite numbers and speed >= 0, got {pose}")
+        if not task.goal_polygons or any(len(p) < 3 for p in task.goal_polygons):
+            raise ScenarioError(f"{where}.commonroad.goal_polygons: need at least one polygon of >= 3 points")
+        if not 0 <= task.time_steps[0] <= task.time_steps[1]:
+            raise ScenarioError(f"{where}.commonroad.time_steps must be 0 <= start <= end, got {task.time_steps}")
+        if goal.direction not in DIRECTIONS:
+            raise ScenarioError(f"{where}.goal.direction = {goal.direction!r}; must be one of {DIRECTIONS}")
+        if not isinstance(tracks, str) or not (root / tracks).is_file():
+            raise ScenarioError(f"{where}.tracks: tracks file missing: {root / str(tracks)}")
+        scenarios.append(Scenario(sid, split, ego, goal, (), (), "", tracks, task))
+    ids = [s.id for s in scenarios]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError(f"{mpath}: field 'scenarios' has duplicate ids")
+    return ScenarioSet(root, layout, settings, tuple(scenarios))
 
 
 def _parse_entry(
@@ -399,7 +636,11 @@ def scenario_set_hash(root: str | Path) -> str:
     try:
         manifest = mpath.read_bytes()
         data = json.loads(manifest.decode("utf-8"))
-        names = [str(data.get("net", NET_FILE))] + [str(e["routes"]) for e in data["scenarios"]]
+        names = [str(data.get("net", NET_FILE))]
+        lay = data.get("layout")
+        if isinstance(lay, dict) and lay.get("source") == "commonroad":
+            names.append(str(lay.get("map_file", MAP_FILE)))
+        names += [str(e["tracks"] if "tracks" in e else e["routes"]) for e in data["scenarios"]]
     except OSError as exc:
         raise ScenarioError(f"{mpath}: cannot read the manifest: {exc.strerror or exc}") from None
     except (ValueError, KeyError, TypeError, AttributeError) as exc:

@@ -19,7 +19,7 @@ class ConfigError(JunctionError, ValueError):
 
 
 #: Paper Table II: iterations per layout.
-PAPER_ITERATIONS = {"four-way": 650, "t-junction": 600}
+PAPER_ITERATIONS = {"four-way": 650, "t-junction": 600, "zam-tjunction": 600}
 CURRICULA = ("none", "c1", "c2")
 VEC_KINDS = ("batched", "workers", "subproc", "dummy")
 
@@ -40,6 +40,7 @@ ADDED_SETTINGS = {
     ("obs_noise",): 0.0,
     ("snapshot_every",): 0,
     ("env", "ego_v_min"): -13.9,
+    ("env", "goal_check"): "position",
     ("c2", "psi_min_speed"): None,
     ("env", "reward", "moving"): 0.0,
     ("env", "reward", "moving_speed"): 1.0,

@@ -10,10 +10,15 @@ the reset arguments (seed, ``options={"scenario": id, "any_split": bool}``).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+
 import gymnasium as gym
 import numpy as np
+from shapely.geometry import Polygon
+from shapely.ops import unary_union
 
-from env.physics.road import scenario_road
+from env.physics.road import set_area, set_road
 from env.task import reward
 from env.task.config import EnvConfig
 from env.task.core import JunctionCore
@@ -21,7 +26,22 @@ from env.task.curriculum import Curriculum, N
 from env.task.observation import LAYOUT
 from env.task.termination import OUTCOMES
 from generate.scenario import Scenario, ScenarioError, ScenarioSet
-from sumo_net.geometry import GeometryError, drivable_area
+from sumo_net.geometry import GeometryError
+
+
+@functools.lru_cache(maxsize=4096)
+def goal_region(task):
+    """The union of a CommonRoad goal's polygons (cached per task)."""
+    return unary_union([Polygon(p).buffer(0) for p in task.goal_polygons])
+
+
+def effective_config(config: EnvConfig, scenario_set: ScenarioSet) -> EnvConfig:
+    """The config an env of ``scenario_set`` runs: a set that prescribes its episode length (CommonRoad
+    sets: the goals' time-window end, as CommonRoad-RL) sets ``time_out``; others keep the config's."""
+    t_out = scenario_set.time_out
+    if t_out is None or t_out == config.time_out:
+        return config
+    return dataclasses.replace(config, time_out=t_out)
 
 
 def make_spaces(curriculum: Curriculum) -> tuple[gym.spaces.Box, gym.spaces.Box]:
@@ -82,7 +102,7 @@ class Engine:
     def core(self) -> JunctionCore:
         """The batched core (made on first use: the drivable area is read from the net)."""
         if self._core is None:
-            self._core = JunctionCore(self.n, self.config, drivable_area(self.scenario_set.net_file))
+            self._core = JunctionCore(self.n, self.config, set_area(self.scenario_set))
         return self._core
 
     def road(self, i: int):
@@ -91,7 +111,7 @@ class Engine:
         if road is None:
             sc = self.scenario_set.scenarios[i]
             try:
-                road = scenario_road(self.scenario_set.net_file, sc, self.config.path_resolution)
+                road = set_road(self.scenario_set, sc, self.config.path_resolution)
             except GeometryError as exc:
                 raise ScenarioError(
                     f"{self.scenario_set.root / 'manifest.json'}: scenario {sc.id!r} field 'goal.lane' = "
@@ -128,10 +148,26 @@ class Engine:
         road = self.road(i)
         self.source.start(np.array([i]))
         self.core.reset(e, road, sc.ego.s, sc.ego.speed, sc.goal.heading_tolerance)
+        if sc.recorded is not None:
+            self._start_recorded(e, sc, road)
         self.scenario[e] = i
         self.step_index[e] = 0
         if rng is not None and self.mid_start > 0 and rng.random() < self.mid_start:
             self._start_midway(e, sc, road, rng)
+
+    def _start_recorded(self, e: int, sc: Scenario, road) -> None:
+        """A CommonRoad scenario: the planning problem's exact start, its goal region; with
+        ``goal_check="strict"`` also its time and speed windows."""
+        ego, task = sc.ego, sc.recorded
+        self.core.reset_pose(e, road, ego.x, ego.y, ego.heading, ego.speed)
+        strict = self.config.goal_check == "strict"
+        dt = self.config.step_length
+        self.core.set_goal_region(
+            e,
+            goal_region(task),
+            (task.time_steps[0] * dt, task.time_steps[1] * dt) if strict else None,
+            task.speed if strict else None,
+        )
 
     #: a mid-route start's speed is at most this [m/s], and at most what keeps v^2 * curvature below
     #: :attr:`MID_START_LATERAL` [m/s^2]

@@ -18,7 +18,7 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 from gymnasium.vector.vector_env import AutoresetMode
 
-from env.adapters.adapter import Engine, check_reset_args
+from env.adapters.adapter import Engine, check_reset_args, effective_config
 from env.targets import BankSource
 from env.task.actions import check_actions
 from env.task.config import EnvConfig
@@ -44,8 +44,8 @@ class JunctionVectorEnv(VectorEnv):
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        self.config = config or EnvConfig()
         self.scenario_set = load_scenario_set(scenarios)
+        self.config = effective_config(config or EnvConfig(), self.scenario_set)
         if layout is not None and self.scenario_set.layout.kind != layout:
             raise ScenarioError(
                 f"{self.scenario_set.root}: holds {self.scenario_set.layout.kind} scenarios, this env is {layout}"

@@ -7,7 +7,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from env.adapters.adapter import Engine, check_reset_args
+from env.adapters.adapter import Engine, check_reset_args, effective_config
 from env.targets import LiveSource, make_source
 from env.task.actions import check_actions
 from env.task.config import EnvConfig
@@ -58,8 +58,8 @@ class JunctionEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
         self._renderer = None
-        self.config = config or EnvConfig()
         self.scenario_set = load_scenario_set(scenarios)
+        self.config = effective_config(config or EnvConfig(), self.scenario_set)
         if layout is not None and self.scenario_set.layout.kind != layout:
             raise ScenarioError(
                 f"{self.scenario_set.root}: holds {self.scenario_set.layout.kind} scenarios, this env is {layout}"

@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from env.adapters.adapter import Engine
+from env.adapters.adapter import Engine, effective_config
 from env.targets import BankSource
 from env.task import reward
 from env.task.actions import check_actions
@@ -47,8 +47,8 @@ class BatchedJunctionVecEnv(VecEnv):
         progress=None,
         cache: bool = True,
     ):
-        self.config = config or EnvConfig()
         self.scenario_set = load_scenario_set(scenarios)
+        self.config = effective_config(config or EnvConfig(), self.scenario_set)
         self.pool = self.scenario_set.split(split)
         if not self.pool:
             raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")

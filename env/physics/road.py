@@ -17,8 +17,9 @@ import numpy as np
 import shapely
 
 from env.physics import kernels
-from generate.scenario import Scenario
+from generate.scenario import Scenario, ScenarioSet
 from sumo_net.geometry import GeometryError, drivable_area, lateral_clearance, route_lanes, route_path
+from sumo_net.lanelets import LaneletMap
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,52 @@ def road_geometry(net_file: str, ego_lane: str, goal_lane: str, goal_s: tuple[fl
 def scenario_road(net_file: Path, scenario: Scenario, ds: float) -> RoadGeometry:
     g = scenario.goal
     return road_geometry(str(net_file), scenario.ego.lane, g.lane, (g.s_min, g.s_max), ds)
+
+
+@functools.lru_cache(maxsize=256)
+def lanelet_road(map_file: str, route: tuple[str, ...], goal_lane: str, ds: float) -> RoadGeometry:
+    """The reference path along the lanelets ``route`` of a CommonRoad map (cached): centre line,
+    the local lane width (distance between the lanelet bounds), the clearance to the boundary of the
+    lanelets' union, the goal stretch the goal lanelet's extent on the path."""
+    lmap = LaneletMap.read(map_file)
+    raw = lmap.route_path(route)
+    path = raw.resample(ds)
+    area = lmap.area
+    left, right = lateral_clearance(path, area)
+    boundary = shapely.distance(area.boundary, shapely.points(path.xy))
+    half_width = lmap.width_along(route, path.s) / 2.0
+    curvature = _smooth(path.curvature, max(1, round(2.0 / ds)))
+    k = route.index(goal_lane)
+    start = float(raw.lane_start[k])
+    end = float(raw.lane_start[k + 1]) if k + 1 < len(route) else float(raw.length)
+    return RoadGeometry(
+        lanes=route,
+        ds=ds,
+        xy=path.xy,
+        heading=path.heading,
+        curvature=curvature,
+        half_width=half_width,
+        clear_left=left,
+        clear_right=right,
+        boundary=boundary,
+        goal_s=(start, end),
+        goal_half_width=float(lmap.get(goal_lane).widths.max() / 2.0),
+    )
+
+
+def set_road(scenario_set: ScenarioSet, scenario: Scenario, ds: float) -> RoadGeometry:
+    """A scenario's reference path: from the set's lanelet map (CommonRoad sets) or its net."""
+    if scenario.recorded is not None:
+        map_file = str(scenario_set.root / scenario_set.layout.map_file)
+        return lanelet_road(map_file, scenario.recorded.route, scenario.goal.lane, ds)
+    return scenario_road(scenario_set.net_file, scenario, ds)
+
+
+def set_area(scenario_set: ScenarioSet):
+    """The drivable area: the union of the lanelet polygons (CommonRoad sets) or of the net's lanes."""
+    if scenario_set.recorded:
+        return scenario_set.lanelet_map.area
+    return drivable_area(scenario_set.net_file)
 
 
 class PathBatch:

@@ -33,7 +33,7 @@ import numpy as np
 
 from env.targets.traffic import SumoTraffic
 from env.task.config import EnvConfig
-from generate.scenario import ScenarioSet, scenario_set_hash
+from generate.scenario import ScenarioSet, read_tracks, scenario_set_hash
 from sumo_net.atomic import atomic_path
 
 #: Bumped whenever the bank's arrays or their meaning change (old cache files are then ignored).
@@ -128,6 +128,19 @@ class TrajectoryBank:
             return 0
         cfg = self.config
         m, h, n0 = cfg.max_targets, self.states.shape[1], cfg.lookahead + 1
+        recorded = [i for i in missing if self.scenario_set.scenarios[i].tracks_file]
+        if recorded:  # CommonRoad scenarios: the recorded states, read straight from their tracks files
+            for i in progress(recorded) if progress else recorded:
+                sc = self.scenario_set.scenarios[i]
+                states, present, sizes = read_tracks(self.scenario_set.root / sc.tracks_file, m, frames=h)
+                self.states[i], self.present[i], self.sizes[i] = states, present, sizes
+                self.filled[i] = True
+            missing = [i for i in missing if i not in set(recorded)]
+            self._dirty = True
+            if not missing:
+                if save or self.filled.all():
+                    self.save()
+                return len(recorded)
         traffic = SumoTraffic(self.scenario_set.net_file, m, cfg.lookahead, cfg.step_length, api=self.api)
         try:
             for i in progress(missing) if progress else missing:

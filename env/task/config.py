@@ -58,6 +58,10 @@ class EnvConfig:
     # ego without a reverse gear (an ablation of issue 12: a policy that stands still dithers about 0 m/s,
     # half its steps backwards, so exploring forwards earns no advancement reward on average)
     ego_v_min: float = -13.9
+    # CommonRoad sets: "position" (CommonRoad-RL 2023.1.3's default ``relax_is_goal_reached: True``: the
+    # ego's centre in the goal region) or "strict" (also inside the goal's time and speed windows);
+    # generated sets have neither window and ignore it
+    goal_check: str = "position"
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -67,6 +71,8 @@ class EnvConfig:
             raise ValueError("the paper's 129-value observation needs lookahead=4 and max_targets=5")
         if not self.time_out > 0 or not self.step_length > 0:
             raise ValueError("time_out and step_length must be positive")
+        if self.goal_check not in ("position", "strict"):
+            raise ValueError(f"goal_check must be 'position' or 'strict', got {self.goal_check!r}")
         if not -50.0 <= self.ego_v_min <= 0.0:  # also refuses NaN
             raise ValueError(f"ego_v_min must be a speed in [-50, 0] m/s: {self.ego_v_min}")
 

@@ -62,6 +62,8 @@ class JunctionCore:
         self.prev_lat = np.zeros(n_envs)
         self.tolerance = np.zeros(n_envs)
         self.yaw0 = np.zeros(n_envs)  # [rad] heading of the ego's start lane
+        self.goal_area: list = [None] * n_envs  # a goal region per env (CommonRoad), else the goal stretch
+        self.goal_window = np.tile([-np.inf, np.inf, -np.inf, np.inf], (n_envs, 1))  # [t0, t1] s, [v0, v1] m/s
         self.size = np.array([params.length, params.width])
         self.offsets = np.concatenate([[0.0], config.waypoint_offsets])
         self.table = terminal_table(config.reward)
@@ -82,6 +84,29 @@ class JunctionCore:
         self.t[e] = 0.0
         self.tolerance[e] = tolerance
         self.prev_s[e], self.prev_lat[e] = ego_s, 0.0
+        self.goal_area[e] = None
+
+    def reset_pose(self, e: int, road: RoadGeometry, cx: float, cy: float, heading: float, speed: float) -> None:
+        """Start env ``e``'s ego with its centre at (``cx``, ``cy``), heading ``heading`` [rad] and speed
+        ``speed``: an exact start (a CommonRoad planning problem's initial state)."""
+        self.reset(e, road, 0.0, speed, self.tolerance[e])
+        b = self.params.b
+        self.x[e] = (cx - b * np.cos(heading), cy - b * np.sin(heading), 0.0, speed, kernels.wrap(heading))
+        s, lat = self.paths.project(np.array([[cx, cy]]), np.array([e]))
+        self.paths.last[e] = -1
+        self.yaw0[e] = kernels.wrap(self.paths.sample(s[None, :], np.array([e]))[0, 0, 2])
+        self.prev_s[e], self.prev_lat[e] = s[0], lat[0]
+
+    def set_goal_region(self, e: int, area, time_window=None, speed_window=None) -> None:
+        """Env ``e``'s goal is the region ``area`` (a shapely geometry): reached when the ego's centre is
+        inside it (CommonRoad's goal position), and with ``time_window`` [s] (inclusive) and
+        ``speed_window`` [m/s] given, also inside those (the strict goal). None: the goal stretch."""
+        self.goal_area[e] = area
+        if area is not None:
+            shapely.prepare(area)
+        t0, t1 = time_window if time_window is not None else (-np.inf, np.inf)
+        v0, v1 = speed_window if speed_window is not None else (-np.inf, np.inf)
+        self.goal_window[e] = (t0, t1, v0, v1)
 
     # ------------------------------------------------------------ dynamics
     def apply(self, action: np.ndarray) -> None:
@@ -112,6 +137,22 @@ class JunctionCore:
                 kernels.corners_one(x, y, h, self.params.length, self.params.width, c[r])
             result[near_edge] = np.any(outside(self.area, c), axis=1)
         return result
+
+    def _in_goal_region(self, envs: np.ndarray) -> np.ndarray:
+        """The ego's centre inside its goal region, at a time and speed inside its windows."""
+        x = self.x[envs]
+        b = self.params.b
+        cx, cy = x[:, 0] + b * np.cos(x[:, 4]), x[:, 1] + b * np.sin(x[:, 4])
+        w = self.goal_window[envs]
+        t, v = self.t[envs], x[:, 3]
+        ok = (t >= w[:, 0] - 1e-9) & (t <= w[:, 1] + 1e-9) & (v >= w[:, 2]) & (v <= w[:, 3])
+        inside = np.array(
+            [
+                bool(shapely.contains_xy(self.goal_area[i], px, py))
+                for i, px, py in zip(envs.tolist(), cx, cy, strict=True)
+            ]
+        )
+        return inside & ok
 
     # ------------------------------------------------------------ observation
     def observe(
@@ -180,6 +221,9 @@ class JunctionCore:
         dynamics = dynamics_violated(self.prev_accel[e], x[:, 3], x[:, 2], self.params)
         goal_s = paths.goal[e]
         goal = goal_reached(s, lat, head_err, goal_s[:, 0], goal_s[:, 1], paths.goal_half_width[e], self.tolerance[e])
+        regions = [r for r, i in enumerate(e.tolist()) if self.goal_area[i] is not None]
+        if regions:
+            goal[regions] = self._in_goal_region(e[regions])
         code = outcome(collision, off_road, dynamics, goal, timed_out(self.t[e], cfg.time_out, first))
         values = reward_values(cfg.reward, self.table, d_long, d_lat, code)
         return StepResult(obs, code, np.stack(values, axis=-1), total(values, bonus))
