@@ -37,6 +37,17 @@ GRID = {
     "collision_radius": (3.0, 3.5, 4.0, 4.5),
     "max_accel": (2.0, 2.5, 3.5),
 }
+#: ``--wide``: also slower speeds, shorter horizons and thresholds (CommonRoad's ZAM_Tjunction: slow traffic,
+#: 14.7 s episodes, a follower behind the ego)
+WIDE_GRID = {
+    "ttc_threshold": (1.0, 1.5, 2.0, 2.5, 3.0, 4.0),
+    "cruise_speed": (5.0, 6.0, 7.0, 8.0, 10.0, 12.0),
+    "turn_speed": (3.0, 4.0, 5.0, 6.0, 7.0),
+    "collision_radius": (2.5, 3.0, 3.5, 4.0, 4.5),
+    "max_accel": (1.5, 2.0, 2.5, 3.5),
+    "horizon": (2.0, 3.0, 5.0),
+    "brake": (-3.0, -4.5, -6.0),
+}
 
 
 def run(scenarios: str, ids: list[str], cfg: TTCConfig, env_cfg: EnvConfig) -> dict[str, str]:
@@ -71,18 +82,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenarios", nargs="+", required=True, help="scenario set directories")
     ap.add_argument("--limit", type=int, default=150, help="fit scenarios per set used for tuning")
     ap.add_argument("--passes", type=int, default=2)
+    ap.add_argument("--wide", action="store_true", help="the wider grid (WIDE_GRID)")
     ap.add_argument("--out", type=Path, required=True, help="JSON of every trial and the choice")
     args = ap.parse_args(argv)
     if args.limit < 1 or args.passes < 1:
         ap.error("--limit and --passes must be >= 1")
-    env_cfg = EnvConfig()
+    env_cfg = EnvConfig()  # a set that prescribes its episode length (CommonRoad) sets it in the env
     tune = [(root, [s.id for s in load_scenario_set(root).split("fit")[: args.limit]]) for root in args.scenarios]
     cfg = TTCConfig()
     best, rates = success(tune, cfg, env_cfg)
     trials = [{"settings": dataclasses.asdict(cfg), "fit_success": best, "per_set": rates}]
     print(f"start {best:.4f} {rates}", flush=True)
     for _ in range(args.passes):
-        for name, values in GRID.items():
+        for name, values in (WIDE_GRID if args.wide else GRID).items():
             for v in values:
                 if v == getattr(cfg, name):
                     continue

@@ -315,8 +315,15 @@ def read_files(files: list[Path], progress=None, workers: int | None = None):
     """
     import concurrent.futures
     import multiprocessing
+    import sys
 
-    workers = workers or max(1, min(len(files), os.cpu_count() or 1, 8))
+    workers = workers or max(1, min(len(files) // 16, os.cpu_count() or 1, 8))
+    in_process = workers == 1 and ("google.protobuf" not in sys.modules or os.environ.get(PROTOBUF_ENV) == "python")
+    if in_process:  # protobuf not loaded yet (or pure Python already): read here, no worker to start
+        os.environ[PROTOBUF_ENV] = "python"
+        results = map(read_file, files)
+        yield from progress(results, len(files)) if progress else results
+        return
     old = os.environ.get(PROTOBUF_ENV)
     os.environ[PROTOBUF_ENV] = "python"
     try:

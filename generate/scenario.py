@@ -12,6 +12,7 @@ Each routes file opens as is with ``sumo-gui -n DIR/net.net.xml -r DIR/routes/<i
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -283,9 +284,9 @@ def write_tracks(rows: list[tuple], path: Path) -> None:
 
 
 def read_tracks(path: Path, max_targets: int, frames: int | None = None):
-    """The recorded targets of a tracks file: states (T, M, 4) [x, y, v, heading], presence (T, M)
-    and sizes (M, 2), slots in order of first appearance (then id); T = last time step + 1 (or
-    ``frames``, later steps cut, missing ones absent).
+    """The recorded targets of a tracks file: states (T, M, 4) [x, y, v, heading], presence (T, M),
+    sizes (M, 2) and the obstacle ids of the slots, in order of first appearance (then id); T = last
+    time step + 1 (or ``frames``, later steps cut, missing ones absent).
 
     Raises:
         ScenarioError: the file is missing or malformed, or holds more than ``max_targets`` obstacles.
@@ -336,7 +337,19 @@ def read_tracks(path: Path, max_targets: int, frames: int | None = None):
         if k < t:
             states[k, m] = vals[:4]
             present[k, m] = True
-    return states, present, sizes
+    return states, present, sizes, order
+
+
+def target_ids(scenario_set: ScenarioSet, scenario: Scenario) -> list[str]:
+    """The ids of a scenario's targets in slot order (a CommonRoad scenario's: its obstacles')."""
+    if scenario.tracks_file:
+        return _track_ids(str(scenario_set.root / scenario.tracks_file))
+    return [t.id for t in scenario.targets]
+
+
+@functools.lru_cache(maxsize=64)
+def _track_ids(path: str) -> list[str]:
+    return read_tracks(Path(path), 64)[3]
 
 
 # ---------------------------------------------------------------- manifest

@@ -70,7 +70,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
     old = paper.to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"], old["ppo"]["weight_decay"], old["ppo"]["lr_schedule"]
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["obs_noise"], old["env"]["ego_v_min"]
-    del old["snapshot_every"]
+    del old["snapshot_every"], old["env"]["goal_check"]
     del old["c2"]["psi_min_speed"], old["env"]["reward"]["moving"], old["env"]["reward"]["moving_speed"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(paper) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
@@ -138,7 +138,7 @@ def test_baseline_reports_keep_their_hash_while_a_later_env_setting_is_unset():
     paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}, "c1_ramp": 0})
     for name in ("ttc", "random"):
         settings, digest = baseline_settings(name, paper)
-        env = {k: v for k, v in paper.env.to_dict().items() if k != "ego_v_min"}
+        env = {k: v for k, v in paper.env.to_dict().items() if k not in ("ego_v_min", "goal_check")}
         env["reward"] = {k: v for k, v in env["reward"].items() if k not in ("moving", "moving_speed")}
         old = {**settings, "env": env}
         assert digest == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()

@@ -112,7 +112,7 @@ def combined_accel_sq(env, obs) -> float:
 
 
 def test_gym_ids_and_spaces(fourway_set, tjunction_set, closing):
-    assert set(IDS) == {"junction/FourWay-v0", "junction/TJunction-v0"}
+    assert set(IDS) == {"junction/FourWay-v0", "junction/TJunction-v0", "junction/ZAMTJunction-v0"}
     for env_id, set_dir in (("junction/FourWay-v0", fourway_set), ("junction/TJunction-v0", tjunction_set)):
         env = closing(gym.make(env_id, scenarios=set_dir))
         assert env.spec.id == env_id

@@ -68,6 +68,7 @@ def rendered(small_set, tmp_path_factory):
         "poses": poses,
         "episode": rec.last_path,
         "net": env.scenario_set.net_file,
+        "set": env.scenario_set,
     }
 
 
@@ -142,7 +143,7 @@ def test_gif_of_an_episode(rendered, tmp_path, monkeypatch):
 
 
 def test_renderer_refuses_too_many_targets(rendered):
-    r = FrameRenderer(rendered["net"], 64, 64, max_targets=1)
+    r = FrameRenderer(rendered["set"], 64, 64, max_targets=1)
     with pytest.raises(ValueError, match="at most 1"):
         r.draw(targets=np.zeros((2, 4)), present=np.ones(2, bool), sizes=np.ones((2, 2)))
     r.close()

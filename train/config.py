@@ -20,6 +20,12 @@ class ConfigError(JunctionError, ValueError):
 
 #: Paper Table II: iterations per layout.
 PAPER_ITERATIONS = {"four-way": 650, "t-junction": 600, "zam-tjunction": 600}
+#: Layouts whose sets are imported, not generated (the paper's T-junction: CommonRoad's ZAM_Tjunction-1), with
+#: how to make the default set
+IMPORTED_LAYOUTS = {
+    "zam-tjunction": "import CommonRoad's ZAM_Tjunction-1 files (https://commonroad.in.tum.de/scenarios) with "
+    "`junction import-commonroad DIR --out {root} --train 380 --seed 0`, or pass the set's directory"
+}
 CURRICULA = ("none", "c1", "c2")
 VEC_KINDS = ("batched", "workers", "subproc", "dummy")
 

@@ -61,7 +61,12 @@ def evaluate_chunk(
     from train.policies import load_policy
 
     torch.set_num_threads(1)
-    policy, curriculum, config = load_policy(spec, seed, env_config)
+    layout = None
+    if spec == "ttc":  # its settings may be tuned for the layout
+        from generate.scenario import load_scenario_set
+
+        layout = load_scenario_set(scenarios).layout.kind
+    policy, curriculum, config = load_policy(spec, seed, env_config, layout=layout)
     return evaluate_policy(policy, curriculum, config, scenarios, ids, record)
 
 

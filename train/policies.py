@@ -50,18 +50,20 @@ class RunPolicy:
         return self.model.predict(self.normalize(np.atleast_2d(obs)), deterministic=deterministic)
 
 
-def load_policy(spec: str | Path, seed: int = 0, env_config: EnvConfig | None = None) -> tuple[object, str, EnvConfig]:
+def load_policy(
+    spec: str | Path, seed: int = 0, env_config: EnvConfig | None = None, layout: str | None = None
+) -> tuple[object, str, EnvConfig]:
     """``"ttc"``, ``"random"``, a run directory or an exported agent directory (``junction reproduce
     --export``): the policy, its curriculum and its env config. The baselines have no config of their
     own: they drive on ``env_config`` (default: ``EnvConfig()``), e.g. the task of the runs they sit
-    beside in a table."""
+    beside in a table; TTC with the settings tuned for ``layout`` (:func:`train.ttc.ttc_config`)."""
     from train.export import ExportedPolicy, is_agent_dir
-    from train.ttc import RandomPolicy, TTCPolicy
+    from train.ttc import RandomPolicy, TTCPolicy, ttc_config
 
     if spec in ("ttc", "random"):
         env_config = env_config or EnvConfig()
         if spec == "ttc":
-            return TTCPolicy(waypoint_offsets=env_config.waypoint_offsets), "none", env_config
+            return TTCPolicy(ttc_config(layout), waypoint_offsets=env_config.waypoint_offsets), "none", env_config
         return RandomPolicy(seed=seed), "none", env_config
     pol = ExportedPolicy(Path(spec)) if is_agent_dir(Path(spec)) else RunPolicy(Path(spec))
     return pol, pol.curriculum, pol.config.env

@@ -28,7 +28,14 @@ from pathlib import Path
 
 from env.task.curriculum import EVEN_KAPPA
 from sumo_net.errors import JunctionError, UsageError
-from train.config import ADDED_SETTINGS, PAPER_ITERATIONS, TrainConfig, added_settings_in, fill_added_settings
+from train.config import (
+    ADDED_SETTINGS,
+    IMPORTED_LAYOUTS,
+    PAPER_ITERATIONS,
+    TrainConfig,
+    added_settings_in,
+    fill_added_settings,
+)
 from train.table import METHODS
 
 RECORD = "reproduce.json"
@@ -152,13 +159,15 @@ def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
     sets = {}
     for layout in layouts:
         root = given.get(layout, args.scenarios_root / layout)
+        if layout not in given and not (root / MANIFEST).exists() and layout in IMPORTED_LAYOUTS:
+            raise UsageError(f"no {layout} scenario set in {root}: {IMPORTED_LAYOUTS[layout].format(root=root)}")
         if layout not in given and not (root / MANIFEST).exists():
             print(f"generating the paper's {layout} scenario set in {root} ...", file=sys.stderr, flush=True)
             generate_set(default_settings(layout), root, force=True)
         sset = load_scenario_set(root)
         if sset.layout.kind != layout:
             raise UsageError(f"{root} is a {sset.layout.kind} scenario set, not {layout}")
-        if layout not in given and (why := stale_default_set(root, layout)):  # not one an older release made
+        if layout not in given and layout not in IMPORTED_LAYOUTS and (why := stale_default_set(root, layout)):
             raise UsageError(why.replace("as --scenarios", f"as --scenarios {layout}=DIR"))
         sets[layout] = (root.resolve(), scenario_set_hash(root))
     return sets
@@ -302,15 +311,15 @@ def prepare_run(run: Run, root: Path, digest: str) -> None:
     _write_json(cfg_file, run.config.to_dict())
 
 
-def baseline_settings(name: str, base: TrainConfig) -> tuple[dict, str]:
+def baseline_settings(name: str, base: TrainConfig, layout: str | None = None) -> tuple[dict, str]:
     """What a baseline's report depends on besides the scenarios: the runs' task (``base.env``, which
     the baseline drives on) and its own settings; and their hash, so that a changed TTC or task
     re-evaluates instead of reusing an old report."""
     import dataclasses as dc
 
-    from train.ttc import TTCConfig
+    from train.ttc import ttc_config
 
-    own = dc.asdict(TTCConfig()) if name == "ttc" else {"seed": 0}
+    own = dc.asdict(ttc_config(layout)) if name == "ttc" else {"seed": 0}
     settings = {"env": base.env.to_dict()}
     _drop_unset_added(settings)  # as in config_hash: unset later settings keep old hashes
     settings[name] = own
@@ -358,7 +367,7 @@ def missing_work(args, runs: list[Run], sets: dict, base: TrainConfig) -> dict:
     for layout, (_, digest) in sets.items():
         for name in () if args.no_baselines else ("ttc", "random"):
             out = args.out / "baselines" / f"{layout}-{name}-test.json"
-            settings, digest_p = baseline_settings(name, base)
+            settings, digest_p = baseline_settings(name, base, layout)
             done = _eval_done(out, digest, None, digest_p)
             if done is None:
                 work["baselines"].append((layout, name, out, settings["env"], digest_p))

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from sumo_net.errors import JunctionError, UsageError
-from train.config import CURRICULA, PAPER_ITERATIONS, VEC_KINDS, ConfigError, TrainConfig
+from train.config import CURRICULA, IMPORTED_LAYOUTS, PAPER_ITERATIONS, VEC_KINDS, ConfigError, TrainConfig
 from train.overrides import apply_overrides, parse_overrides
 
 RESUME_HELP = (
@@ -176,13 +176,15 @@ def default_scenarios(layout: str) -> Path:
     from generate.writer import OutputExistsError, generate_set
 
     root = Path("scenarios") / layout
+    if not (root / "manifest.json").exists() and layout in IMPORTED_LAYOUTS:
+        raise UsageError(f"no {layout} scenario set in {root}: {IMPORTED_LAYOUTS[layout].format(root=root)}")
     if not (root / "manifest.json").exists():
         print(f"generating the default {layout} scenario set in {root} ...", file=sys.stderr)
         try:
             generate_set(default_settings(layout), root, force=True)
         except OutputExistsError as exc:  # scenarios/LAYOUT holds something that is not a scenario set
             raise UsageError(f"cannot write the default scenario set: {exc}; pass --scenarios DIR") from None
-    elif why := stale_default_set(root, layout):
+    elif layout not in IMPORTED_LAYOUTS and (why := stale_default_set(root, layout)):
         raise UsageError(why.replace("as --scenarios", "as --scenarios DIR"))
     return root
 

@@ -51,6 +51,16 @@ class TTCConfig:
     near_waypoints: float = 30.0  # [m] waypoints at most this far ahead steer the ego and show turns
 
 
+#: Settings tuned for a layout other than the generated ones, on that layout's train split only
+#: (``experiments/tune_ttc.py --wide``); a layout not listed drives with :class:`TTCConfig`'s defaults.
+LAYOUT_SETTINGS: dict[str, dict[str, float]] = {}
+
+
+def ttc_config(layout: str | None = None) -> TTCConfig:
+    """The TTC driver's settings for ``layout`` (a set's ``layout.kind``): its tuned ones, else the defaults."""
+    return TTCConfig(**LAYOUT_SETTINGS.get(layout or "", {}))
+
+
 class TTCPolicy:
     """Deterministic rule-based driver over batches of raw (unnormalised) observations."""
 

@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-IDS = {"junction/FourWay-v0": "four-way", "junction/TJunction-v0": "t-junction"}
+#: id -> the layout its scenario set must have; ZAMTJunction is the paper's T-junction (an imported CommonRoad set)
+IDS = {
+    "junction/FourWay-v0": "four-way",
+    "junction/TJunction-v0": "t-junction",
+    "junction/ZAMTJunction-v0": "zam-tjunction",
+}
 
 
 def register_envs() -> None:

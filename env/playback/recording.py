@@ -36,7 +36,7 @@ import numpy as np
 from env.physics.dynamics import VEHICLE1, center_pose
 from env.task.reward import REWARD_TERMS
 from generate.paths import pid_alive
-from generate.scenario import scenario_set_hash
+from generate.scenario import scenario_set_hash, target_ids
 from sumo_net.config_io import is_finite_number
 from sumo_net.errors import JunctionError
 
@@ -189,7 +189,7 @@ class EpisodeRecorder(gym.Wrapper):
     # ------------------------------------------------------------ recording
     def _snapshot(self, info: dict | None) -> None:
         base = self.env.unwrapped
-        n = len(base.scenario.targets)
+        n = len(target_ids(base.scenario_set, base.scenario))
         states, present = base.target_window()
         rows = self._rows
         rows["time"].append(len(rows["time"]) * base.config.step_length)
@@ -206,7 +206,8 @@ class EpisodeRecorder(gym.Wrapper):
         if rows is None or (not force and not rows["reward"]):
             return
         base = self.env.unwrapped
-        n = len(base.scenario.targets)
+        ids = target_ids(base.scenario_set, base.scenario)
+        n = len(ids)
         states, present = base.target_window()
         lengths, widths = base.target_sizes().T
         ego_state = np.asarray(rows["ego_state"], dtype=np.float64).reshape(-1, 5)
@@ -220,7 +221,7 @@ class EpisodeRecorder(gym.Wrapper):
             "reward": np.asarray(rows["reward"], dtype=np.float64),
             "reward_terms": np.asarray(rows["reward_terms"], dtype=np.float64).reshape(-1, len(REWARD_TERMS)),
             "dropped": np.asarray(rows["dropped"], dtype=bool).reshape(len(rows["time"]), -1),
-            "target_ids": np.array([t.id for t in base.scenario.targets], dtype=str).reshape(n),
+            "target_ids": np.array(ids, dtype=str).reshape(n),
             "target_length": np.asarray(lengths[:n], dtype=np.float64).copy(),
             "target_width": np.asarray(widths[:n], dtype=np.float64).copy(),
             "target_state": np.asarray(rows["target_state"], dtype=np.float64).reshape(-1, n, 4),

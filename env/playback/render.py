@@ -22,6 +22,7 @@ import numpy as np
 
 from env.physics.collision import corners
 from env.physics.dynamics import VEHICLE1, center_pose
+from generate.scenario import target_ids
 
 EGO_COLOUR = "#d62728"
 TARGET_COLOUR = "#1f5fbf"
@@ -55,12 +56,37 @@ def goal_polygon(road, samples: int = 24) -> np.ndarray:
     return np.concatenate([left, right[::-1]])
 
 
-def scenario_geometry(net_file: Path, scenario, ds: float) -> tuple[np.ndarray, np.ndarray]:
-    """Reference path (n, 2) and goal outline (K, 2) of a scenario."""
-    from env.physics.road import scenario_road
+def scenario_geometry(scenario_set, scenario, ds: float) -> tuple[np.ndarray, np.ndarray]:
+    """Reference path (n, 2) and goal outline (K, 2) of a scenario of ``scenario_set`` (a CommonRoad
+    scenario's goal: its goal region's outline)."""
+    from env.physics.road import set_road
 
-    road = scenario_road(Path(net_file), scenario, ds)
+    road = set_road(scenario_set, scenario, ds)
+    if scenario.recorded is not None:
+        from env.adapters.adapter import goal_region
+
+        region = goal_region(scenario.recorded)
+        region = max(getattr(region, "geoms", [region]), key=lambda p: p.area)
+        return road.xy, np.asarray(region.exterior.coords)[:-1, :2]
     return road.xy, goal_polygon(road)
+
+
+def set_view(scenario_set) -> tuple[object, tuple[float, float]]:
+    """(drivable area, view centre) of a set: a CommonRoad map's lanelet union and the centre of its
+    intersection's turn lanelets; a generated net's lanes and its junction."""
+    from env.physics.road import set_area
+
+    area = set_area(scenario_set)
+    lmap = scenario_set.lanelet_map
+    if lmap is not None and lmap.turns:
+        from shapely.ops import unary_union
+
+        c = unary_union([lmap.get(b).polygon for _, _, b in lmap.turns]).centroid
+        return area, (float(c.x), float(c.y))
+    if lmap is not None:
+        c = area.centroid
+        return area, (float(c.x), float(c.y))
+    return area, junction_centre(str(scenario_set.net_file))
 
 
 def _area_path(area):
@@ -88,7 +114,7 @@ class FrameRenderer:
 
     def __init__(
         self,
-        net_file: str | Path,
+        scenario_set,
         width: int = 640,
         height: int = 640,
         half_extent: float = 60.0,
@@ -99,8 +125,7 @@ class FrameRenderer:
         from matplotlib.figure import Figure
         from matplotlib.patches import PathPatch, Polygon
 
-        from sumo_net.geometry import drivable_area
-
+        area, (cx, cy) = set_view(scenario_set)
         self.width, self.height = int(width) // 2 * 2, int(height) // 2 * 2
         dpi = 100
         self.fig = Figure(figsize=(self.width / dpi, self.height / dpi), dpi=dpi, facecolor=GROUND_COLOUR)
@@ -108,14 +133,11 @@ class FrameRenderer:
         ax = self.ax = self.fig.add_axes((0, 0, 1, 1))
         ax.set_axis_off()
         ax.set_facecolor(GROUND_COLOUR)
-        cx, cy = junction_centre(str(net_file))
         r = half_extent / min(self.width, self.height)
         ax.set_xlim(cx - r * self.width, cx + r * self.width)
         ax.set_ylim(cy - r * self.height, cy + r * self.height)
         ax.set_aspect("equal", adjustable="box")
-        ax.add_patch(
-            PathPatch(_area_path(drivable_area(str(net_file))), facecolor=ROAD_COLOUR, edgecolor="none", zorder=0)
-        )
+        ax.add_patch(PathPatch(_area_path(area), facecolor=ROAD_COLOUR, edgecolor="none", zorder=0))
         (self._path_line,) = ax.plot([], [], ls=(0, (4, 3)), color=PATH_COLOUR, lw=1.2, zorder=2)
         self._goal = ax.add_patch(
             Polygon(
@@ -235,7 +257,7 @@ class EnvRenderer:
         self.env = env
         cfg = env.config
         self.renderer = FrameRenderer(
-            env.scenario_set.net_file, width, height, max_targets=cfg.max_targets, horizon=cfg.lookahead
+            env.scenario_set, width, height, max_targets=cfg.max_targets, horizon=cfg.lookahead
         )
 
     def frame(self) -> np.ndarray:
@@ -245,8 +267,8 @@ class EnvRenderer:
         if sc is None or not env.started:  # before the first reset, or after close: the road only
             r.set_scenario(None, None, None)
             return r.draw()
-        r.set_scenario(sc.id, *scenario_geometry(env.scenario_set.net_file, sc, env.config.path_resolution))
-        n = len(sc.targets)
+        r.set_scenario(sc.id, *scenario_geometry(env.scenario_set, sc, env.config.path_resolution))
+        n = len(target_ids(env.scenario_set, sc))
         states, present = env.target_window()
         sizes = env.target_sizes()[:n]
         keep = np.flatnonzero(~env.dropped)
@@ -282,9 +304,9 @@ def episode_frames(
     check_episode_set(episode, sset.root)
     sc = sset.by_id(episode.scenario)
     n = len(episode.target_ids)
-    r = FrameRenderer(sset.net_file, width, height, max_targets=max(n, 1), horizon=episode.header["lookahead"])
+    r = FrameRenderer(sset, width, height, max_targets=max(n, 1), horizon=episode.header["lookahead"])
     ds = float(episode.header.get("path_resolution", EnvConfig().path_resolution))
-    r.set_scenario(sc.id, *scenario_geometry(sset.net_file, sc, ds))
+    r.set_scenario(sc.id, *scenario_geometry(sset, sc, ds))
     sizes = np.column_stack([episode.target_length, episode.target_width])
     last = len(episode.time) - 1
     try:

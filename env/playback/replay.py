@@ -92,7 +92,7 @@ class SumoGuiReplay:
         keep_open: bool = False,
         extra_args: tuple[str, ...] = (),
     ):
-        from env.playback.render import junction_centre, scenario_geometry
+        from env.playback.render import scenario_geometry, set_view
         from generate.scenario import load_scenario_set
 
         self.episode = episode
@@ -100,8 +100,8 @@ class SumoGuiReplay:
         check_episode_set(episode, self.sset.root)  # the same ids in another set draw the wrong goal
         self.scenario = self.sset.by_id(episode.scenario)
         ds = float(episode.header.get("path_resolution", 0.25))
-        self.path_xy, self.goal_xy = scenario_geometry(self.sset.net_file, self.scenario, ds)
-        self.centre = junction_centre(str(self.sset.net_file))
+        self.path_xy, self.goal_xy = scenario_geometry(self.sset, self.scenario, ds)
+        self.centre = set_view(self.sset)[1]
         self.speed, self.track, self.half_extent = float(speed), track, float(half_extent)
         self.window, self.keep_open, self.extra_args = window, keep_open, tuple(extra_args)
         self.ego = ego_id(episode)

@@ -132,7 +132,7 @@ class TrajectoryBank:
         if recorded:  # CommonRoad scenarios: the recorded states, read straight from their tracks files
             for i in progress(recorded) if progress else recorded:
                 sc = self.scenario_set.scenarios[i]
-                states, present, sizes = read_tracks(self.scenario_set.root / sc.tracks_file, m, frames=h)
+                states, present, sizes, _ = read_tracks(self.scenario_set.root / sc.tracks_file, m, frames=h)
                 self.states[i], self.present[i], self.sizes[i] = states, present, sizes
                 self.filled[i] = True
             missing = [i for i in missing if i not in set(recorded)]
