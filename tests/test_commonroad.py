@@ -317,3 +317,70 @@ def test_gym_make_zam(zam_set):
     e.close()
     with pytest.raises(ScenarioError, match="zam-tjunction"):
         gym.make("junction/TJunction-v0", scenarios=str(zam_set))
+
+
+def test_live_sumo_moves_the_obstacles_along_their_tracks(zam_set):
+    """``targets="live"``: SUMO vehicles placed at the recorded poses every step (nothing drives them);
+    the windows equal the bank's, and SUMO's vehicles stand where the tracks say (SUMO runs the
+    look-ahead's N steps ahead of the ego, as for generated sets: at the window's last frame)."""
+    from env.adapters.junction_env import JunctionEnv
+    from env.physics.coordinates import sumo_to_centre
+
+    sid = "ZAM_Tjunction-1_158_T-1"
+    bank = JunctionEnv(zam_set, split=None)
+    live = JunctionEnv(zam_set, split=None, targets="live")
+    try:
+        for e in (bank, live):
+            e.reset(options={"scenario": sid})
+        traffic = live.targets.traffic
+        for steps in range(150):  # noqa: B007 (counted)
+            sb, pb = bank.target_window()
+            sl, pl = live.target_window()
+            np.testing.assert_array_equal(pl, pb)
+            np.testing.assert_array_equal(sl[pl], sb[pb])
+            sumo = traffic.sumo
+            for slot, vid in enumerate(traffic.target_ids):
+                if pl[-1, slot]:
+                    x, y = sumo.vehicle.getPosition(vid)
+                    cx, cy, _ = sumo_to_centre(x, y, sumo.vehicle.getAngle(vid), traffic.sizes[0][slot])
+                    assert (cx, cy) == pytest.approx(tuple(sl[-1, slot, :2]), abs=1e-6)
+                else:
+                    assert vid not in sumo.vehicle.getIDList()
+            action = np.array([0.0, 0.0], dtype=np.float32)
+            outs = [e.step(action) for e in (bank, live)]
+            assert outs[0][1] == outs[1][1]
+            if outs[0][2] or outs[0][3]:
+                break
+        assert steps > 20
+    finally:
+        bank.close()
+        live.close()
+
+
+@pytest.mark.slow  # sumo-gui under Xvfb
+def test_sumo_gui_replays_a_zam_episode(zam_set, tmp_path):
+    """A recorded episode of an imported scenario replays in sumo-gui on the converted net: the ego and
+    the obstacles at their recorded poses, the goal region drawn, a screenshot that shows them."""
+    from env.adapters.junction_env import JunctionEnv
+    from env.playback.display import virtual_display
+    from env.playback.recording import EpisodeRecorder, load_episode
+    from env.playback.replay import SumoGuiReplay
+    from tests.test_replay import check_screenshot, expected_sumo_poses
+
+    env = JunctionEnv(zam_set, split=None)
+    rec = EpisodeRecorder(env, tmp_path / "episodes")
+    rec.reset(options={"scenario": "ZAM_Tjunction-1_1_T-1"})
+    for _ in range(40):
+        rec.step(np.array([0.0, 0.2], dtype=np.float32))
+    rec.close()
+    env.close()
+    ep = load_episode(rec.last_path)
+    assert len(ep.target_ids) == 5
+    readbacks, shot = {}, tmp_path / "shot.png"
+    with virtual_display(force=True), SumoGuiReplay(ep, speed=0) as replay:
+        replay.run(screenshot=shot, screenshot_step=20, on_row=lambda k, r: readbacks.__setitem__(k, r))
+        np.testing.assert_allclose(replay.conn.polygon.getShape("goal"), replay.goal_xy, atol=1e-6)
+    for k, got in readbacks.items():
+        for vid, (x, y, _) in expected_sumo_poses(ep, k).items():
+            assert got[vid][:2] == pytest.approx((x, y), abs=1e-6), (k, vid)
+    check_screenshot(shot)

@@ -21,7 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
-from env.targets.traffic import SumoTraffic
+from env.targets.traffic import RecordedTraffic, SumoTraffic
 from env.targets.trajectories import TrajectoryBank, shared_bank
 from env.task.config import EnvConfig
 from generate.scenario import ScenarioSet
@@ -110,7 +110,8 @@ class LiveSource:
         extra_args: tuple[str, ...] = (),
     ):
         self.scenario_set = scenario_set
-        self.traffic = SumoTraffic(
+        kind = RecordedTraffic if scenario_set.recorded else SumoTraffic  # CommonRoad: moved along the tracks
+        self.traffic = kind(
             scenario_set.net_file,
             config.max_targets,
             config.lookahead,

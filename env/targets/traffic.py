@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from env.physics.coordinates import sumo_to_centre
+from env.physics.coordinates import centre_to_front, heading_to_sumo_angle, sumo_to_centre
 from generate.scenario import Scenario
 from sumo_net.errors import JunctionError
 
@@ -244,3 +244,79 @@ class SumoTraffic:
     def sumo(self):
         """The SUMO API module of the running simulation (for tests and replay)."""
         return self._sumo
+
+
+class RecordedTraffic(SumoTraffic):
+    """Recorded targets (a CommonRoad scenario's obstacles) as SUMO vehicles that nothing drives.
+
+    Each step every present obstacle is put at its recorded pose with ``vehicle.moveToXY``
+    (``keepRoute=2``: exactly there, on or off a lane) and given its recorded speed; SUMO's own
+    driving is off (speed mode 0, no lane changes). The windows are the recorded states themselves,
+    so a live episode sees what the bank holds; SUMO shows them (sumo-gui) and holds them where
+    other SUMO vehicles could meet them. Same interface as :class:`SumoTraffic`.
+    """
+
+    def load(self, scenario: Scenario, root: str | Path | None = None) -> None:
+        from generate.scenario import read_tracks
+
+        if not scenario.tracks_file:
+            raise ValueError(f"scenario {scenario.id} has no recorded tracks")
+        self.start()
+        sumo = self._sumo
+        for vid in (*sumo.vehicle.getIDList(), *sumo.simulation.getPendingVehicles()):
+            sumo.vehicle.remove(vid)
+        self._episode += 1
+        root = Path(root) if root is not None else self.net_file.parent
+        states, present, sizes, ids = read_tracks(root / scenario.tracks_file, self.max_targets)
+        self._tracks, self._tracks_present = states, present
+        self._lengths[:], self._widths[:] = sizes[:, 0], sizes[:, 1]
+        self._ids = [f"{oid}.{self._episode}" for oid in ids]
+        if "recorded_route" not in self._known_routes:
+            edge = next(e for e in sumo.edge.getIDList() if not e.startswith(":"))
+            sumo.route.add("recorded_route", [edge])
+            self._known_routes.add("recorded_route")
+        for slot, vid in enumerate(self._ids):
+            tid = f"recorded_{sizes[slot, 0]:g}x{sizes[slot, 1]:g}"
+            if tid not in self._known_types:
+                sumo.vehicletype.copy("DEFAULT_VEHTYPE", tid)
+                sumo.vehicletype.setLength(tid, float(sizes[slot, 0]))
+                sumo.vehicletype.setWidth(tid, float(sizes[slot, 1]))
+                self._known_types.add(tid)
+            self._types = getattr(self, "_types", {})
+            self._types[vid] = tid
+        self._in_sim: set[str] = set()
+        self._step = -1  # the recorded time step of the ego's "now"
+        for _ in range(self.lookahead + 1):
+            self._move(self._step + 1 + _)
+        self._step = 0
+
+    def _move(self, k: int) -> None:
+        """SUMO one step, its vehicles at recorded time step ``k`` (absent ones removed)."""
+        sumo = self._sumo
+        for slot, vid in enumerate(self._ids):
+            here = k < len(self._tracks) and bool(self._tracks_present[k, slot])
+            if not here:
+                if vid in self._in_sim:
+                    sumo.vehicle.remove(vid)
+                    self._in_sim.discard(vid)
+                continue
+            x, y, v, h = self._tracks[k, slot]
+            if vid not in self._in_sim:
+                sumo.vehicle.add(vid, "recorded_route", typeID=self._types[vid], depart="now")
+                sumo.vehicle.setSpeedMode(vid, 0)
+                sumo.vehicle.setLaneChangeMode(vid, 0)
+                self._in_sim.add(vid)
+            fx, fy = centre_to_front(x, y, h, self._lengths[slot])
+            sumo.vehicle.moveToXY(vid, "", -1, float(fx), float(fy), float(heading_to_sumo_angle(h)), keepRoute=2)
+            sumo.vehicle.setSpeed(vid, max(float(v), 0.0))
+        sumo.simulationStep()
+
+    def advance(self) -> None:
+        self._step += 1
+        self._move(self._step + self.lookahead)
+
+    def window(self) -> tuple[np.ndarray, np.ndarray]:
+        k = self._step + np.arange(self.lookahead + 1)
+        inside = k < len(self._tracks)
+        kc = np.minimum(k, len(self._tracks) - 1)
+        return self._tracks[kc].copy(), self._tracks_present[kc] & inside[:, None]
