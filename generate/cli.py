@@ -7,7 +7,7 @@ import collections
 from pathlib import Path
 
 from generate.sampling import PAPER_COUNTS, default_settings
-from generate.scenario import load_scenario_set
+from generate.scenario import VType, load_scenario_set
 from generate.writer import generate_set
 from sumo_net.errors import UsageError
 
@@ -48,6 +48,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         metavar="MIN-MAX",
         help="the ego's start speed [m/s], uniform (default: 0 = at rest for the four-way, as the paper; "
         "5-10 for the T-junction, whose egos start moving)",
+    )
+    g.add_argument(
+        "--target-motion",
+        choices=("sumo", "constant"),
+        default="sumo",
+        help="sumo (default): targets are SUMO drivers (accelerate to the limit, follow, yield); constant: each "
+        "keeps its start speed along its route, blind to other traffic, as CommonRoad's hand-crafted obstacles",
     )
     g.add_argument(
         "--force",
@@ -111,6 +118,7 @@ def run_generate(args: argparse.Namespace) -> int:
             test_fraction=args.test_fraction,
             targets=args.targets,
             ego_speed=args.ego_speed,
+            vtype=VType(constant_speed=True) if args.target_motion == "constant" else None,
         )
     except ValueError as exc:  # the sampler's checks of --count, --seed, --test-fraction, --targets, --ego-speed
         raise UsageError(str(exc)) from None

@@ -86,6 +86,8 @@ class GeneratorSettings:
         data = asdict(self)
         if self.ego_speed == (0.0, 0.0):
             del data["ego_speed"]
+        if not self.vtype.constant_speed:  # as before the setting existed: the sets' manifests and hashes hold
+            del data["vtype"]["constant_speed"]
         return data
 
 

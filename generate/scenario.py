@@ -54,6 +54,9 @@ class VType:
     min_gap: float = 2.5  # [m]
     sigma: float = 0.0  # driver imperfection, 0 = deterministic
     speed_dev: float = 0.0  # spread of speed factors, 0 = all follow the limit exactly
+    # keep the depart speed along the route, blind to other traffic and the junction (SUMO speed mode 0),
+    # as CommonRoad's hand-crafted obstacles do; written as the vType's param "constantSpeed"
+    constant_speed: bool = False
 
 
 @dataclass(frozen=True)
@@ -158,7 +161,7 @@ class Scenario:
 def routes_xml(scenario: Scenario) -> etree._Element:
     root = etree.Element("routes")
     for vt in scenario.vtypes:
-        etree.SubElement(
+        el = etree.SubElement(
             root,
             "vType",
             id=vt.id,
@@ -171,6 +174,8 @@ def routes_xml(scenario: Scenario) -> etree._Element:
             sigma=_n(vt.sigma),
             speedDev=_n(vt.speed_dev),
         )
+        if vt.constant_speed:
+            etree.SubElement(el, "param", key="constantSpeed", value="true")
     for t in scenario.targets:
         etree.SubElement(root, "route", id=f"r_{t.id}", edges=" ".join(t.edges))
     for t in sorted(scenario.targets, key=lambda t: (t.depart, t.id)):
@@ -210,6 +215,13 @@ def _num(el: etree._Element, attr: str, path: Path, lo: float = -math.inf, hi: f
     return value
 
 
+def _constant_speed(el: etree._Element, path: Path) -> bool:
+    values = [p.get("value") for p in el.iter("param") if p.get("key") == "constantSpeed"]
+    if values and values[-1] not in ("true", "false"):
+        raise ScenarioError(f"{path}: <vType id={el.get('id')!r}> param constantSpeed must be true or false")
+    return bool(values) and values[-1] == "true"
+
+
 def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[Target, ...]]:
     """Parse and validate a routes file against the net's ``edges``."""
     if not path.exists():
@@ -229,6 +241,7 @@ def read_routes(path: Path, edges: set[str]) -> tuple[tuple[VType, ...], tuple[T
             min_gap=_num(el, "minGap", path, 0, 50),
             sigma=_num(el, "sigma", path, 0, 1),
             speed_dev=_num(el, "speedDev", path, 0, 1),
+            constant_speed=_constant_speed(el, path),
         )
         for el in root.iter("vType")
     )

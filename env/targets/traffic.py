@@ -177,6 +177,9 @@ class SumoTraffic:
                 departPos=repr(t.depart_pos),
                 departSpeed=repr(t.depart_speed),
             )
+            if types[t.vtype].constant_speed:  # its depart speed throughout, blind to everyone
+                sumo.vehicle.setSpeedMode(vid, 0)
+                sumo.vehicle.setSpeed(vid, t.depart_speed)
             c = sumo.constants
             sumo.vehicle.subscribe(vid, (c.VAR_POSITION, c.VAR_ANGLE, c.VAR_SPEED))
             self._ids.append(vid)
