@@ -102,7 +102,9 @@ def _check_checkpoint(run: Path, previous: int) -> int:
     from train.checkpoint import checkpoint_dir, read_state
 
     state = read_state(run)  # raises CheckpointError on a missing or half-written file
-    assert sorted(p.name for p in checkpoint_dir(run).iterdir()) == ["model.zip", "state.json", "vecnormalize.pkl"]
+    names = sorted(p.name for p in checkpoint_dir(run).iterdir())
+    files = ["normalizer.safetensors", "optimizer.safetensors", "policy.safetensors", "state.json"]
+    assert names in (files, sorted([*files, "resume.safetensors"]))  # iteration 0 has no episodes to keep
     assert previous <= state["iteration"] <= _rows(run)
     return state["iteration"]
 

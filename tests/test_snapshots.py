@@ -49,9 +49,9 @@ def test_snapshots_copy_the_checkpoint_and_leave_training_unchanged(runs):
     for it in (2, 4):
         state = json.loads((snap / "snapshots" / f"it{it:04d}" / "checkpoint" / "state.json").read_text())
         assert state["iteration"] == it and state["timesteps"] == it * 32
-    final = (snap / "checkpoint" / "model.zip").read_bytes()
-    assert (snap / "snapshots" / "it0004" / "checkpoint" / "model.zip").read_bytes() == final
-    assert (snap / "snapshots" / "it0002" / "checkpoint" / "model.zip").read_bytes() != final
+    final = (snap / "checkpoint" / "policy.safetensors").read_bytes()
+    assert (snap / "snapshots" / "it0004" / "checkpoint" / "policy.safetensors").read_bytes() == final
+    assert (snap / "snapshots" / "it0002" / "checkpoint" / "policy.safetensors").read_bytes() != final
 
 
 @pytest.mark.slow

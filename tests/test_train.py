@@ -57,8 +57,9 @@ def test_train_writes_a_complete_run_directory(c2_run: Path):
         "command.txt",
         "progress.csv",
         "COMPLETE",
-        "checkpoint/model.zip",
-        "checkpoint/vecnormalize.pkl",
+        "checkpoint/policy.safetensors",
+        "checkpoint/optimizer.safetensors",
+        "checkpoint/normalizer.safetensors",
         "checkpoint/state.json",
     ):
         assert (c2_run / name).exists(), name

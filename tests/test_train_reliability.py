@@ -134,7 +134,7 @@ def test_run_logs_agree(done_run):
     assert all(r["value_loss"] not in ("", "nan") for r in table)
     state = json.loads((run / "checkpoint" / "state.json").read_text())
     assert (state["iteration"], state["timesteps"]) == (4, 4 * SPI)
-    assert set(state["files"]) == {"model.zip", "vecnormalize.pkl"}
+    assert set(state["files"]) == {"policy.safetensors", "optimizer.safetensors", "normalizer.safetensors"}
 
 
 @pytest.mark.slow
@@ -152,10 +152,10 @@ def test_resume_below_the_completed_count_is_refused_and_changes_nothing(done_ru
 @pytest.mark.parametrize(
     "damage, named",
     [
-        ("truncate vecnormalize.pkl", "vecnormalize.pkl"),
+        ("truncate normalizer.safetensors", "normalizer.safetensors"),
         ("truncate state.json", "state.json"),
-        ("flip model.zip", "model.zip"),
-        ("delete model.zip", "model.zip"),
+        ("flip policy.safetensors", "policy.safetensors"),
+        ("delete optimizer.safetensors", "optimizer.safetensors"),
     ],
 )
 @pytest.mark.slow
@@ -178,19 +178,6 @@ def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_ru
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("junction train: error: ") and str(run / "checkpoint" / named) in err[0]
     assert (run / "config.json").read_bytes() == config and (run / "COMPLETE").exists()
-
-
-@pytest.mark.slow
-def test_corrupt_files_without_recorded_hashes_are_named(done_run, tmp_path):
-    """Checkpoints written before the hashes existed: the loaders themselves name the file."""
-    from train.checkpoint import CheckpointError, load_model, load_normalizer
-
-    run = copy_run(done_run, tmp_path)
-    for name, load in (("vecnormalize.pkl", load_normalizer), ("model.zip", load_model)):
-        path = run / "checkpoint" / name
-        path.write_bytes(path.read_bytes()[:100])
-        with pytest.raises(CheckpointError, match=str(path).replace(".", r"\.")):
-            load(run, None)
 
 
 @pytest.mark.slow

@@ -64,6 +64,7 @@ class TrainingMonitor(BaseCallback):
         self._rollout_s = 0.0
         self.log = ProgressLog(run_dir, start_iteration)
         self.sampler = None  # train.prioritize.FailureSampler with cfg.oversample_failures (set by train())
+        self._boundary: dict | None = None  # the state at the start of the current rollout (see save)
         self.csv_path = self.log.csv_path
         self._rewards10: deque[float] = deque(maxlen=10)
         for r in self.log.rows[-10:]:
@@ -114,12 +115,39 @@ class TrainingMonitor(BaseCallback):
     def _snapshot_due(self) -> bool:
         return bool(self.cfg.snapshot_every) and self.iteration % self.cfg.snapshot_every == 0
 
+    def _capture(self, model) -> dict:
+        """The state at the current iteration boundary that the next iteration depends on: the
+        normaliser's arrays, the failure sampler's averages and :func:`train.resume_state.capture`."""
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        from train import resume_state
+        from train.checkpoint import normalizer_arrays
+
+        venv = model.get_env()
+        return {
+            "iteration": self.iteration,
+            "normalizer": normalizer_arrays(venv) if isinstance(venv, VecNormalize) else None,
+            "sampler": None if self.sampler is None else self.sampler.state(),
+            "resume": resume_state.capture(model, list(self._rewards10)),
+        }
+
     def save(self, model) -> None:
-        """``model``'s checkpoint after the current iteration (with the failure sampler's state), and a
-        snapshot of it when ``snapshot_every`` says so. ``model`` is explicit: with no iteration left,
-        ``learn`` never runs and SB3 never sets ``self.model``."""
-        sampler = None if self.sampler is None else self.sampler.state()
-        save_checkpoint(self.run_dir, model, self.iteration, self.phase, sampler)
+        """``model``'s checkpoint after the current iteration, and a snapshot of it when ``snapshot_every``
+        says so. A stop in the middle of a rollout saves the state captured at its start (the update of the
+        partial rollout never runs, so the weights are still those of that boundary). ``model`` is explicit:
+        with no iteration left, ``learn`` never runs and SB3 never sets ``self.model``."""
+        boundary = self._boundary
+        if boundary is None or boundary["iteration"] != self.iteration:
+            boundary = self._capture(model)
+        save_checkpoint(
+            self.run_dir,
+            model,
+            self.iteration,
+            self.phase,
+            boundary["sampler"],
+            resume=boundary["resume"],
+            normalizer=boundary["normalizer"],
+        )
         if self._snapshot_due():
             save_snapshot(self.run_dir, self.iteration)
 
@@ -128,11 +156,13 @@ class TrainingMonitor(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         now = time.perf_counter()
-        if self.iteration > self._written:  # the previous iteration's update has run
+        ended = self.iteration > self._written  # the previous iteration's update has run
+        if ended:
             self._write_row(now - self._t_update)
             self._written = self.iteration
-            if self._snapshot_due() or self.iteration % self.cfg.checkpoint_every == 0:
-                self.save(self.model)
+        self._boundary = self._capture(self.model)
+        if ended and (self._snapshot_due() or self.iteration % self.cfg.checkpoint_every == 0):
+            self.save(self.model)
         self._set_phase()
         if self.sampler is not None:
             self.training_env.env_method("set_weights", self.sampler.weights())

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from env.task.termination import OUTCOMES
-from sumo_net.errors import UsageError
+from sumo_net.errors import JunctionError, UsageError
+from train.checkpoint import ALLOW_PICKLE_HELP
 from train.report_io import rows_path, write_report
 
 REPORT_OUTCOMES = OUTCOMES[1:]
@@ -48,20 +49,28 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "the per-episode rows go beside it, in X.episodes.jsonl",
     )
     p.add_argument("--record", type=Path, help="save every episode to this directory")
+    p.add_argument("--allow-pickle", action="store_true", help=ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_eval)
 
 
 def evaluate_chunk(
-    spec: str, scenarios: str, ids: list[str], seed: int = 0, record: str | None = None, env_config=None
+    spec: str,
+    scenarios: str,
+    ids: list[str],
+    seed: int = 0,
+    record: str | None = None,
+    env_config=None,
+    allow_pickle: bool = False,
 ) -> list[dict]:
     """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each.
-    ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines."""
+    ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines;
+    ``allow_pickle``: see :class:`train.policies.RunPolicy`."""
     import torch
 
     from train.policies import load_policy
 
     torch.set_num_threads(1)
-    policy, curriculum, config = load_policy(spec, seed, env_config)
+    policy, curriculum, config = load_policy(spec, seed, env_config, allow_pickle)
     return evaluate_policy(policy, curriculum, config, scenarios, ids, record)
 
 
@@ -190,6 +199,7 @@ def run_eval(args: argparse.Namespace) -> int:
     if (args.run_dir is None) == (args.policy is None):
         raise UsageError("give either RUN_DIR or --policy ttc|random")
     spec = args.policy or str(args.run_dir)
+    allow_pickle = bool(getattr(args, "allow_pickle", False))
     snapshot = None
     try:
         sset = load_scenario_set(args.scenarios)
@@ -200,7 +210,10 @@ def run_eval(args: argparse.Namespace) -> int:
 
             snapshot = tempfile.TemporaryDirectory(prefix="eval-run-")
             spec = str(snapshot_run(args.run_dir, Path(snapshot.name) / "run"))
-            run_policy = load_policy(spec)[0]  # fail early, with a clear message, on a bad run dir
+            try:  # fail early, with a clear message naming the run's own file, on a bad run dir
+                run_policy = load_policy(spec, allow_pickle=allow_pickle)[0]
+            except JunctionError as exc:
+                raise type(exc)(str(exc).replace(spec, str(args.run_dir))) from None
             info_file = args.run_dir / "run.json"
             trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
             if trained and trained != sset.layout.kind:
@@ -220,12 +233,12 @@ def run_eval(args: argparse.Namespace) -> int:
     chunks = [ids[i::workers] for i in range(workers)]
     record = str(args.record) if args.record else None
     if workers == 1:
-        results = evaluate_chunk(spec, str(args.scenarios), ids, args.seed, record)
+        results = evaluate_chunk(spec, str(args.scenarios), ids, args.seed, record, allow_pickle=allow_pickle)
     else:
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             futures = [
-                pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record)
+                pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record, None, allow_pickle)
                 for i, c in enumerate(chunks)
             ]
             results = [r for f in futures for r in f.result()]

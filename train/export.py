@@ -45,13 +45,39 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def export_agent(run_dir: Path, dest: Path, layout: str | None = None) -> Path:
-    """Write ``run_dir``'s checkpoint (a trusted run of ours) as an agent directory ``dest`` (atomic)."""
+def make_policy(p, observation_shape, action_low, action_high):
+    """An SB3 ``ActorCriticPolicy`` of the network of ``p`` (a :class:`train.config.PPOConfig`) for these
+    spaces (observations unbounded), untrained: the shape of a run's policy, to load tensors into."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    obs_space = gym.spaces.Box(-np.inf, np.inf, tuple(int(n) for n in observation_shape), np.float32)
+    act_space = gym.spaces.Box(
+        np.asarray(action_low, dtype=np.float32), np.asarray(action_high, dtype=np.float32), dtype=np.float32
+    )
+    arch = [p.hidden_units] * p.hidden_layers
+    activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
+    return ActorCriticPolicy(
+        obs_space,
+        act_space,
+        lambda _: 0.0,
+        net_arch={"pi": arch, "vf": arch},
+        activation_fn=activation,
+        log_std_init=p.log_std_init,
+        ortho_init=False,
+        use_sde=p.use_sde,
+    )
+
+
+def export_agent(run_dir: Path, dest: Path, layout: str | None = None, allow_pickle: bool = False) -> Path:
+    """Write ``run_dir``'s checkpoint as an agent directory ``dest`` (atomic); a checkpoint of release 0.3
+    or older only with ``allow_pickle`` (:class:`train.policies.RunPolicy`)."""
     from train.policies import RunPolicy
 
     run_dir, dest = Path(run_dir), Path(dest)
-    pol = RunPolicy(run_dir)
-    policy = pol.model.policy
+    pol = RunPolicy(run_dir, allow_pickle)
+    policy = pol.policy
     arrays = {f"policy/{k}": v.detach().cpu().numpy() for k, v in policy.state_dict().items()}
     arrays["space/action_low"] = np.asarray(policy.action_space.low)
     arrays["space/action_high"] = np.asarray(policy.action_space.high)
@@ -122,33 +148,17 @@ class ExportedPolicy:
     """An exported agent as a policy for :func:`train.evaluate.evaluate_chunk` (same interface as RunPolicy)."""
 
     def __init__(self, root: Path):
-        import gymnasium as gym
-        import torch
-        from stable_baselines3.common.policies import ActorCriticPolicy
-
         root = Path(root)
         meta = _read_meta(root)
         self.config = TrainConfig.load(root / "config.json")
         self.state = {"iteration": meta["iteration"], "timesteps": meta["timesteps"]}
         arrays = _load_arrays(root / "weights.npz")
-        p = self.config.ppo
         try:
-            obs_space = gym.spaces.Box(-np.inf, np.inf, tuple(meta["observation_shape"]), np.float32)
-            act_space = gym.spaces.Box(arrays["space/action_low"], arrays["space/action_high"], dtype=np.float32)
+            self.policy = make_policy(
+                self.config.ppo, meta["observation_shape"], arrays["space/action_low"], arrays["space/action_high"]
+            )
         except (KeyError, ValueError, TypeError) as exc:
             raise AgentError(f"{root / 'weights.npz'}: bad or missing space bounds ({exc})") from None
-        arch = [p.hidden_units] * p.hidden_layers
-        activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
-        self.policy = ActorCriticPolicy(
-            obs_space,
-            act_space,
-            lambda _: 0.0,
-            net_arch={"pi": arch, "vf": arch},
-            activation_fn=activation,
-            log_std_init=p.log_std_init,
-            ortho_init=False,
-            use_sde=p.use_sde,
-        )
         expected = self.policy.state_dict()
         given = {k[len("policy/") :]: v for k, v in arrays.items() if k.startswith("policy/")}
         if set(given) != set(expected):
@@ -160,6 +170,8 @@ class ExportedPolicy:
                     f"{root / 'weights.npz'}: tensor {k} has shape {v.shape} {v.dtype}, "
                     f"expected {tuple(expected[k].shape)} float32"
                 )
+        import torch
+
         self.policy.load_state_dict({k: torch.from_numpy(v) for k, v in given.items()})
         self.policy.set_training_mode(False)
         norm = meta["normalizer"]
@@ -184,13 +196,13 @@ class ExportedPolicy:
         return self.policy.predict(self.normalize(np.atleast_2d(obs)), deterministic=deterministic)
 
 
-def export_or_keep(run_dir: Path, dest: Path, layout: str | None, iterations: int) -> bool:
+def export_or_keep(run_dir: Path, dest: Path, layout: str | None, iterations: int, allow_pickle: bool = False) -> bool:
     """Export ``run_dir`` to ``dest``; a finished run whose checkpoint was removed after an earlier
     export keeps the agent at ``dest``, which must be of its last iteration. True if exported."""
     from train.callbacks import checkpoint_dir
 
     if checkpoint_dir(run_dir).exists():
-        export_agent(run_dir, dest, layout=layout)
+        export_agent(run_dir, dest, layout=layout, allow_pickle=allow_pickle)
         return True
     meta = Path(dest) / "agent.json"
     try:

@@ -12,25 +12,67 @@ from train.config import TrainConfig
 
 
 class RunPolicy:
-    """A trained run's checkpoint: PPO model plus its frozen VecNormalize observation statistics."""
+    """A trained run's checkpoint: its policy plus its frozen observation statistics.
 
-    def __init__(self, run_dir: Path):
-        from train.checkpoint import load_model, read_normalizer, read_state
+    A checkpoint of release 0.3 or older (SB3's pickled ``model.zip`` and ``vecnormalize.pkl``) is read only
+    with ``allow_pickle`` (unpickling runs any code the files carry); otherwise it is refused by name.
+    """
 
-        ck = checkpoint_dir(Path(run_dir))
-        if not (ck / "model.zip").exists():
-            raise FileNotFoundError(f"no trained model in {ck} (model.zip missing)")
-        self.config = TrainConfig.load(Path(run_dir) / "config.json")
-        self.state = read_state(Path(run_dir))  # checks the files against their hashes
-        self.model = load_model(Path(run_dir), None)
+    def __init__(self, run_dir: Path, allow_pickle: bool = False):
+        from train.checkpoint import is_legacy, read_state
+
+        run_dir = Path(run_dir)
+        ck = checkpoint_dir(run_dir)
+        if not (ck / "state.json").exists():
+            raise FileNotFoundError(f"no trained model in {ck} (state.json missing)")
+        self.config = TrainConfig.load(run_dir / "config.json")
+        self.state = read_state(run_dir, allow_pickle)  # checks every file against its hash
         self.obs_rms, self.clip_obs, self.epsilon = None, 10.0, 1e-8
+        if is_legacy(self.state):
+            self._load_legacy(run_dir, ck)
+        else:
+            self._load(run_dir)
+
+    def _load(self, run_dir: Path) -> None:
+        import types
+
+        from train.checkpoint import CheckpointError, load_policy_weights, read_normalizer_arrays
+        from train.export import make_policy
+
+        model = self.state["model"]
+        try:
+            policy = make_policy(self.config.ppo, model["observation_shape"], model["action_low"], model["action_high"])
+        except (TypeError, ValueError) as exc:
+            raise CheckpointError(f"{checkpoint_dir(run_dir) / 'state.json'}: bad spaces ({exc})") from None
+        load_policy_weights(run_dir, policy, self.state)
+        policy.set_training_mode(False)
+        self.model = policy  # predict(obs, deterministic=...) as PPO's
+        found = read_normalizer_arrays(run_dir, self.state)
+        if self.config.ppo.norm_obs and (found is None or not found[1]["norm_obs"]):
+            raise FileNotFoundError(
+                f"{checkpoint_dir(run_dir)}: no normaliser, but the model was trained on normalised observations"
+            )
+        if found is not None and found[1]["norm_obs"]:
+            arrays, settings = found
+            self.obs_rms = types.SimpleNamespace(mean=arrays["obs_rms/mean"], var=arrays["obs_rms/var"])
+            self.clip_obs, self.epsilon = settings["clip_obs"], settings["epsilon"]
+
+    def _load_legacy(self, run_dir: Path, ck: Path) -> None:
+        from train.checkpoint import _legacy_normalizer, load_model
+
+        self.model = load_model(run_dir, None, allow_pickle=True)
         norm = ck / "vecnormalize.pkl"
         if self.config.ppo.norm_obs and not norm.exists():
             raise FileNotFoundError(f"{norm} is missing: the model was trained on normalised observations")
         if norm.exists():
-            vn = read_normalizer(Path(run_dir))
+            vn = _legacy_normalizer(run_dir)
             if vn.norm_obs:
                 self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
+
+    @property
+    def policy(self):
+        """The SB3 ``ActorCriticPolicy``."""
+        return getattr(self.model, "policy", self.model)
 
     @property
     def curriculum(self) -> str:
@@ -50,11 +92,13 @@ class RunPolicy:
         return self.model.predict(self.normalize(np.atleast_2d(obs)), deterministic=deterministic)
 
 
-def load_policy(spec: str | Path, seed: int = 0, env_config: EnvConfig | None = None) -> tuple[object, str, EnvConfig]:
+def load_policy(
+    spec: str | Path, seed: int = 0, env_config: EnvConfig | None = None, allow_pickle: bool = False
+) -> tuple[object, str, EnvConfig]:
     """``"ttc"``, ``"random"``, a run directory or an exported agent directory (``junction reproduce
     --export``): the policy, its curriculum and its env config. The baselines have no config of their
     own: they drive on ``env_config`` (default: ``EnvConfig()``), e.g. the task of the runs they sit
-    beside in a table."""
+    beside in a table. ``allow_pickle``: see :class:`RunPolicy`."""
     from train.export import ExportedPolicy, is_agent_dir
     from train.ttc import RandomPolicy, TTCPolicy
 
@@ -63,7 +107,7 @@ def load_policy(spec: str | Path, seed: int = 0, env_config: EnvConfig | None = 
         if spec == "ttc":
             return TTCPolicy(waypoint_offsets=env_config.waypoint_offsets), "none", env_config
         return RandomPolicy(seed=seed), "none", env_config
-    pol = ExportedPolicy(Path(spec)) if is_agent_dir(Path(spec)) else RunPolicy(Path(spec))
+    pol = ExportedPolicy(Path(spec)) if is_agent_dir(Path(spec)) else RunPolicy(Path(spec), allow_pickle)
     return pol, pol.curriculum, pol.config.env
 
 

@@ -78,6 +78,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "computed, and list the rest as not in the table yet",
     )
     p.add_argument("--progress-every", type=float, default=30.0, help="seconds between progress reports")
+    from train.checkpoint import ALLOW_PICKLE_HELP
+
+    p.add_argument("--allow-pickle", action="store_true", help="resume, evaluate and export: " + ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_reproduce)
 
 
@@ -452,7 +455,13 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict, 
         from train.export import export_or_keep
 
         kept = sum(
-            not export_or_keep(r.run_dir, args.export / r.name, layout=r.layout, iterations=r.config.iterations)
+            not export_or_keep(
+                r.run_dir,
+                args.export / r.name,
+                layout=r.layout,
+                iterations=r.config.iterations,
+                allow_pickle=args.allow_pickle,
+            )
             for r in runs
         )
         kept_note = f" ({kept} kept: no checkpoint)" if kept else ""

@@ -97,12 +97,14 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)  # after ray.init, which sets its own
         blobs = {layout: ray.put(pack_set(root)) for layout, (root, _) in sets.items()}
         k, retries = args.cpus_per_run, args.retries
+        allow_pickle = bool(getattr(args, "allow_pickle", False))
         train_task = ray.remote(train_run).options(num_cpus=k, max_retries=retries)
         eval_task = ray.remote(evaluate).options(num_cpus=1, max_retries=retries)
 
         def run_eval(run) -> Task:
             root, digest = sets[run.layout]
             args_ = (str(run.run_dir), str(root), digest, blobs[run.layout], str(run.run_dir / EVAL_FILE))
+            args_ += (None, None, None, allow_pickle)
             return Task("eval", run.name, 1, lambda: eval_task.remote(*args_))
 
         def baseline_eval(layout, name, out, env_config, policy_hash) -> Task:
@@ -112,7 +114,7 @@ def execute(args, runs: list, sets: dict, work: dict) -> tuple[dict, dict]:
 
         def run_train(run) -> Task:
             root, digest = sets[run.layout]
-            args_ = (str(run.run_dir), str(root), digest, blobs[run.layout], k)
+            args_ = (str(run.run_dir), str(root), digest, blobs[run.layout], k, allow_pickle)
             return Task("train", run.name, k, lambda: train_task.remote(*args_))
 
         training = {run.name for run in todo_train}
@@ -147,7 +149,7 @@ def stop_gracefully(ray, queue: Queue, runs: list, grace: float = STOP_GRACE) ->
     its last whole iteration, so a stop loses no finished iteration. Queued tasks are dropped; an
     evaluation stops and runs again next time. A second Ctrl-C quits at once (the checkpoints of
     every ``checkpoint_every`` iterations are still there); so does a second SIGTERM."""
-    from train.checkpoint import CheckpointError, checkpoint_dir, read_state
+    from train.checkpoint import CheckpointError, check_files, checkpoint_dir
 
     trainings = {ref: task for ref, task in queue.pending.items() if task.kind == "train"}
     for ref in queue.pending:
@@ -169,7 +171,7 @@ def stop_gracefully(ray, queue: Queue, runs: list, grace: float = STOP_GRACE) ->
     for ref, task in trainings.items():
         run_dir = by_name[task.name].run_dir
         try:
-            saved = f"checkpoint at iteration {read_state(run_dir)['iteration']}"
+            saved = f"checkpoint at iteration {check_files(checkpoint_dir(run_dir))['iteration']}"
         except (CheckpointError, OSError) as exc:
             started = (checkpoint_dir(run_dir) / "state.json").exists()
             saved = f"no checkpoint readable ({exc})" if started else "not started; nothing to save"

@@ -96,8 +96,11 @@ def is_locked(run_dir: Path) -> bool:
     return False
 
 
-def train_run(run_dir: str, set_path: str, digest: str, blob: bytes | None, threads: int) -> str:
-    """Train (or finish training) the run in ``run_dir``, whose ``config.json`` the driver wrote."""
+def train_run(
+    run_dir: str, set_path: str, digest: str, blob: bytes | None, threads: int, allow_pickle: bool = False
+) -> str:
+    """Train (or finish training) the run in ``run_dir``, whose ``config.json`` the driver wrote
+    (``allow_pickle``: resume a checkpoint of release 0.3 or older)."""
     from train.callbacks import checkpoint_dir
     from train.config import TrainConfig
     from train.run import train
@@ -109,7 +112,7 @@ def train_run(run_dir: str, set_path: str, digest: str, blob: bytes | None, thre
         scenarios = materialise_set(set_path, digest, blob)
         cfg = TrainConfig.load(run / "config.json")
         resume = (checkpoint_dir(run) / "state.json").exists()
-        rc = train(run, cfg, scenarios, resume=resume, progress=False, threads=threads)
+        rc = train(run, cfg, scenarios, resume=resume, progress=False, threads=threads, allow_pickle=allow_pickle)
         if rc != 0 or not (run / "COMPLETE").exists():
             raise RuntimeError(f"training {run} stopped with exit status {rc}")
     return run_dir
@@ -131,6 +134,7 @@ def evaluate(
     _after=None,
     env_config: dict | None = None,
     policy_hash: str | None = None,
+    allow_pickle: bool = False,
 ) -> dict:
     """Evaluate ``spec`` (a run directory, ``ttc`` or ``random``) on the test split, once per
     scenario; write the report (the shape of ``junction eval``'s: a summary and its rows) to ``out``
@@ -163,6 +167,7 @@ def evaluate(
         ids,
         seed=0,
         env_config=EnvConfig.from_dict(env_config) if env_config is not None else None,
+        allow_pickle=allow_pickle,
     )
     direction = {s.id: s.goal.direction for s in sset.scenarios}
     for r in results:

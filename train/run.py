@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from sumo_net.errors import JunctionError, UsageError
+from train.checkpoint import ALLOW_PICKLE_HELP
 from train.config import CURRICULA, PAPER_ITERATIONS, VEC_KINDS, ConfigError, TrainConfig
 from train.overrides import apply_overrides, parse_overrides
 
@@ -84,6 +85,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workers", type=pos, help="processes for --vec workers (envs split evenly)")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help=RESUME_HELP)
+    p.add_argument("--allow-pickle", action="store_true", help="with --resume: " + ALLOW_PICKLE_HELP)
     p.add_argument(
         "--threads",
         type=pos,
@@ -233,7 +235,7 @@ def run_train(args: argparse.Namespace) -> int:
             if ignored:
                 raise UsageError(
                     f"with --resume the run's config.json decides; drop {' '.join(ignored)} "
-                    "(only --iterations, --threads and --no-progress apply)"
+                    "(only --iterations, --threads, --allow-pickle and --no-progress apply)"
                 )
             cfg = TrainConfig.load(run_dir / "config.json")
             if args.iterations is not None:  # a new budget: train() saves it once the checkpoint has loaded
@@ -245,7 +247,15 @@ def run_train(args: argparse.Namespace) -> int:
             f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
     except OSError as exc:  # the run directory cannot be made or written (before any training)
         raise JunctionError(f"cannot set up the run: {exc}") from None
-    return train(run_dir, cfg, scenarios, resume=bool(args.resume), progress=not args.no_progress, threads=args.threads)
+    return train(
+        run_dir,
+        cfg,
+        scenarios,
+        resume=bool(args.resume),
+        progress=not args.no_progress,
+        threads=args.threads,
+        allow_pickle=args.allow_pickle,
+    )
 
 
 def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
@@ -292,11 +302,11 @@ def build_model(cfg: TrainConfig, venv, tb_dir: Path | None = None):
     )
 
 
-def _resume_state(run_dir: Path, cfg: TrainConfig) -> dict:
+def _resume_state(run_dir: Path, cfg: TrainConfig, allow_pickle: bool = False) -> dict:
     """The checkpoint's checked state; refuses a budget below the iterations already run."""
     from train.checkpoint import STATE, CheckpointError, checkpoint_dir, read_state
 
-    state = read_state(run_dir)
+    state = read_state(run_dir, allow_pickle)
     done = state["iteration"]
     if state["timesteps"] != done * cfg.ppo.samples_per_iteration:
         raise CheckpointError(
@@ -326,6 +336,25 @@ def _failure_sampler(run_dir: Path, cfg: TrainConfig, pool: list[str], state: di
     return sampler
 
 
+def _restore_episodes(run_dir: Path, state: dict, model, monitor) -> None:
+    """Exact resume: the checkpoint's random streams and episodes in progress (:mod:`train.resume_state`)
+    put back, so that ``learn`` continues them instead of resetting every env. A checkpoint without them
+    (iteration 0, an older release, an env kind not captured) resumes with every env reset."""
+    from collections import deque
+
+    from train import resume_state
+    from train.checkpoint import STATE, CheckpointError, checkpoint_dir, read_resume
+
+    found = read_resume(run_dir, state)
+    if found is None:
+        return
+    try:
+        rewards10 = resume_state.restore(model, *found, where=str(checkpoint_dir(run_dir) / STATE))
+    except ValueError as exc:
+        raise CheckpointError(str(exc)) from None
+    monitor._rewards10 = deque(rewards10, maxlen=10)
+
+
 def train(
     run_dir: Path,
     cfg: TrainConfig,
@@ -333,11 +362,13 @@ def train(
     resume: bool = False,
     progress: bool = True,
     threads: int | None = None,
+    allow_pickle: bool = False,
 ) -> int:
     """Train (or resume) the run in ``run_dir``; returns the exit code (0 done, 130/143 stopped).
 
     Args:
         threads: torch threads for the PPO update (default 1); rollout inference runs on 1.
+        allow_pickle: with ``resume``, also load a checkpoint of release 0.3 or older (it unpickles).
 
     Raises:
         CheckpointError: with ``resume``, a missing, truncated or corrupt checkpoint file.
@@ -356,7 +387,7 @@ def train(
     threads = 1 if threads is None else int(threads)
     if threads < 1:
         raise UsageError(f"threads must be >= 1, got {threads}")
-    state = _resume_state(run_dir, cfg) if resume else {"iteration": 0, "timesteps": 0, "phase": -1}
+    state = _resume_state(run_dir, cfg, allow_pickle) if resume else {"iteration": 0, "timesteps": 0, "phase": -1}
     start_iteration = state["iteration"]
     if "torch" not in sys.modules:  # OpenMP reads it once, at load: idle threads sleep instead of spinning
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -369,8 +400,8 @@ def train(
     monitor = None
     try:
         if resume:
-            venv = load_normalizer(run_dir, venv)
-            model = load_model(run_dir, venv)
+            venv = load_normalizer(run_dir, venv, allow_pickle)
+            model = load_model(run_dir, venv, cfg, allow_pickle)
             model.num_timesteps = state["timesteps"]
             # the checkpoint has loaded: now the new budget may be written and a stale COMPLETE removed
             if TrainConfig.load(run_dir / "config.json") != cfg:
@@ -407,6 +438,8 @@ def train(
         if cfg.oversample_failures > 0:
             monitor.sampler = _failure_sampler(run_dir, cfg, [sc.id for sc in pool], state)
         remaining = (cfg.iterations - start_iteration) * p.samples_per_iteration
+        if resume and remaining > 0:
+            _restore_episodes(run_dir, state, model, monitor)
         if remaining > 0:
             model.learn(
                 total_timesteps=remaining,

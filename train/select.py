@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 from sumo_net.errors import UsageError
+from train.checkpoint import ALLOW_PICKLE_HELP
 
 SELECT_SPLITS = ("val", "train", "fit")  # never test: choosing on it is tuning on it
 
@@ -44,6 +45,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="parallel processes per evaluation")
     p.add_argument("--out", type=Path, help="directory of the reports (default: RUN_DIR/select-SPLIT)")
     p.add_argument("--export", type=Path, help="write the chosen snapshot here as an agent directory")
+    p.add_argument("--allow-pickle", action="store_true", help=ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_select)
 
 
@@ -136,7 +138,7 @@ def run_select(args: argparse.Namespace) -> int:
         if summary is None:
             ns = argparse.Namespace(
                 run_dir=snap, policy=None, scenarios=args.scenarios, split=args.split, limit=None,
-                workers=args.workers, seed=0, out=report, record=None,
+                workers=args.workers, seed=0, out=report, record=None, allow_pickle=args.allow_pickle,
             )  # fmt: skip
             run_eval(ns)
             summary = read_summary(report)
@@ -157,7 +159,7 @@ def run_select(args: argparse.Namespace) -> int:
     if args.export:
         from train.export import export_agent
 
-        export_agent(snaps[best["iteration"]], args.export)
+        export_agent(snaps[best["iteration"]], args.export, allow_pickle=args.allow_pickle)
         result["exported"] = str(args.export)
     atomic_write(out / "select.json", json.dumps(result, indent=1) + "\n")
     last = candidates[-1]
