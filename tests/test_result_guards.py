@@ -1,0 +1,174 @@
+"""Guards on the numbers the project reports: each test pins the exact value that a small, plausible bug
+in the code deciding a result would change (issue 36: four such bugs survived the whole suite, or were
+caught only by accident).
+
+- ``train/table.py``: the table's best seed is the maximum, not the mean (two seeds that differ);
+- ``train/checkpoint.py``: a checkpoint file that still loads but is not the one its SHA-256 names is refused;
+- ``train/ttc.py``: the TTC driver brakes only *below* its threshold (a TTC of exactly the threshold);
+- ``generate/sampling.py``: the test split is ``round(count * test_fraction)``, not the floor (9 x 0.3).
+
+All pure or near-pure (no simulation, tiny PPO models), about 3 s together.
+"""
+
+from __future__ import annotations
+
+import collections
+import csv
+import re
+import shutil
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from generate.sampling import default_settings
+from generate.writer import sample_set
+from train.table import build_table, render_markdown
+from train.ttc import TTCConfig, TTCPolicy
+
+# --- the table: best, mean, sd, min of two seeds that differ ------------------------------------------
+
+
+def _run_dir(path: Path, rewards: list[float]) -> Path:
+    """A run directory holding only the ``progress.csv`` columns the table reads."""
+    path.mkdir(parents=True)
+    with (path / "progress.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["iteration", "timesteps", "mean_reward_10", "success_rate"])
+        w.writeheader()
+        for i, r in enumerate(rewards, 1):
+            w.writerow({"iteration": i, "timesteps": 100 * i, "mean_reward_10": r, "success_rate": 0.5})
+    return path
+
+
+def test_the_table_takes_the_best_seed_not_the_mean(tmp_path):
+    rates = [0.9, 0.7]  # seed 0 and seed 1 on the test split
+    runs = [
+        {
+            "seed": seed,
+            "run_dir": _run_dir(tmp_path / f"four-way_c1_seed{seed}", [-50.0, 100.0, 100.0]),
+            "report": {"success_rate": rate, "by_goal": {"left": {"success_rate": rate}}},
+        }
+        for seed, rate in enumerate(rates)
+    ]
+    ttc = {"success_rate": 0.6, "by_goal": {"left": {"success_rate": 0.6}}}
+    table = build_table({"four-way": {"runs": {"c1": runs}, "baselines": {"ttc": ttc}}}, {"seeds": [0, 1]})
+    rows = table["layouts"]["four-way"]
+    sd = float(np.std(rates, ddof=1))
+    assert rows["c1"]["success"] == {"best": 0.9, "mean": np.mean(rates), "sd": sd, "min": 0.7, "n": 2}
+    assert rows["c1"]["by_goal"] == {"left": np.mean(rates)}
+    assert [s["success_rate"] for s in rows["c1"]["seeds"]] == rates
+    assert [s["convergence_iteration"] for s in rows["c1"]["seeds"]] == [2, 2]
+    assert rows["ttc"]["success"] == {"best": 0.6, "mean": 0.6, "sd": 0.0, "min": 0.6, "n": 1}
+    md = render_markdown(table)
+    assert f"| Curriculum 1 | 90.00 | 80.00 ± {100 * sd:.2f} | 70.00 | 92.66 | 80.00 |" in md
+    assert "| TTC | 60.00 | 60.00 | 60.00 | 84.33 | 60.00 |" in md
+
+
+# --- checkpoints: a loadable file whose hash is not the recorded one ----------------------------------
+
+
+class _BoxEnv(gym.Env):
+    """A Gymnasium env of the junction's spaces (129 observations, 2 actions), never stepped."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (129,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(129, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(129, np.float32), 0.0, False, False, {}
+
+
+def _checkpointed_run(run_dir: Path, seed: int) -> Path:
+    """A run directory (``config.json`` + checkpoint) of an untrained PPO model with ``seed``'s weights."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from train.checkpoint import save_checkpoint
+    from train.config import TrainConfig
+
+    torch.manual_seed(seed)
+    venv = VecNormalize(DummyVecEnv([_BoxEnv]))
+    venv.obs_rms.mean[:] = seed + 1.0  # the normalisers differ too
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=seed, device="cpu", policy_kwargs={"net_arch": [4]})
+    run_dir.mkdir(parents=True)
+    TrainConfig().save(run_dir / "config.json")
+    save_checkpoint(run_dir, model, iteration=1, phase=0)
+    return run_dir
+
+
+def test_a_checkpoint_file_that_loads_but_is_not_the_hashed_one_is_refused(tmp_path):
+    """Every checkpoint file of run ``a`` replaced in turn by run ``b``'s (a complete, loadable file of
+    the same kind): ``junction eval``'s loader refuses ``a`` and names the file; ``a`` and ``b`` load."""
+    from train.checkpoint import STATE, CheckpointError, checkpoint_dir
+    from train.policies import load_policy
+
+    a = _checkpointed_run(tmp_path / "a", seed=0)
+    b = _checkpointed_run(tmp_path / "b", seed=1)
+    load_policy(a)
+    load_policy(b)
+    ck_a, ck_b = checkpoint_dir(a), checkpoint_dir(b)
+    names = sorted(p.name for p in ck_a.iterdir() if p.is_file() and p.name != STATE)
+    assert len(names) >= 2  # the model and the normaliser, whatever their format
+    for name in names:
+        original = (ck_a / name).read_bytes()
+        assert (ck_b / name).read_bytes() != original
+        shutil.copyfile(ck_b / name, ck_a / name)
+        with pytest.raises(CheckpointError, match=f"^{re.escape(str(ck_a / name))}: .*SHA-256"):
+            load_policy(a)
+        (ck_a / name).write_bytes(original)
+    load_policy(a)
+
+
+# --- the TTC driver: braking below the threshold, not at it -------------------------------------------
+
+
+def _ttc_observation(target_x: float, v: float) -> np.ndarray:
+    """Raw observation: ego at ``v`` m/s on a straight path along x, one stationary target at
+    (``target_x``, 0) in the ego frame."""
+    from env.task.config import EnvConfig
+    from env.task.observation import LAYOUT
+
+    o = np.zeros(LAYOUT.size)
+    o[LAYOUT.slices["ego"]] = [v, 0.0, 0.0, 0.0]
+    offsets = EnvConfig().waypoint_offsets
+    o[LAYOUT.slices["path"]] = np.column_stack([offsets, np.zeros(5), np.zeros(5)]).ravel()
+    o[LAYOUT.slices["targets_now"].start] = target_x
+    return o
+
+
+def test_ttc_brakes_below_its_threshold_and_not_at_it():
+    from env.physics.dynamics import VEHICLE1
+
+    cfg = TTCConfig()
+    policy = TTCPolicy(cfg)
+    v = cfg.min_plan_speed  # the ego's extrapolation speed; the path's far end is beyond 4 s of it
+    # first step within collision_radius: the ego at v * t meets the target's rear zone at exactly 4.0 s
+    at_threshold = cfg.ttc_threshold * v + cfg.collision_radius - 0.2  # inside only from t = 4.0 s on
+    assert cfg.ttc_threshold == 4.0 and float(np.arange(0, 5 + 1e-9, 0.1)[40]) == 4.0
+    o_at, o_below = _ttc_observation(at_threshold, v), _ttc_observation(at_threshold - v * cfg.time_step, v)
+    assert policy.time_to_collision(o_at) == cfg.ttc_threshold
+    assert policy.time_to_collision(o_below) == pytest.approx(cfg.ttc_threshold - cfg.time_step, abs=1e-12)
+    cruise = np.clip(cfg.accel_gain * (cfg.cruise_speed - v), cfg.brake, cfg.max_accel) / VEHICLE1.a_max
+    brake = cfg.brake / VEHICLE1.a_max
+    (act_at,), _ = policy.predict(o_at)
+    (act_below,), _ = policy.predict(o_below)
+    assert act_at[1] == np.float32(cruise) and cruise > 0
+    assert act_below[1] == np.float32(brake)
+    assert act_at[0] == act_below[0] == 0.0  # straight path, wheels straight: no steering either way
+
+
+# --- split sizes: rounded, not floored -----------------------------------------------------------------
+
+
+def test_the_test_split_is_rounded_where_rounding_and_flooring_differ(fourway_net):
+    settings = default_settings("four-way", count=9)  # 9 x 0.3 = 2.7: round 3, floor 2
+    assert settings.test_fraction == 0.3 and settings.n_test == 3
+    assert default_settings("t-junction", count=10).n_test == 3  # 10 x 164/544 = 3.01
+    assert default_settings("t-junction", count=5).n_test == 2  # 5 x 164/544 = 1.51: round 2, floor 1
+    splits = collections.Counter(s.split for s in sample_set(settings, fourway_net))
+    assert splits == {"train": 6, "test": 3}
