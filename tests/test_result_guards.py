@@ -18,9 +18,9 @@ import re
 import shutil
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
+from run_helpers import untrained_run
 
 from generate.sampling import default_settings
 from generate.writer import sample_set
@@ -68,47 +68,14 @@ def test_the_table_takes_the_best_seed_not_the_mean(tmp_path):
 # --- checkpoints: a loadable file whose hash is not the recorded one ----------------------------------
 
 
-class _BoxEnv(gym.Env):
-    """A Gymnasium env of the junction's spaces (129 observations, 2 actions), never stepped."""
-
-    observation_space = gym.spaces.Box(-np.inf, np.inf, (129,), np.float32)
-    action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        return np.zeros(129, np.float32), {}
-
-    def step(self, action):
-        return np.zeros(129, np.float32), 0.0, False, False, {}
-
-
-def _checkpointed_run(run_dir: Path, seed: int) -> Path:
-    """A run directory (``config.json`` + checkpoint) of an untrained PPO model with ``seed``'s weights."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-
-    from train.checkpoint import save_checkpoint
-    from train.config import TrainConfig
-
-    torch.manual_seed(seed)
-    venv = VecNormalize(DummyVecEnv([_BoxEnv]))
-    venv.obs_rms.mean[:] = seed + 1.0  # the normalisers differ too
-    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=seed, device="cpu", policy_kwargs={"net_arch": [4]})
-    run_dir.mkdir(parents=True)
-    TrainConfig().save(run_dir / "config.json")
-    save_checkpoint(run_dir, model, iteration=1, phase=0)
-    return run_dir
-
-
 def test_a_checkpoint_file_that_loads_but_is_not_the_hashed_one_is_refused(tmp_path):
     """Every checkpoint file of run ``a`` replaced in turn by run ``b``'s (a complete, loadable file of
     the same kind): ``junction eval``'s loader refuses ``a`` and names the file; ``a`` and ``b`` load."""
     from train.checkpoint import STATE, CheckpointError, checkpoint_dir
     from train.policies import load_policy
 
-    a = _checkpointed_run(tmp_path / "a", seed=0)
-    b = _checkpointed_run(tmp_path / "b", seed=1)
+    a = untrained_run(tmp_path / "a", seed=0)
+    b = untrained_run(tmp_path / "b", seed=1)
     load_policy(a)
     load_policy(b)
     ck_a, ck_b = checkpoint_dir(a), checkpoint_dir(b)
