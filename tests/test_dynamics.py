@@ -292,3 +292,34 @@ def test_fused_apply_kernel_matches_reference_over_episode(n_envs: int) -> None:
     before = x.copy()
     assert kernels.apply_actions(x, prev_accel, t, bad, DT, VEHICLE1.vector, *TABLES) == n_envs - 1
     np.testing.assert_array_equal(x, before)  # a bad action changes nothing
+
+
+def test_friction_circle_boundary_and_other_vehicle_parameters() -> None:
+    """Exactly on the circle is no violation (``>``, not ``>=``); the check uses the given vehicle's
+    wheelbase and a_max, not vehicle 1's."""
+    p = dataclasses.replace(VEHICLE1, a=1.0, b=1.0, a_max=5.0)  # wheelbase 2 m
+    x = np.array([0.0, 0.0, math.atan(0.5), 4.0, 0.0])  # yaw rate 4 / 2 * 0.5 = 1 rad/s: lateral 4 m/s^2
+    assert yaw_rate(x, p) == pytest.approx(1.0)
+    assert not bool(friction_violation(x, 3.0, p))  # 9 + 16 = 25 = a_max^2
+    assert bool(friction_violation(x, 3.0 + 1e-9, p))  # with vehicle 1's wheelbase: 9 + 9.6 < 25
+    assert not bool(friction_violation(x, 10.0)) and bool(friction_violation(x, 11.5 + 1e-9))  # vehicle 1
+    assert not bool(friction_violation(x, 3.0, dataclasses.replace(p, a_max=6.0)))
+
+
+def test_gauss_tables_integrate_polynomials_exactly() -> None:
+    """The KS step's quadrature (built at import, so checked here by calling it): nodes and weights of
+    Gauss-Legendre on [0, 1], and ``smat @ f(nodes)`` the integral of ``f`` from 0 to each node."""
+    from env.physics.dynamics import TABLES, _gauss_tables
+
+    for m in (3, 6):
+        nodes, weights, smat = _gauss_tables(m)
+        z, w = np.polynomial.legendre.leggauss(m)
+        np.testing.assert_allclose(nodes, (z + 1) / 2, atol=1e-15)
+        np.testing.assert_allclose(weights, w / 2, atol=1e-15)
+        assert weights.sum() == pytest.approx(1.0, abs=1e-14)
+        for k in range(m):  # degree m - 1 is integrated exactly
+            np.testing.assert_allclose(smat @ nodes**k, nodes ** (k + 1) / (k + 1), atol=1e-13)
+            assert weights @ nodes ** (2 * k) == pytest.approx(1 / (2 * k + 1), abs=1e-13)
+    for got, want in zip(TABLES, _gauss_tables(6), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert TABLES[2].flags.c_contiguous

@@ -436,3 +436,38 @@ def test_relative_target_headings_do_not_jump_for_oncoming_traffic():
     np.testing.assert_allclose(out[:, 0, 1, 3], np.pi / 2 - (ego_yaw - np.pi / 2), atol=1e-12)
     h = out[..., 3]
     assert np.all((h >= -0.75 * np.pi) & (h < 1.25 * np.pi))
+
+
+def test_layout_offsets_names_and_mask_from_the_blocks() -> None:
+    """A layout built afresh from the blocks (the module's is built at import): offsets, the 129 names
+    of ``names()`` in block order, and the float32 dropout mask."""
+    from env.task.observation import BLOCKS, ObservationLayout
+
+    lay = ObservationLayout(BLOCKS)
+    sizes = {
+        "ego": 4,
+        "path": 15,
+        "goal": 4,
+        "road": 6,
+        "targets_now": 20,
+        **{f"targets_future_{i}": 20 for i in range(1, 5)},
+    }
+    starts = np.cumsum([0, *sizes.values()])[:-1]
+    assert lay.slices == {n: slice(int(s), int(s) + z) for (n, z), s in zip(sizes.items(), starts, strict=True)}
+    assert lay.size == 129
+    names = lay.names()
+    assert names[:8] == [
+        "ego.v", "ego.prev_accel", "ego.prev_steer", "ego.heading", "path[0].x", "path[0].y", "path[0].heading",
+        "path[1].x",
+    ]  # fmt: skip
+    assert names[19:29] == [
+        "goal.heading_error", "goal.d_long", "goal.d_lat", "goal.time_remaining", "road.curvature",
+        "road.lane_offset", "road.road_left", "road.road_right", "road.lane_left", "road.lane_right",
+    ]  # fmt: skip
+    assert names[29:33] == ["targets_now[0].x", "targets_now[0].y", "targets_now[0].v", "targets_now[0].heading"]
+    assert names[-1] == "targets_future_4[4].heading" and len(set(names)) == 129
+    mask = lay.future_mask(np.array([[1, 0, 0, 1], [0, 0, 0, 0]]))  # ints: truthy means dropped
+    assert mask.dtype == np.float32 and mask.shape == (2, 129)
+    assert mask[0, lay.slices["targets_future_1"]].sum() == 0 and mask[0, lay.slices["targets_future_4"]].sum() == 0
+    assert mask[0].sum() == 129 - 40 and mask[1].sum() == 129
+    assert lay.future_mask(np.ones(4, dtype=bool)).shape == (129,)

@@ -1,0 +1,122 @@
+"""A run's checkpoint in process (untrained tiny models, no training): what ``state.json`` records, what
+:func:`train.checkpoint.read_state` refuses, and the copies of a run (``copy_run``, snapshots)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+from run_helpers import untrained_run
+
+from train.checkpoint import (
+    STATE,
+    CheckpointError,
+    checkpoint_dir,
+    copy_run,
+    load_model,
+    read_state,
+    save_snapshot,
+    snapshot_dir,
+)
+
+
+@pytest.fixture(scope="module")
+def made_run(tmp_path_factory):
+    return untrained_run(tmp_path_factory.mktemp("made") / "run", seed=0)
+
+
+@pytest.fixture
+def run(made_run, tmp_path):
+    """A fresh copy of one untrained run (made once per module)."""
+    return Path(shutil.copytree(made_run, tmp_path / "run"))
+
+
+def _state(run) -> dict:
+    return json.loads((checkpoint_dir(run) / STATE).read_text())
+
+
+def _write_state(run, **changes) -> None:
+    (checkpoint_dir(run) / STATE).write_text(json.dumps({**_state(run), **changes}))
+
+
+def test_state_records_the_counters_and_every_file_hash(run):
+    ck = checkpoint_dir(run)
+    assert ck == run / "checkpoint"
+    state = read_state(run)
+    assert (state["iteration"], state["timesteps"], state["phase"]) == (1, 0, 0) and "sampler" not in state
+    files = sorted(p.name for p in ck.iterdir() if p.name != STATE)
+    assert sorted(state["files"]) == files and len(files) >= 2
+    for name in files:
+        assert state["files"][name] == hashlib.sha256((ck / name).read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"iteration": True}, "'iteration' must be a whole number, got True"),
+        ({"iteration": -1}, "'iteration' must be a whole number, got -1"),
+        ({"timesteps": "5"}, "'timesteps' must be a whole number, got '5'"),
+        ({"timesteps": -1}, "'timesteps' must be a whole number, got -1"),
+        ({"phase": -2}, "'phase' must be a whole number, got -2"),
+        ({"phase": 1.0}, "'phase' must be a whole number, got 1.0"),
+        ({"files": []}, "'files' must be an object of SHA-256 hashes"),
+        ({"files": {"extra.bin": "0"}}, "unknown checkpoint file 'extra.bin'"),
+    ],
+)
+def test_read_state_refuses_bad_counters_and_file_lists_naming_the_file(run, changes, message):
+    _write_state(run, **changes)
+    with pytest.raises(CheckpointError, match=f"^{re.escape(str(checkpoint_dir(run) / STATE))}: {re.escape(message)}"):
+        read_state(run)
+
+
+def test_read_state_accepts_phase_minus_one_and_old_states_without_hashes(run):
+    _write_state(run, phase=-1, iteration=0, timesteps=0)
+    assert read_state(run)["phase"] == -1
+    state = _state(run)
+    del state["files"]  # written before release 0.3
+    (checkpoint_dir(run) / STATE).write_text(json.dumps(state))
+    assert read_state(run)["iteration"] == 0
+
+
+def test_read_state_names_what_is_missing_or_unreadable(run, tmp_path):
+    ck = checkpoint_dir(run)
+    name = sorted(_state(run)["files"])[0]
+    (ck / name).unlink()
+    with pytest.raises(CheckpointError, match=f"^{re.escape(str(ck / name))} is missing from the checkpoint$"):
+        read_state(run)
+    (ck / STATE).write_text("[1, 2]")
+    with pytest.raises(CheckpointError, match=r"state\.json: expected a JSON object, got list$"):
+        read_state(run)
+    (ck / STATE).write_text('{"iteration": ')
+    with pytest.raises(CheckpointError, match=r"state\.json: truncated or corrupt checkpoint state \("):
+        read_state(run)
+    (ck / STATE).unlink()
+    with pytest.raises(
+        CheckpointError, match=f"^no checkpoint to resume in {re.escape(str(ck))} \\(state.json missing"
+    ):
+        read_state(run)
+    with pytest.raises(CheckpointError, match=re.escape(str(tmp_path / "none" / "checkpoint" / "model.zip"))):
+        load_model(tmp_path / "none", None)
+
+
+def test_copies_of_a_run_hold_its_config_and_checkpoint_byte_for_byte(run, tmp_path):
+    (run / "run.json").write_text('{"layout": "four-way"}')
+    (run / "progress.csv").write_text("not copied\n")
+
+    def files(d):
+        return {p.relative_to(d).as_posix(): p.read_bytes() for p in d.rglob("*") if p.is_file()}
+
+    want = {k: v for k, v in files(run).items() if k != "progress.csv"}
+    dest = copy_run(run, tmp_path / "copy")
+    assert dest == tmp_path / "copy" and files(dest) == want
+    snap = save_snapshot(run, 3)
+    assert snap == snapshot_dir(run, 3) == run / "snapshots" / "it0003" and files(snap) == want
+    assert snapshot_dir(run, 12345).name == "it12345"
+    with pytest.raises(FileNotFoundError, match=f"^no checkpoint in {re.escape(str(tmp_path))}$"):
+        copy_run(tmp_path, tmp_path / "x")
+    (run / "run.json").unlink()
+    assert "run.json" not in files(copy_run(run, tmp_path / "copy2"))
