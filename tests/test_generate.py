@@ -4,10 +4,12 @@ driven by SUMO (libsumo)."""
 from __future__ import annotations
 
 import collections
+import dataclasses
 import filecmp
 import itertools
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -470,3 +472,53 @@ def test_val_and_fit_partition_the_train_split_and_never_touch_test(fourway_set)
     assert [s.id for s in val] == [s.id for i, s in enumerate(train) if i % 5 == 4]
     with pytest.raises(ScenarioError, match="unknown split 'valid'"):
         sset.split("valid")
+
+
+def test_settings_bounds_are_inclusive_and_refusals_name_the_value():
+    """Every bound of :class:`GeneratorSettings` on both sides (pure)."""
+    from generate.sampling import EGO_V_MAX, MAX_TARGETS
+
+    ok = [
+        {"targets": (0, MAX_TARGETS)},
+        {"targets": (2, 2)},
+        {"test_fraction": 0.0},
+        {"test_fraction": 1.0},
+        {"count": 1},
+        {"seed": 0},
+        {"seed": 2**63 - 1},
+        {"target_speed": (0, 0)},
+        {"ego_speed": (0.0, EGO_V_MAX)},
+    ]
+    for kwargs in ok:
+        GeneratorSettings(**kwargs)
+    refused = [
+        ({"targets": (0, MAX_TARGETS + 1)}, "targets must satisfy 0 <= MIN <= MAX <= 5, got 0-6"),
+        ({"targets": (-1, 2)}, "targets must satisfy 0 <= MIN <= MAX <= 5, got -1-2"),
+        ({"test_fraction": -0.01}, "test fraction must be in [0, 1], got -0.01"),
+        ({"count": 0}, "count must be >= 1, got 0"),
+        ({"seed": -1}, "seed must be an integer in [0, 2**63), got -1"),
+        ({"seed": 2**63}, f"seed must be an integer in [0, 2**63), got {2**63}"),
+        ({"seed": 1.0}, "seed must be an integer in [0, 2**63), got 1.0"),
+        ({"ego_stop_distance": (-1.0, 5.0)}, "ego_stop_distance must be a finite interval 0 <= a <= b, got -1.0, 5.0"),
+        ({"goal_s": (3.0, 2.0)}, "goal_s must be a finite interval 0 <= a <= b, got 3.0, 2.0"),
+        ({"target_stop_distance": (1, math.inf)}, "target_stop_distance must be a finite interval 0 <= a <= b, got 1"),
+        ({"ego_speed": (0.0, 46.0)}, "ego_speed 46.0 m/s is above the ego's top speed 45.8 m/s"),
+    ]
+    for kwargs, message in refused:
+        with pytest.raises(ValueError, match=f"^{re.escape(message)}"):
+            GeneratorSettings(**kwargs)
+    st = GeneratorSettings(target_speed=[5, 10], ego_speed=(1, 2))
+    assert st.target_speed == (5.0, 10.0) and type(st.target_speed[0]) is float and st.ego_speed == (1.0, 2.0)
+    assert st.to_dict()["ego_speed"] == (1.0, 2.0) and "ego_speed" not in GeneratorSettings().to_dict()
+    fields = {f.name for f in dataclasses.fields(GeneratorSettings)}
+    assert (
+        set(GeneratorSettings().to_dict()) == fields - {"ego_speed"} and GeneratorSettings().to_dict()["count"] == 2000
+    )
+
+
+def test_default_settings_are_the_papers_sets():
+    fw, tj = default_settings("four-way"), default_settings("t-junction")
+    assert (fw.count, fw.n_test, fw.targets, fw.ego_speed, fw.layout) == (2000, 600, (3, 3), (0.0, 0.0), "four-way")
+    assert (tj.count, tj.n_test, tj.targets, tj.ego_speed, tj.layout) == (544, 164, (2, 2), (5.0, 10.0), "t-junction")
+    assert default_settings("t-junction", seed=4, count=None).seed == 4
+    assert default_settings("t-junction", count=None).count == 544  # None means "not given"
