@@ -139,3 +139,75 @@ def test_the_test_split_is_rounded_where_rounding_and_flooring_differ(fourway_ne
     assert default_settings("t-junction", count=5).n_test == 2  # 5 x 164/544 = 1.51: round 2, floor 1
     splits = collections.Counter(s.split for s in sample_set(settings, fourway_net))
     assert splits == {"train": 6, "test": 3}
+
+
+def test_the_table_json_in_full_for_two_seeds_of_curriculum_2(tmp_path):
+    """Every field of a method's table entry, by hand: seeds, directions (a report without them), time-outs
+    (a report without ``outcomes``), convergence, iterations, pred."""
+    from train.table import read_curve
+
+    def report(rate, goals, outcomes, pred):
+        rep = {"success_rate": rate, "episodes": 8, "pred": pred}
+        if goals:
+            rep["by_goal"] = {g: {"success_rate": v} for g, v in goals.items()}
+        if outcomes:
+            rep["outcomes"] = outcomes
+        return rep
+
+    def pred(mean, std, **by_outcome):
+        return {"mean": mean, "std": std, "by_outcome": by_outcome}
+
+    runs = [
+        {
+            "seed": 3,
+            "run_dir": _run_dir(tmp_path / "t_c2_seed3", [-9.0, 50.0, 99.0, 100.0]),
+            "report": report(
+                0.75,
+                {"left": 1.0, "right": 0.5},
+                {"goal": 6, "time_out": 2},
+                {"mean": 0.5, "std": 0.1, "by_outcome": {"goal": 0.6}},
+            ),
+        },
+        {
+            "seed": 4,
+            "run_dir": _run_dir(tmp_path / "t_c2_seed4", [10.0, 20.0]),
+            "report": report(0.25, {"left": 0.0}, None, pred(0.3, 0.3, goal=0.2, collision=0.1)),
+        },
+    ]
+    curve = read_curve(runs[0]["run_dir"])
+    assert curve == {
+        "iteration": [1, 2, 3, 4],
+        "timesteps": [100, 200, 300, 400],
+        "reward10": [-9.0, 50.0, 99.0, 100.0],
+        "success": [0.5] * 4,
+    }
+    entry = build_table({"t": {"runs": {"c2": runs}, "baselines": {}}}, {})["layouts"]["t"]["c2"]
+    assert entry == {
+        "success": {"best": 0.75, "mean": 0.5, "sd": float(np.std([0.75, 0.25], ddof=1)), "min": 0.25, "n": 2},
+        "by_goal": {"left": 0.5, "right": 0.5},
+        "seeds": [
+            {
+                "seed": 3, "run": "t_c2_seed3", "success_rate": 0.75, "by_goal": {"left": 1.0, "right": 0.5},
+                "time_outs": 2, "episodes": 8, "convergence_iteration": 3, "convergence_timesteps": 300,
+                "iterations": 4,
+            },
+            {
+                "seed": 4, "run": "t_c2_seed4", "success_rate": 0.25, "by_goal": {"left": 0.0},
+                "convergence_iteration": 2, "convergence_timesteps": 200, "iterations": 2,
+            },
+        ],
+        "pred": {"mean": 0.4, "std": 0.2, "by_outcome": {"collision": 0.1, "goal": 0.4}},
+        "paper": None,
+        "paper_convergence": None,
+    }  # fmt: skip
+    # time-outs from the outcomes when the report does not say how many episodes it ran
+    del runs[0]["report"]["episodes"]
+    seeds = build_table({"t": {"runs": {"c2": runs[:1]}, "baselines": {}}}, {})["layouts"]["t"]["c2"]["seeds"]
+    assert (seeds[0]["time_outs"], seeds[0]["episodes"]) == (2, 8)
+    runs[0]["report"]["outcomes"] = {"goal": 8}
+    seeds = build_table({"t": {"runs": {"c2": runs[:1]}, "baselines": {}}}, {})["layouts"]["t"]["c2"]["seeds"]
+    assert (seeds[0]["time_outs"], seeds[0]["episodes"]) == (0, 8)
+    empty = _run_dir(tmp_path / "empty", [])
+    runs[0]["run_dir"] = empty
+    seed = build_table({"t": {"runs": {"c2": runs[:1]}, "baselines": {}}}, {})["layouts"]["t"]["c2"]["seeds"][0]
+    assert (seed["iterations"], seed["convergence_iteration"]) == (0, None)
