@@ -171,7 +171,7 @@ def test_the_table_json_in_full_for_two_seeds_of_curriculum_2(tmp_path):
         {
             "seed": 4,
             "run_dir": _run_dir(tmp_path / "t_c2_seed4", [10.0, 20.0]),
-            "report": report(0.25, {"left": 0.0}, None, pred(0.3, 0.3, goal=0.2, collision=0.1)),
+            "report": report(0.25, None, None, pred(0.3, 0.3, goal=0.2, collision=0.1)),
         },
     ]
     curve = read_curve(runs[0]["run_dir"])
@@ -181,10 +181,11 @@ def test_the_table_json_in_full_for_two_seeds_of_curriculum_2(tmp_path):
         "reward10": [-9.0, 50.0, 99.0, 100.0],
         "success": [0.5] * 4,
     }
-    entry = build_table({"t": {"runs": {"c2": runs}, "baselines": {}}}, {})["layouts"]["t"]["c2"]
-    assert entry == {
+    rows = build_table({"t": {"runs": {"c2": runs}, "baselines": {"ttc": {"success_rate": 0.5}}}}, {})["layouts"]["t"]
+    assert rows["ttc"]["by_goal"] == {} and rows["ttc"]["success"]["best"] == 0.5
+    assert rows["c2"] == {
         "success": {"best": 0.75, "mean": 0.5, "sd": float(np.std([0.75, 0.25], ddof=1)), "min": 0.25, "n": 2},
-        "by_goal": {"left": 0.5, "right": 0.5},
+        "by_goal": {"left": 1.0, "right": 0.5},
         "seeds": [
             {
                 "seed": 3, "run": "t_c2_seed3", "success_rate": 0.75, "by_goal": {"left": 1.0, "right": 0.5},
@@ -192,7 +193,7 @@ def test_the_table_json_in_full_for_two_seeds_of_curriculum_2(tmp_path):
                 "iterations": 4,
             },
             {
-                "seed": 4, "run": "t_c2_seed4", "success_rate": 0.25, "by_goal": {"left": 0.0},
+                "seed": 4, "run": "t_c2_seed4", "success_rate": 0.25, "by_goal": {},
                 "convergence_iteration": 2, "convergence_timesteps": 200, "iterations": 2,
             },
         ],
