@@ -44,7 +44,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out",
         type=Path,
-        help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json); "
+        help="report JSON (default: eval-RUN-SPLIT.json or eval-POLICY-SPLIT.json in the working directory, "
+        "RUN the run's or agent's directory name; never inside a run or agent directory unless --out says so); "
         "the per-episode rows go beside it, in X.episodes.jsonl",
     )
     p.add_argument("--record", type=Path, help="save every episode to this directory")
@@ -162,6 +163,24 @@ def build_report(
     }
 
 
+def default_report(run_dir: Path | None, policy: str | None, split: str) -> Path:
+    """The report of an eval without ``--out``: in the working directory, named after the run (or agent)
+    directory and the split, ``eval-RUN-SPLIT.json`` (a baseline: ``eval-POLICY-SPLIT.json``). Never inside
+    the run or agent directory: a file there would make an agent directory invalid for every later eval."""
+    name = Path(run_dir).resolve().name if run_dir is not None else policy
+    return Path(f"eval-{name}-{split}.json")
+
+
+def _holds_a_run(cwd: Path, run_dir: Path | None) -> bool:
+    """``cwd`` is, or lies inside, the evaluated directory, a run directory or an agent directory."""
+    from train.export import is_agent_dir
+
+    cwd = cwd.resolve()
+    if run_dir is not None and cwd.is_relative_to(Path(run_dir).resolve()):
+        return True
+    return is_agent_dir(cwd) or ((cwd / "config.json").is_file() and (cwd / "checkpoint").is_dir())
+
+
 def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     """Refuse, before any episode runs, what would give an empty or unwritable report; returns the
     report path."""
@@ -175,8 +194,12 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
         raise UsageError(
             f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with --test-fraction 0 or 1?)"
         )
-    name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
-    out = args.out or (args.run_dir / name if args.run_dir else Path(name))
+    out = args.out or default_report(args.run_dir, args.policy, args.split)
+    if args.out is None and _holds_a_run(Path.cwd(), args.run_dir):
+        raise UsageError(
+            f"the working directory {Path.cwd()} is a run or agent directory; eval writes there only when --out "
+            f"says so (give --out, or run it from another directory)"
+        )
     check_output_file(out, what="--out")
     check_output_file(rows_path(out), what="--out's episode rows")
     if args.record:
