@@ -117,6 +117,8 @@ def test_resume_after_sigterm_continues_without_gaps(tmp_path, fourway_set):
     r = junction("train", "--resume", str(run), "--seed", "3")
     assert r.returncode == 2 and "--seed" in r.stderr  # the run's config.json decides
     r = junction("train", "--resume", str(run), "--iterations", str(done + 2), "--no-progress")
+    assert r.returncode == 2 and "--rebudget" in r.stderr  # it moves curriculum 1's phase boundaries
+    r = junction("train", "--resume", str(run), "--iterations", str(done + 2), "--rebudget", "--no-progress")
     assert r.returncode == 0, r.stderr
     table = rows(run)
     assert [int(x["iteration"]) for x in table] == list(range(1, done + 3))

@@ -197,7 +197,7 @@ def test_corrupt_files_without_recorded_hashes_are_named(done_run, tmp_path):
 def test_extension_keeps_the_phase_and_drops_complete(done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
     last_phase = int(rows(run)[-1]["phase"])
-    r = junction("train", "--resume", str(run), "--iterations", "7", "--no-progress")
+    r = junction("train", "--resume", str(run), "--iterations", "7", "--rebudget", "--no-progress")
     assert r.returncode == 0, r.stderr
     table = rows(run)
     phases = [int(x["phase"]) for x in table]
@@ -234,7 +234,7 @@ def test_train_success_per_direction_is_logged_and_an_old_log_resumes(tiny_set, 
         w = csv.DictWriter(f, fieldnames=list(old[0]))
         w.writeheader()
         w.writerows(old)
-    proc = junction("train", "--resume", str(run), "--iterations", "6", "--no-progress")
+    proc = junction("train", "--resume", str(run), "--iterations", "6", "--rebudget", "--no-progress")
     assert proc.returncode == 0, proc.stderr
     table = rows(run)
     assert [direction_rates(x) for x in table[:3]] == [[]] * 3

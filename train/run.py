@@ -25,8 +25,9 @@ RESUME_HELP = (
     "continue a run from its checkpoint, with the same step count, curriculum phase and normaliser; "
     "--iterations N sets a new total budget (N below the iterations already run is refused; the "
     "config is rewritten only once the checkpoint has loaded, and a COMPLETE marker is removed when "
-    "N is larger). Curriculum 1's phase boundaries follow the new total, but the phase never goes "
-    "back: a run extended after its last phase stays in it"
+    "N is larger). A new total that would move curriculum 1's phase boundaries for the iterations still "
+    "to run is refused unless --rebudget is given; the phase never goes back, and a run extended after "
+    "its last phase stays in it"
 )
 
 
@@ -84,6 +85,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workers", type=pos, help="processes for --vec workers (envs split evenly)")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help=RESUME_HELP)
+    p.add_argument(
+        "--rebudget",
+        action="store_true",
+        help="with --resume --iterations N: allow a new budget that moves curriculum 1's phase boundaries "
+        "(refused without it, naming what would change)",
+    )
     p.add_argument(
         "--threads",
         type=pos,
@@ -226,6 +233,8 @@ def run_train(args: argparse.Namespace) -> int:
     """Set the run up, then train. Errors of the setup (bad flags, a damaged run directory or scenario set,
     an output in the way) are :class:`JunctionError`: one line, exit 2. What fails inside :func:`train`
     keeps its traceback unless it is a JunctionError too (a corrupt checkpoint, a refused budget)."""
+    if args.rebudget and not args.resume:
+        raise UsageError("--rebudget applies to --resume RUN_DIR --iterations N only")
     try:
         if args.resume:
             run_dir = args.resume
@@ -237,6 +246,10 @@ def run_train(args: argparse.Namespace) -> int:
                 )
             cfg = TrainConfig.load(run_dir / "config.json")
             if args.iterations is not None:  # a new budget: train() saves it once the checkpoint has loaded
+                if not args.rebudget:
+                    from train.schedule import refuse_c1_rebudget
+
+                    refuse_c1_rebudget(run_dir, cfg, args.iterations)
                 cfg = dataclasses.replace(cfg, iterations=args.iterations)
             scenarios = _run_scenarios(run_dir)
         else:

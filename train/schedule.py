@@ -88,3 +88,70 @@ class CurriculumCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+def _c1_schedule(cfg: TrainConfig, iterations: int, floor: int, start: int, stop: int) -> list[tuple[int, float]]:
+    """(phase, ramp share) of iterations ``start .. stop - 1`` of a ``iterations`` budget, as
+    :class:`train.callbacks.TrainingMonitor` sets them; past the budget, the last phase (an extended run
+    stays in it)."""
+    out = []
+    for i in range(start, stop):
+        if i >= iterations:
+            out.append((len(cfg.c1_phase_shares) - 1, 0.0))
+            continue
+        phase = c1_phase(i, iterations, cfg.c1_phase_shares, floor=floor)
+        out.append((phase, c1_lead(i, iterations, cfg.c1_phase_shares, cfg.c1_ramp, phase) if cfg.c1_ramp else 0.0))
+    return out
+
+
+def _phase_starts(cfg: TrainConfig, iterations: int) -> list[int]:
+    """The first iteration of phases 1..N under a budget (``iterations`` for a phase never reached)."""
+    shares = cfg.c1_phase_shares
+    return [
+        next((i for i in range(iterations) if c1_phase(i, iterations, shares) >= p), iterations)
+        for p in range(1, len(shares))
+    ]
+
+
+def c1_rebudget_change(cfg: TrainConfig, iterations: int, done: int, phase: int) -> str | None:
+    """What a new budget of ``iterations`` changes for curriculum 1's remaining iterations of a run with
+    config ``cfg`` that has completed ``done`` iterations in ``phase``: None if nothing (another
+    curriculum, the same budget, or a run that stays in its last phase either way), else a sentence
+    naming the old and new phase starts and the first iteration that would see another phase or ramp."""
+    if cfg.curriculum != "c1" or iterations == cfg.iterations or iterations < done:
+        return None
+    floor = max(phase, 0)
+    old = _c1_schedule(cfg, cfg.iterations, floor, done, iterations)
+    new = _c1_schedule(cfg, iterations, floor, done, iterations)
+    first = next((done + k for k, (a, b) in enumerate(zip(old, new, strict=True)) if a != b), None)
+    if first is None:
+        return None
+    k = first - done
+    (p_old, l_old), (p_new, l_new) = old[k], new[k]
+    seen = f"phase {p_new}" + (f" (ramp share {l_new:.2f})" if l_new else "")
+    was = f"phase {p_old}" + (f" (ramp share {l_old:.2f})" if l_old else "")
+    fmt = ", ".join
+    return (
+        f"--iterations {iterations} moves curriculum 1's phase boundaries: phases 1-4 begin at iterations "
+        f"{fmt(map(str, _phase_starts(cfg, cfg.iterations)))} of the run's {cfg.iterations}, at "
+        f"{fmt(map(str, _phase_starts(cfg, iterations)))} of {iterations}; the run has completed {done} "
+        f"iterations in phase {floor}, and iteration {first + 1} would train in {seen} instead of {was}"
+    )
+
+
+def refuse_c1_rebudget(run_dir, cfg: TrainConfig, iterations: int) -> None:
+    """``junction train --resume RUN --iterations N`` without ``--rebudget``: refuse (a
+    :class:`sumo_net.errors.UsageError`, one line) a budget that moves curriculum 1's phase boundaries.
+    A checkpoint that cannot be read is left for the training to report, as before."""
+    from sumo_net.errors import JunctionError, UsageError
+    from train.checkpoint import read_state
+
+    if cfg.curriculum != "c1" or iterations == cfg.iterations:
+        return
+    try:
+        state = read_state(run_dir)
+    except JunctionError:
+        return
+    change = c1_rebudget_change(cfg, iterations, state["iteration"], state["phase"])
+    if change:
+        raise UsageError(f"{run_dir}: {change}; add --rebudget to train on that schedule")
