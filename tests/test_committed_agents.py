@@ -1,9 +1,9 @@
 """The committed agents reproduce their committed test reports, episode for episode.
 
-Every agent exported by ``junction reproduce --export`` under ``results/agents/`` (and the
-archived tables': the paper's reward, ``results/paper-reward/agents/``, and the first whole-batch
-table's, ``results/default-init/agents/``) has its run's test report
-beside the table (``<runs>/<source>/eval-test.episodes.jsonl``). On the scenario set that
+Every agent exported by ``junction reproduce --export`` under ``results/agents/`` (the 18 agents of
+the table in ``reproduce/``) has its run's test report beside the table
+(``reproduce/runs/<source>/eval-test.episodes.jsonl``). The archived tables' agents left the tree in
+issue 33 (commit 15e8300 holds them, with this test run over them too). On the scenario set that
 ``junction generate`` makes on its defaults (the same content hash as the report's), the agent's
 first test episodes, run by the function ``junction eval AGENT --scenarios DIR`` runs (and once
 through that command itself), must end as the report says: same outcome, same length, the same reward.
@@ -28,13 +28,7 @@ pytestmark = pytest.mark.slow  # real SUMO and torch, every committed agent
 
 REPO = Path(__file__).resolve().parents[1]
 #: (agents directory, the runs directory holding their reports)
-ARCHIVES = [
-    (REPO / "results" / "agents", REPO / "reproduce" / "runs"),
-    (REPO / "results" / "paper-reward" / "agents", REPO / "results" / "paper-reward" / "reproduce" / "runs"),
-    (REPO / "results" / "default-init" / "agents", REPO / "results" / "default-init" / "reproduce" / "runs"),
-    (REPO / "results" / "c1-hard-switch" / "agents", REPO / "results" / "c1-hard-switch" / "reproduce" / "runs"),
-    (REPO / "results" / "c2-kappa-even" / "agents", REPO / "results" / "c2-kappa-even" / "reproduce" / "runs"),
-]
+ARCHIVES = [(REPO / "results" / "agents", REPO / "reproduce" / "runs")]
 #: episodes checked per agent: the first ones of the test split
 LIMIT = 10
 LIMIT_2 = ("--limit", "2", "--out")  # the command-line check's episodes and its report flag

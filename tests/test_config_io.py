@@ -180,28 +180,24 @@ def test_a_stored_config_without_a_later_setting_reads_it_as_its_old_value(tmp_p
     assert tc.TrainConfig.load(path).env.path_resolution == 0.3
 
 
-def test_the_committed_paper_reward_agents_read_as_the_paper_reward():
-    """``results/paper-reward/agents`` was trained before ``env.reward.moving`` existed: it reads as 0
-    (the paper's reward), not as today's default."""
+def test_a_config_from_before_the_reward_for_motion_reads_as_the_paper_reward():
+    """``tests/data/config-before-reward-for-motion.json`` is the config of a paper's-reward table agent
+    (``results/paper-reward/agents/four-way_none_seed0`` until issue 33; commit 15e8300), trained before
+    ``env.reward.moving`` existed: it reads as 0 (the paper's reward), not as today's default."""
     from pathlib import Path
 
     from train.config import TrainConfig
 
-    root = Path(__file__).resolve().parents[1] / "results" / "paper-reward" / "agents"
-    stored = json.loads((root / "four-way_none_seed0" / "config.json").read_text())
+    path = Path(__file__).resolve().parent / "data" / "config-before-reward-for-motion.json"
+    stored = json.loads(path.read_text())
     assert "moving" not in stored["env"]["reward"]
-    assert TrainConfig.load(root / "four-way_none_seed0" / "config.json").env.reward.moving == 0.0
+    assert TrainConfig.load(path).env.reward.moving == 0.0
 
 
-#: Every committed table, with the ``junction reproduce`` arguments that continue it (its README line).
-OLD_KAPPA = "c2.kappa=0.75,0.25,-0.25,-0.75"
-COMMITTED_TABLES = {
-    "reproduce": "",
-    "results/paper-reward/reproduce": f"--set env.reward.moving=0 --set c1_ramp=0 --set {OLD_KAPPA}",
-    "results/c1-hard-switch/reproduce": "--methods c1 --set c1_ramp=0",
-    "results/c2-kappa-even/reproduce": f"--methods c2 --set {OLD_KAPPA}",
-    "reproduce-c2-moving": f"--methods c2 --set c2.psi_min_speed=1.0 --set env.reward.moving=0 --set {OLD_KAPPA}",
-}
+#: Every committed table, with the ``junction reproduce`` arguments that continue it (docs/reproduce.md).
+#: The archived tables (the paper's reward, the hard switch, the even kappa, the gated curriculum 2) left
+#: the tree in issue 33; commit 15e8300 holds them with their entries here.
+COMMITTED_TABLES = {"reproduce": ""}
 
 
 @pytest.mark.parametrize("table", sorted(COMMITTED_TABLES))
