@@ -130,9 +130,9 @@ def read_json(path: Path) -> dict:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    from sumo_net.atomic import atomic_write
+    from train.table import write_if_changed
 
-    atomic_write(path, json.dumps(data, indent=2) + "\n")
+    write_if_changed(path, json.dumps(data, indent=2) + "\n")  # unchanged: bytes and mtime kept
 
 
 def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
@@ -379,8 +379,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
         work = missing_work(args, runs, sets, base)  # a damaged report or checkpoint state fails here, by name
     except OSError as exc:  # the output directory cannot be made or written, a file in it cannot be read
         raise JunctionError(f"cannot set up {args.out}: {exc}") from None
-    with (args.out / "command.txt").open("a") as f:
-        f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
+    if not args.table_only:  # the log of commands that train or evaluate; --table-only's is in table.json
+        with (args.out / "command.txt").open("a") as f:
+            f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
     if args.table_only:
         reports = work["reports"]
         pending = [r.name for r in runs if r.name not in reports]

@@ -296,20 +296,48 @@ def plot_layout(layout: str, rows: dict, runs: dict[str, list[dict]], out_dir: P
 
 
 def _save(fig, path: Path) -> None:
+    import io
+
     import matplotlib.pyplot as plt
 
-    from sumo_net.atomic import atomic_path
-
     try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=120, format=path.suffix.lstrip(".") or "png")
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=120, format=path.suffix.lstrip(".") or "png")
+        write_if_changed(path, buf.getvalue())
     finally:
         plt.close(fig)
 
 
-def write_table(table: dict, out_dir: Path) -> None:
-    """``table.json`` and ``table.md`` in ``out_dir``, each written atomically."""
+def write_if_changed(path: Path, data: str | bytes) -> bool:
+    """Write ``data`` to ``path`` atomically unless the file holds exactly that already (then its bytes
+    and mtime stay as they were); returns whether it wrote."""
     from sumo_net.atomic import atomic_write
 
-    for name, text in (("table.json", json.dumps(table, indent=1) + "\n"), ("table.md", render_markdown(table))):
-        atomic_write(out_dir / name, text)
+    data = data.encode("utf-8") if isinstance(data, str) else data
+    try:
+        if Path(path).read_bytes() == data:
+            return False
+    except OSError:
+        pass
+    atomic_write(path, data)
+    return True
+
+
+#: keys of table.json that name how it was made, not what it says: a table equal in everything else is kept
+_PROVENANCE = ("command",)
+
+
+def write_table(table: dict, out_dir: Path) -> None:
+    """``table.json`` and ``table.md`` in ``out_dir``, each written atomically, and each only if its content
+    changed (``table.json``'s ``command``, the command that wrote it, does not count)."""
+    path = out_dir / "table.json"
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        old = None
+    same = isinstance(old, dict) and {k: v for k, v in old.items() if k not in _PROVENANCE} == {
+        k: v for k, v in json.loads(json.dumps(table)).items() if k not in _PROVENANCE
+    }
+    if not same:
+        write_if_changed(path, json.dumps(table, indent=1) + "\n")
+    write_if_changed(out_dir / "table.md", render_markdown(table))
