@@ -10,6 +10,8 @@ seeds and actions it returns what ``gymnasium.vector.SyncVectorEnv`` of :class:`
 
 from __future__ import annotations
 
+import itertools
+import operator
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +71,7 @@ class JunctionVectorEnv(VectorEnv):
         self.targets.prepare(self.engine.pool_index, progress=progress)
         self.rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._everyone = np.ones(self.num_envs, dtype=np.bool_)  # the mask of a key every env's info has
         self._all = np.arange(self.num_envs)
         self._closed = False
 
@@ -116,12 +119,64 @@ class JunctionVectorEnv(VectorEnv):
             obs[restart] = self.engine.first_obs(restart)
             rewards[restart] = 0.0
             terminated[restart] = False
-        infos: dict = {}
-        for e, info in enumerate(step_infos):
-            infos = self._add_info(infos, info, e)
+        infos = self._batch_infos(step_infos)
         self._autoreset = terminated.copy()
         self._obs = obs
         return obs.copy(), rewards, terminated, np.zeros(self.num_envs, dtype=bool), infos
+
+    def _batch_infos(self, env_infos: list[dict]) -> dict:
+        """The vector info of one step: what ``VectorEnv._add_info`` builds from ``env_infos[e]`` for e = 0, 1,
+        ... (each key's array typed by its first value, with its ``_key`` mask), built a key at a time instead
+        of an env and key at a time (that loop cost about as much as the engine's whole step at 32 envs).
+
+        The keys of the shortest info (every env's, in the engine: the reward terms and the dropout) are
+        read for all envs in one pass; the others (an ending episode's outcome) from the envs that have
+        them. Keys in first-seen order when every info lists the shared keys first, as the engine's do."""
+        lens = list(map(len, env_infos))
+        common = list(env_infos[lens.index(min(lens))])
+        try:
+            rows = list(map(operator.itemgetter(*common), env_infos)) if common else []
+        except KeyError:  # the shortest info has a key another lacks: no key is read in one pass
+            common, rows = [], []
+        columns = dict(zip(common, zip(*rows, strict=True), strict=True)) if len(common) > 1 else {}
+        if len(common) == 1:
+            columns = {common[0]: rows}
+        longer = [e for e, k in enumerate(lens) if k > len(common)]  # the envs with keys of their own
+        extra = dict.fromkeys(itertools.chain.from_iterable(env_infos[e] for e in longer))
+        n, out = self.num_envs, {}
+        for key in common + [k for k in extra if k not in columns]:
+            if key in columns:
+                values, idx = columns[key], None
+            else:
+                idx = [e for e in longer if key in env_infos[e]]
+                values = [env_infos[e][key] for e in idx]
+            first = values[0]
+            if key == "final_obs" or isinstance(first, dict):  # not produced by the engine: Gymnasium's own path
+                out = {}
+                for e, info in enumerate(env_infos):
+                    out = self._add_info(out, info, e)
+                return out
+            if type(first) in (int, float, bool) or issubclass(type(first), np.number):
+                if idx is None:
+                    array = np.array(values, dtype=type(first))
+                else:
+                    array = np.zeros(n, dtype=type(first))
+                    array[idx] = values
+            elif isinstance(first, np.ndarray):
+                array = np.zeros((n, *first.shape), dtype=first.dtype)
+                rows_ = np.concatenate(values) if first.ndim else np.array(values, dtype=first.dtype)
+                array[slice(None) if idx is None else idx] = rows_.reshape(len(values), *first.shape)
+            else:
+                array = np.full(n, fill_value=None, dtype=object)
+                for e, v in zip(range(n) if idx is None else idx, values, strict=True):
+                    array[e] = v
+            if idx is None:
+                mask = self._everyone.copy()
+            else:
+                mask = np.zeros(n, dtype=np.bool_)
+                mask[idx] = True
+            out[key], out[f"_{key}"] = array, mask
+        return out
 
     def set_weights(self, weights: dict[str, float] | None) -> None:
         """Scenario drawing weights; see :meth:`Engine.set_weights`."""
