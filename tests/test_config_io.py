@@ -194,6 +194,40 @@ def test_a_config_from_before_the_reward_for_motion_reads_as_the_paper_reward():
     assert TrainConfig.load(path).env.reward.moving == 0.0
 
 
+def _setting_paths(data: dict, prefix: tuple[str, ...] = ()) -> set[tuple[str, ...]]:
+    out = set()
+    for key, value in data.items():
+        out |= _setting_paths(value, (*prefix, key)) if isinstance(value, dict) else {(*prefix, key)}
+    return out
+
+
+def test_every_setting_added_since_the_oldest_stored_config_has_its_old_value():
+    """A setting added to TrainConfig (or to one of its groups) without an ``ADDED_SETTINGS`` entry fails here:
+    a config stored before it would load it at today's default instead of the value its run was trained with.
+    The reference is the oldest stored config the tree keeps (``tests/data/config-before-reward-for-motion.json``,
+    written before the reward for motion existed): every setting of today's TrainConfig is in it or in
+    ``ADDED_SETTINGS``, every entry names a setting that exists, and that config loads each setting it lacks at
+    the entry's old value."""
+    from pathlib import Path
+
+    from train.config import ADDED_SETTINGS, TrainConfig
+
+    path = Path(__file__).resolve().parent / "data" / "config-before-reward-for-motion.json"
+    stored = _setting_paths(json.loads(path.read_text()))
+    today = _setting_paths(TrainConfig().to_dict())
+    assert stored and not stored - today, f"settings gone from TrainConfig: {sorted(stored - today)}"
+    undeclared = sorted(today - stored - set(ADDED_SETTINGS))
+    assert not undeclared, f"new settings without their old value in train.config.ADDED_SETTINGS: {undeclared}"
+    assert set(ADDED_SETTINGS) <= today, f"ADDED_SETTINGS names no setting: {sorted(set(ADDED_SETTINGS) - today)}"
+    loaded = TrainConfig.load(path).to_dict()
+    for setting, old in ADDED_SETTINGS.items():
+        if setting not in stored:
+            value = loaded
+            for name in setting:
+                value = value[name]
+            assert value == old, setting
+
+
 #: Every committed table, with the ``junction reproduce`` arguments that continue it (docs/reproduce.md).
 #: The archived tables (the paper's reward, the hard switch, the even kappa, the gated curriculum 2) left
 #: the tree in issue 33; commit 15e8300 holds them with their entries here.

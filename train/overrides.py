@@ -10,7 +10,6 @@ wrong type raises :class:`OverrideError` (a ``ValueError`` and a ``JunctionError
 from __future__ import annotations
 
 import dataclasses
-import json
 import typing
 from typing import Any
 
@@ -118,7 +117,3 @@ def apply_overrides(cfg, overrides: dict[str, str], values: dict[str, Any] | Non
             raise OverrideError(msg) from None
         given = " ".join(f"--set {k}={v}" for k, v in overrides.items())
         raise OverrideError(f"{given}: {msg}") from None
-
-
-def overrides_json(overrides: dict[str, str]) -> str:
-    return json.dumps(overrides, sort_keys=True)
