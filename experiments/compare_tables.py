@@ -3,7 +3,8 @@ each table's best of its seeds, mean, least, the weakest goal direction of any s
 seeds keep every direction at ``--bound`` % or more; the seeds each table holds are named, so a
 table still in progress is read as such.
 
-    python experiments/compare_tables.py results/paper-reward/reproduce/table.json reproduce/table.json \\
+    git show 15e8300:results/paper-reward/reproduce/table.json > paper-reward.json  # an archived table
+    python experiments/compare_tables.py paper-reward.json reproduce/table.json \\
         --labels "paper's reward" "reward for motion"
 """
 

@@ -10,8 +10,8 @@ equal to the pre-kernel batched path; ``tests/test_golden.py`` pins that.
 
 Compiled once per machine and cached on disk (``cache=True``, in ``__pycache__``); the first
 import after a change of this file compiles them again (see docs/speed.md for the figure).
-The file stays one module, above the ~400 lines of docs/STYLE, on purpose: numba checks a cached
-kernel against its own source file only (extending the check to other files is numba PR #8396,
+The file stays one module, above the ~400 lines the project's style sets for a module, on purpose:
+numba checks a cached kernel against its own source file only (extending the check to other files is numba PR #8396,
 unmerged), so a kernel calling a kernel kept in another file would run a stale compiled callee
 after an edit of that file.
 
