@@ -134,7 +134,7 @@ def test_run_logs_agree(done_run):
     assert all(r["value_loss"] not in ("", "nan") for r in table)
     state = json.loads((run / "checkpoint" / "state.json").read_text())
     assert (state["iteration"], state["timesteps"]) == (4, 4 * SPI)
-    assert set(state["files"]) == {"model.zip", "vecnormalize.pkl"}
+    assert set(state["files"]) == {"policy.safetensors", "optimizer.safetensors", "normalizer.safetensors"}
 
 
 @pytest.mark.slow
@@ -152,10 +152,10 @@ def test_resume_below_the_completed_count_is_refused_and_changes_nothing(done_ru
 @pytest.mark.parametrize(
     "damage, named",
     [
-        ("truncate vecnormalize.pkl", "vecnormalize.pkl"),
+        ("truncate normalizer.safetensors", "normalizer.safetensors"),
         ("truncate state.json", "state.json"),
-        ("flip model.zip", "model.zip"),
-        ("delete model.zip", "model.zip"),
+        ("flip policy.safetensors", "policy.safetensors"),
+        ("delete optimizer.safetensors", "optimizer.safetensors"),
     ],
 )
 @pytest.mark.slow
@@ -181,23 +181,10 @@ def test_corrupt_checkpoint_is_named_and_config_untouched(damage, named, done_ru
 
 
 @pytest.mark.slow
-def test_corrupt_files_without_recorded_hashes_are_named(done_run, tmp_path):
-    """Checkpoints written before the hashes existed: the loaders themselves name the file."""
-    from train.checkpoint import CheckpointError, load_model, load_normalizer
-
-    run = copy_run(done_run, tmp_path)
-    for name, load in (("vecnormalize.pkl", load_normalizer), ("model.zip", load_model)):
-        path = run / "checkpoint" / name
-        path.write_bytes(path.read_bytes()[:100])
-        with pytest.raises(CheckpointError, match=str(path).replace(".", r"\.")):
-            load(run, None)
-
-
-@pytest.mark.slow
 def test_extension_keeps_the_phase_and_drops_complete(done_run, tmp_path):
     run = copy_run(done_run, tmp_path)
     last_phase = int(rows(run)[-1]["phase"])
-    r = junction("train", "--resume", str(run), "--iterations", "7", "--no-progress")
+    r = junction("train", "--resume", str(run), "--iterations", "7", "--rebudget", "--no-progress")
     assert r.returncode == 0, r.stderr
     table = rows(run)
     phases = [int(x["phase"]) for x in table]
@@ -234,7 +221,7 @@ def test_train_success_per_direction_is_logged_and_an_old_log_resumes(tiny_set, 
         w = csv.DictWriter(f, fieldnames=list(old[0]))
         w.writeheader()
         w.writerows(old)
-    proc = junction("train", "--resume", str(run), "--iterations", "6", "--no-progress")
+    proc = junction("train", "--resume", str(run), "--iterations", "6", "--rebudget", "--no-progress")
     assert proc.returncode == 0, proc.stderr
     table = rows(run)
     assert [direction_rates(x) for x in table[:3]] == [[]] * 3

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from env.task.termination import OUTCOMES
-from sumo_net.errors import UsageError
+from sumo_net.errors import JunctionError, UsageError
+from train.checkpoint import ALLOW_PICKLE_HELP
 from train.report_io import rows_path, write_report
 
 REPORT_OUTCOMES = OUTCOMES[1:]
@@ -44,18 +45,27 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out",
         type=Path,
-        help="report JSON (default: RUN_DIR/eval-SPLIT.json or eval-POLICY-SPLIT.json); "
+        help="report JSON (default: eval-RUN-SPLIT.json or eval-POLICY-SPLIT.json in the working directory, "
+        "RUN the run's or agent's directory name; never inside a run or agent directory unless --out says so); "
         "the per-episode rows go beside it, in X.episodes.jsonl",
     )
     p.add_argument("--record", type=Path, help="save every episode to this directory")
+    p.add_argument("--allow-pickle", action="store_true", help=ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_eval)
 
 
 def evaluate_chunk(
-    spec: str, scenarios: str, ids: list[str], seed: int = 0, record: str | None = None, env_config=None
+    spec: str,
+    scenarios: str,
+    ids: list[str],
+    seed: int = 0,
+    record: str | None = None,
+    env_config=None,
+    allow_pickle: bool = False,
 ) -> list[dict]:
     """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each.
-    ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines."""
+    ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines;
+    ``allow_pickle``: see :class:`train.policies.RunPolicy`."""
     import torch
 
     from train.policies import load_policy
@@ -66,7 +76,7 @@ def evaluate_chunk(
         from generate.scenario import load_scenario_set
 
         layout = load_scenario_set(scenarios).layout.kind
-    policy, curriculum, config = load_policy(spec, seed, env_config, layout=layout)
+    policy, curriculum, config = load_policy(spec, seed, env_config, layout=layout, allow_pickle=allow_pickle)
     return evaluate_policy(policy, curriculum, config, scenarios, ids, record)
 
 
@@ -167,6 +177,24 @@ def build_report(
     }
 
 
+def default_report(run_dir: Path | None, policy: str | None, split: str) -> Path:
+    """The report of an eval without ``--out``: in the working directory, named after the run (or agent)
+    directory and the split, ``eval-RUN-SPLIT.json`` (a baseline: ``eval-POLICY-SPLIT.json``). Never inside
+    the run or agent directory: a file there would make an agent directory invalid for every later eval."""
+    name = Path(run_dir).resolve().name if run_dir is not None else policy
+    return Path(f"eval-{name}-{split}.json")
+
+
+def _holds_a_run(cwd: Path, run_dir: Path | None) -> bool:
+    """``cwd`` is, or lies inside, the evaluated directory, a run directory or an agent directory."""
+    from train.export import is_agent_dir
+
+    cwd = cwd.resolve()
+    if run_dir is not None and cwd.is_relative_to(Path(run_dir).resolve()):
+        return True
+    return is_agent_dir(cwd) or ((cwd / "config.json").is_file() and (cwd / "checkpoint").is_dir())
+
+
 def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     """Refuse, before any episode runs, what would give an empty or unwritable report; returns the
     report path."""
@@ -180,8 +208,12 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
         raise UsageError(
             f"split {args.split!r} of {args.scenarios} has no scenarios (was it generated with --test-fraction 0 or 1?)"
         )
-    name = f"eval-{args.split}.json" if args.run_dir else f"eval-{args.policy}-{args.split}.json"
-    out = args.out or (args.run_dir / name if args.run_dir else Path(name))
+    out = args.out or default_report(args.run_dir, args.policy, args.split)
+    if args.out is None and _holds_a_run(Path.cwd(), args.run_dir):
+        raise UsageError(
+            f"the working directory {Path.cwd()} is a run or agent directory; eval writes there only when --out "
+            f"says so (give --out, or run it from another directory)"
+        )
     check_output_file(out, what="--out")
     check_output_file(rows_path(out), what="--out's episode rows")
     if args.record:
@@ -195,6 +227,7 @@ def run_eval(args: argparse.Namespace) -> int:
     if (args.run_dir is None) == (args.policy is None):
         raise UsageError("give either RUN_DIR or --policy ttc|random")
     spec = args.policy or str(args.run_dir)
+    allow_pickle = bool(getattr(args, "allow_pickle", False))
     snapshot = None
     try:
         sset = load_scenario_set(args.scenarios)
@@ -205,7 +238,10 @@ def run_eval(args: argparse.Namespace) -> int:
 
             snapshot = tempfile.TemporaryDirectory(prefix="eval-run-")
             spec = str(snapshot_run(args.run_dir, Path(snapshot.name) / "run"))
-            run_policy = load_policy(spec)[0]  # fail early, with a clear message, on a bad run dir
+            try:  # fail early, with a clear message naming the run's own file, on a bad run dir
+                run_policy = load_policy(spec, allow_pickle=allow_pickle)[0]
+            except JunctionError as exc:
+                raise type(exc)(str(exc).replace(spec, str(args.run_dir))) from None
             info_file = args.run_dir / "run.json"
             trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
             if trained and trained != sset.layout.kind:
@@ -225,12 +261,12 @@ def run_eval(args: argparse.Namespace) -> int:
     chunks = [ids[i::workers] for i in range(workers)]
     record = str(args.record) if args.record else None
     if workers == 1:
-        results = evaluate_chunk(spec, str(args.scenarios), ids, args.seed, record)
+        results = evaluate_chunk(spec, str(args.scenarios), ids, args.seed, record, allow_pickle=allow_pickle)
     else:
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             futures = [
-                pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record)
+                pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record, None, allow_pickle)
                 for i, c in enumerate(chunks)
             ]
             results = [r for f in futures for r in f.result()]

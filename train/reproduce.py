@@ -85,6 +85,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "computed, and list the rest as not in the table yet",
     )
     p.add_argument("--progress-every", type=float, default=30.0, help="seconds between progress reports")
+    from train.checkpoint import ALLOW_PICKLE_HELP
+
+    p.add_argument("--allow-pickle", action="store_true", help="resume, evaluate and export: " + ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_reproduce)
 
 
@@ -137,9 +140,9 @@ def read_json(path: Path) -> dict:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    from sumo_net.atomic import atomic_write
+    from train.table import write_if_changed
 
-    atomic_write(path, json.dumps(data, indent=2) + "\n")
+    write_if_changed(path, json.dumps(data, indent=2) + "\n")  # unchanged: bytes and mtime kept
 
 
 def resolve_sets(args, layouts: list[str]) -> dict[str, tuple[Path, str]]:
@@ -388,8 +391,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
         work = missing_work(args, runs, sets, base)  # a damaged report or checkpoint state fails here, by name
     except OSError as exc:  # the output directory cannot be made or written, a file in it cannot be read
         raise JunctionError(f"cannot set up {args.out}: {exc}") from None
-    with (args.out / "command.txt").open("a") as f:
-        f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
+    if not args.table_only:  # the log of commands that train or evaluate; --table-only's is in table.json
+        with (args.out / "command.txt").open("a") as f:
+            f.write(shlex.join(["junction", *sys.argv[1:]]) + "\n")
     if args.table_only:
         reports = work["reports"]
         pending = [r.name for r in runs if r.name not in reports]
@@ -461,7 +465,13 @@ def write_outputs(args, runs: list[Run], grid: dict, sets: dict, reports: dict, 
         from train.export import export_or_keep
 
         kept = sum(
-            not export_or_keep(r.run_dir, args.export / r.name, layout=r.layout, iterations=r.config.iterations)
+            not export_or_keep(
+                r.run_dir,
+                args.export / r.name,
+                layout=r.layout,
+                iterations=r.config.iterations,
+                allow_pickle=args.allow_pickle,
+            )
             for r in runs
         )
         kept_note = f" ({kept} kept: no checkpoint)" if kept else ""
