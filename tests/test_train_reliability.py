@@ -134,7 +134,12 @@ def test_run_logs_agree(done_run):
     assert all(r["value_loss"] not in ("", "nan") for r in table)
     state = json.loads((run / "checkpoint" / "state.json").read_text())
     assert (state["iteration"], state["timesteps"]) == (4, 4 * SPI)
-    assert set(state["files"]) == {"policy.safetensors", "optimizer.safetensors", "normalizer.safetensors"}
+    assert set(state["files"]) == {
+        "policy.safetensors",
+        "optimizer.safetensors",
+        "normalizer.safetensors",
+        "resume.safetensors",
+    }
 
 
 @pytest.mark.slow
