@@ -33,6 +33,7 @@ import contextlib
 import hashlib
 import io
 import json
+import logging
 import math
 import os
 import shutil
@@ -148,12 +149,18 @@ def read_file(path: Path) -> Imported:
         )
     from commonroad.common.file_reader import CommonRoadFileReader
 
-    try:  # commonroad-io prints a line per 2020a tag it maps to its successor: kept off the terminal
+    # commonroad-io prints and logs a line per 2020a tag it maps to its successor: kept off the terminal
+    log = logging.getLogger("commonroad")
+    level = log.level
+    try:
+        log.setLevel(logging.ERROR)
         with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
             warnings.simplefilter("ignore")
             scenario, problems = CommonRoadFileReader(str(path)).open()
     except Exception as exc:  # commonroad-io raises many kinds on a damaged file
         raise CommonRoadError(f"{path}: commonroad-io cannot read it ({type(exc).__name__}: {exc})") from None
+    finally:
+        log.setLevel(level)
     pps = list(problems.planning_problem_dict.values())
     if len(pps) != 1:
         raise CommonRoadError(f"{path}: holds {len(pps)} planning problems, a scenario needs exactly one")
