@@ -12,9 +12,15 @@ collision). The project's own test (``env.physics.kernels.overlap_one``) is re-r
 pair too, and each disagreement is reported with the pair's signed distance (> 0: gap, exact,
 by shapely; < 0: penetration depth, the separating-axis minimum).
 
-It needs a venv with commonroad-drivability-checker (2025.4.0), commonroad-io < 2026 (2026.1
-has no ``commonroad.geometry.shape``, which the checker's converters import), gymnasium and
-numba (for the project's modules), and the project on PYTHONPATH:
+With only pycrcc (``.ci/run`` installs commonroad-drivability-checker 2025.4.0 with ``--no-deps``
+beside commonroad-io 2026.1) it runs in the project's venv and checks the RectOBB route, with the
+KS placement computed here:
+
+    python experiments/drivability_check.py EPISODES_DIR [EPISODES_DIR ...] [--report report.md]
+
+The second route and the checker's own KS placement need a venv with commonroad-drivability-checker
+(2025.4.0), commonroad-io < 2026 (2026.1 has no ``commonroad.geometry.shape``, which the checker's
+converters import), gymnasium and numba (for the project's modules), and the project on PYTHONPATH:
 
     python3 -m venv /tmp/dc-venv
     /tmp/dc-venv/bin/pip install commonroad-drivability-checker==2025.4.0 commonroad-io==2024.3 \\
@@ -40,10 +46,16 @@ from pathlib import Path
 import commonroad_dc.pycrcc as pycrcc
 import numpy as np
 import shapely
-from commonroad.common.solution import VehicleType
-from commonroad.geometry.shape import Rectangle
-from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import create_collision_object
-from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
+
+try:  # the second route and the checker's KS placement need commonroad-io < 2026 (see above)
+    from commonroad.common.solution import VehicleType
+    from commonroad.geometry.shape import Rectangle
+    from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import create_collision_object
+    from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
+
+    IO_ROUTE = True
+except ImportError:  # pycrcc alone (commonroad-drivability-checker --no-deps beside commonroad-io 2026.1)
+    IO_ROUTE = False
 
 from env.physics.dynamics import VEHICLE1
 from env.physics.kernels import overlap_one
@@ -92,28 +104,41 @@ class Result:
     cause: str = ""
 
 
+def pose_error(ep, dyn) -> float:
+    """max |recorded ego_pose - the KS state's CommonRoad pose| over the rows: the checker's own conversion
+    (``dyn._array_to_state``) when commonroad-io < 2026 is there, else CommonRoad's rule (rear axle + b)."""
+    worst = 0.0
+    for k in range(ep.steps + 1):
+        if dyn is not None:
+            st = dyn._array_to_state(ep.ego_state[k], k)
+            pose = np.r_[st.position, st.orientation]
+        else:
+            x, y, _, _, h = ep.ego_state[k]
+            pose = np.array([x + VEHICLE1.b * math.cos(h), y + VEHICLE1.b * math.sin(h), h])
+        worst = max(worst, float(np.max(np.abs(pose - ep.ego_pose[k]))))
+    return worst
+
+
 def check_episode(path: Path, dyn, placement: str = "centre") -> Result:
     ep = load_episode(path)
     length, width = VEHICLE1.length, VEHICLE1.width
     assert ep.ego_size == (length, width), (path, ep.ego_size)
     res = Result(path.name, ep.scenario, path.parent.name, ep.outcome, ep.steps, len(ep.target_ids))
     # placement: the checker's own KS state -> CommonRoad state conversion (position = rear axle + b * heading)
-    for k in range(0, ep.steps + 1):
-        st = dyn._array_to_state(ep.ego_state[k], k)
-        res.pose_error = max(res.pose_error, float(np.max(np.abs(np.r_[st.position, st.orientation] - ep.ego_pose[k]))))
+    res.pose_error = pose_error(ep, dyn)
     for k in range(ep.steps + 1):
         cx, cy, yaw = (float(v) for v in ep.ego_pose[k])
         if placement == "rear-axle":  # sensitivity check: the rectangle centred on the KS reference point instead
             cx, cy = float(ep.ego_state[k, 0]), float(ep.ego_state[k, 1])
         ego = pycrcc.RectOBB(length / 2, width / 2, yaw, cx, cy)
-        ego_io = create_collision_object(Rectangle(length, width, np.array([cx, cy]), yaw))
+        ego_io = create_collision_object(Rectangle(length, width, np.array([cx, cy]), yaw)) if IO_ROUTE else None
         hit = hit_io = hit_ours = False
         closest = math.inf
         for j in np.flatnonzero(ep.target_present[k]):
             x, y, _, h = (float(v) for v in ep.target_state[k, j])
             tl, tw = float(ep.target_length[j]), float(ep.target_width[j])
             dc = ego.collide(pycrcc.RectOBB(tl / 2, tw / 2, h, x, y))
-            dc_io = ego_io.collide(create_collision_object(Rectangle(tl, tw, np.array([x, y]), h)))
+            dc_io = ego_io.collide(create_collision_object(Rectangle(tl, tw, np.array([x, y]), h))) if IO_ROUTE else dc
             ours = bool(overlap_one(cx, cy, yaw, length, width, x, y, h, tl, tw))
             hit, hit_io, hit_ours = hit or dc, hit_io or dc_io, hit_ours or ours
             if dc != ours and k not in res.pair_mismatch_rows:
@@ -186,7 +211,11 @@ def report(results: list[Result], placement: str = "centre") -> str:
     lines += [
         f"- rows where the project's `overlap_one` and `RectOBB.collide` differ on some pair: {pair_rows}; "
         f"episodes whose first overlapping row differs between them: {ours_diff}",
-        f"- episodes where the commonroad-io `Rectangle` route differs from `RectOBB`: {io_diff}",
+        (
+            f"- episodes where the commonroad-io `Rectangle` route differs from `RectOBB`: {io_diff}"
+            if IO_ROUTE
+            else "- the commonroad-io `Rectangle` route was not run (it needs commonroad-io < 2026)"
+        ),
         f"- ego placement: max |ego_pose - checker's KS `_array_to_state`| = "
         f"{max(r.pose_error for r in results):.2e} (m / rad)",
     ]
@@ -247,8 +276,10 @@ def main(argv: list[str] | None = None) -> int:
         "that the comparison notices one)",
     )
     args = p.parse_args(argv)
-    dyn = VehicleDynamics.KS(VehicleType.FORD_ESCORT)  # parameters_vehicle1, as VEHICLE1
-    assert (dyn.parameters.l, dyn.parameters.w, dyn.parameters.b) == (VEHICLE1.length, VEHICLE1.width, VEHICLE1.b)
+    dyn = None
+    if IO_ROUTE:
+        dyn = VehicleDynamics.KS(VehicleType.FORD_ESCORT)  # parameters_vehicle1, as VEHICLE1
+        assert (dyn.parameters.l, dyn.parameters.w, dyn.parameters.b) == (VEHICLE1.length, VEHICLE1.width, VEHICLE1.b)
     results = [check_episode(f, dyn, args.placement) for d in args.dirs for f in sorted(d.glob("*.npz"))]
     if not results:
         print("no episodes found", file=sys.stderr)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import gymnasium as gym
@@ -36,6 +37,9 @@ def untrained_run(run_dir: Path, seed: int) -> Path:
     venv.obs_rms.mean[:] = seed + 1.0  # the normalisers differ too
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=seed, device="cpu", policy_kwargs={"net_arch": [4]})
     run_dir.mkdir(parents=True)
-    TrainConfig().save(run_dir / "config.json")
+    cfg = TrainConfig()  # the config names the network that loading builds: one hidden layer of 4
+    dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, hidden_layers=1, hidden_units=4)).save(
+        run_dir / "config.json"
+    )
     save_checkpoint(run_dir, model, iteration=1, phase=0)
     return run_dir

@@ -151,9 +151,10 @@ def test_junction_eval_report_equals_the_episodes_and_is_printed(fourway_set, tm
 
 def test_junction_eval_of_a_run_reads_its_checkpoint_and_names_its_layout(fourway_set, tmp_path, capsys):
     run = untrained_run(tmp_path / "run", seed=0)
-    code, _, err = _eval(capsys, run, "--scenarios", fourway_set, "--split", "val", "--limit", 1)
+    out = tmp_path / "eval-val.json"
+    code, _, err = _eval(capsys, run, "--scenarios", fourway_set, "--split", "val", "--limit", 1, "--out", out)
     assert code == 0, err
-    rep = read_report(run / "eval-val.json")
+    rep = read_report(out)
     split = [s.id for s in load_scenario_set(fourway_set).split("val")]
     want = (str(run), TrainConfig().curriculum, 1, "val")
     assert (rep["policy"], rep["curriculum"], rep["iteration"], rep["split"]) == want
@@ -162,6 +163,11 @@ def test_junction_eval_of_a_run_reads_its_checkpoint_and_names_its_layout(fourwa
     code, _, err = _eval(capsys, run, "--scenarios", fourway_set, "--out", tmp_path / "x.json")
     assert code == 2 and f"{run} was trained on t-junction scenarios, {fourway_set} is four-way" in err
     assert not (tmp_path / "x.json").exists()
+    code, _, err = _eval(
+        capsys, run, "--scenarios", fourway_set, "--limit", 1, "--out", tmp_path / "z.json", "--zero-shot"
+    )
+    assert code == 0, err
+    assert read_report(tmp_path / "z.json")["trained_on"] == "t-junction"
 
 
 def test_junction_eval_refuses_bad_requests_before_any_episode(fourway_set, tmp_path, capsys):

@@ -50,6 +50,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "the per-episode rows go beside it, in X.episodes.jsonl",
     )
     p.add_argument("--record", type=Path, help="save every episode to this directory")
+    p.add_argument(
+        "--zero-shot",
+        action="store_true",
+        help="evaluate a run or agent on a set of another layout than the one it was trained on (the report "
+        "names both)",
+    )
     p.add_argument("--allow-pickle", action="store_true", help=ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_eval)
 
@@ -244,9 +250,10 @@ def run_eval(args: argparse.Namespace) -> int:
                 raise type(exc)(str(exc).replace(spec, str(args.run_dir))) from None
             info_file = args.run_dir / "run.json"
             trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
-            if trained and trained != sset.layout.kind:
+            if trained and trained != sset.layout.kind and not getattr(args, "zero_shot", False):
                 raise UsageError(
-                    f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is {sset.layout.kind}"
+                    f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is {sset.layout.kind} "
+                    "(--zero-shot evaluates it there anyway)"
                 )
         split = [s.id for s in sset.split(args.split)]
         out = _check_request(args, split)
@@ -279,6 +286,8 @@ def run_eval(args: argparse.Namespace) -> int:
     report = build_report(policy, args.scenarios, sset, args.split, len(split), results, args.limit, command)
     if args.run_dir is not None:
         report["curriculum"] = run_policy.curriculum
+        if trained and trained != sset.layout.kind:
+            report["trained_on"] = trained  # --zero-shot
         report["iteration"] = run_policy.state["iteration"]
     else:
         report["curriculum"] = args.policy
