@@ -384,3 +384,37 @@ def test_sumo_gui_replays_a_zam_episode(zam_set, tmp_path):
         for vid, (x, y, _) in expected_sumo_poses(ep, k).items():
             assert got[vid][:2] == pytest.approx((x, y), abs=1e-6), (k, vid)
     check_screenshot(shot)
+
+
+def test_exact_resume_restores_the_goal_regions(zam_set):
+    """A resumed run's envs get back each episode's goal region (geometry, derived from the scenario, not
+    saved) and then step exactly as the uninterrupted envs. The model is a stand-in holding what
+    ``train.resume_state`` reads of SB3's PPO (its env and last observation): a pure unit test of the envs."""
+    import types
+
+    from env.task.config import EnvConfig
+    from train.envs import make_vec_env
+    from train.resume_state import capture, restore
+
+    def model(venv, obs=None):
+        return types.SimpleNamespace(get_env=lambda: venv, _last_obs=obs, _last_episode_starts=np.zeros(2, bool))
+
+    a = make_vec_env(zam_set, 2, "none", EnvConfig(), split=None)
+    a.seed(7)
+    obs = a.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        obs, *_ = a.step(rng.uniform(-0.3, 0.3, (2, 2)).astype(np.float32))
+    arrays, info = capture(model(a, obs), [np.nan] * 10)
+    b = make_vec_env(zam_set, 2, "none", EnvConfig(), split=None)
+    restore(model(b), arrays, info, "test")
+    ca, cb = a.unwrapped.engine.core, b.unwrapped.engine.core
+    assert all(x is not None and x.equals(y) for x, y in zip(ca.goal_area, cb.goal_area, strict=True))
+    assert np.array_equal(ca.goal_bounds, cb.goal_bounds) and np.array_equal(ca.goal_window, cb.goal_window)
+    for _ in range(200):  # through the episodes' ends (147 steps) and the resets after them
+        act = rng.uniform(-0.3, 0.3, (2, 2)).astype(np.float32)
+        ra, rb = a.step(act), b.step(act)
+        for x, y in zip(ra[:3], rb[:3], strict=True):
+            assert np.array_equal(x, y)
+    a.close()
+    b.close()

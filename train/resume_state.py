@@ -139,6 +139,7 @@ def restore(model, arrays: dict[str, np.ndarray], info: dict, where: str) -> lis
                     setattr(obj, attr, value.copy())
         if "env/engine/pool_p" not in arrays:
             env.engine.pool_p = None
+        env.engine.restore_goal_regions()  # geometry, not arrays: derived from each env's scenario
         cur = env.engine.curriculum
         for key, value in info["curriculum"].items():
             setattr(cur, key, _set_rng(value) if key == "_rng" else value)

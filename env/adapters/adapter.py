@@ -158,8 +158,12 @@ class Engine:
     def _start_recorded(self, e: int, sc: Scenario, road) -> None:
         """A CommonRoad scenario: the planning problem's exact start, its goal region; with
         ``goal_check="strict"`` also its time and speed windows."""
-        ego, task = sc.ego, sc.recorded
+        ego = sc.ego
         self.core.reset_pose(e, road, ego.x, ego.y, ego.heading, ego.speed)
+        self._set_goal_region(e, sc)
+
+    def _set_goal_region(self, e: int, sc: Scenario) -> None:
+        task = sc.recorded
         strict = self.config.goal_check == "strict"
         dt = self.config.step_length
         self.core.set_goal_region(
@@ -168,6 +172,16 @@ class Engine:
             (task.time_steps[0] * dt, task.time_steps[1] * dt) if strict else None,
             task.speed if strict else None,
         )
+
+    def restore_goal_regions(self) -> None:
+        """Give every env the goal region of the scenario it is in: after its arrays were put back (an exact
+        resume), since the regions are geometry, derived from the scenario rather than saved."""
+        for e, i in enumerate(self.scenario.tolist()):
+            sc = self.scenario_set.scenarios[i]
+            if sc.recorded is not None:
+                self._set_goal_region(e, sc)
+            else:
+                self.core.goal_area[e] = None
 
     #: a mid-route start's speed is at most this [m/s], and at most what keeps v^2 * curvature below
     #: :attr:`MID_START_LATERAL` [m/s^2]

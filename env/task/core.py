@@ -63,6 +63,7 @@ class JunctionCore:
         self.tolerance = np.zeros(n_envs)
         self.yaw0 = np.zeros(n_envs)  # [rad] heading of the ego's start lane
         self.goal_area: list = [None] * n_envs  # a goal region per env (CommonRoad), else the goal stretch
+        self.goal_bounds = np.zeros((n_envs, 4))  # [x0, y0, x1, y1] of each env's goal region
         self.goal_window = np.tile([-np.inf, np.inf, -np.inf, np.inf], (n_envs, 1))  # [t0, t1] s, [v0, v1] m/s
         self.size = np.array([params.length, params.width])
         self.offsets = np.concatenate([[0.0], config.waypoint_offsets])
@@ -104,6 +105,7 @@ class JunctionCore:
         self.goal_area[e] = area
         if area is not None:
             shapely.prepare(area)
+            self.goal_bounds[e] = area.bounds
         t0, t1 = time_window if time_window is not None else (-np.inf, np.inf)
         v0, v1 = speed_window if speed_window is not None else (-np.inf, np.inf)
         self.goal_window[e] = (t0, t1, v0, v1)
@@ -146,12 +148,12 @@ class JunctionCore:
         w = self.goal_window[envs]
         t, v = self.t[envs], x[:, 3]
         ok = (t >= w[:, 0] - 1e-9) & (t <= w[:, 1] + 1e-9) & (v >= w[:, 2]) & (v <= w[:, 3])
-        inside = np.array(
-            [
-                bool(shapely.contains_xy(self.goal_area[i], px, py))
-                for i, px, py in zip(envs.tolist(), cx, cy, strict=True)
-            ]
-        )
+        # the goal's bounding box first: only egos inside it meet the polygon test (one vectorised call)
+        bb = self.goal_bounds[envs]
+        inside = (cx >= bb[:, 0]) & (cy >= bb[:, 1]) & (cx <= bb[:, 2]) & (cy <= bb[:, 3])
+        if inside.any():
+            areas = np.array([self.goal_area[i] for i in envs[inside].tolist()], dtype=object)
+            inside[inside] = shapely.contains_xy(areas, cx[inside], cy[inside])
         return inside & ok
 
     # ------------------------------------------------------------ observation
