@@ -15,6 +15,7 @@ import functools
 
 import gymnasium as gym
 import numpy as np
+import shapely
 from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
@@ -93,6 +94,7 @@ class Engine:
         self.dropped = np.ones((n_envs, N), dtype=bool)  # future states the last observation dropped
         self._core: JunctionCore | None = None
         self._roads: dict[int, object] = {}
+        self._goal_regions: dict[str, object] = {}  # scenario id -> its prepared goal region (CommonRoad)
         self._pred = curriculum.action_dim == 3
         self.pool_p: np.ndarray | None = None  # drawing probabilities over the pool; None: uniform
         self.mid_start = 0.0  # share of drawn episodes that start part-way along the route (training only)
@@ -166,9 +168,13 @@ class Engine:
         task = sc.recorded
         strict = self.config.goal_check == "strict"
         dt = self.config.step_length
+        area = self._goal_regions.get(sc.id)
+        if area is None:  # built and prepared once per scenario
+            area = self._goal_regions[sc.id] = goal_region(task)
+            shapely.prepare(area)
         self.core.set_goal_region(
             e,
-            goal_region(task),
+            area,
             (task.time_steps[0] * dt, task.time_steps[1] * dt) if strict else None,
             task.speed if strict else None,
         )

@@ -104,7 +104,8 @@ class JunctionCore:
         ``speed_window`` [m/s] given, also inside those (the strict goal). None: the goal stretch."""
         self.goal_area[e] = area
         if area is not None:
-            shapely.prepare(area)
+            if not shapely.is_prepared(area):
+                shapely.prepare(area)
             self.goal_bounds[e] = area.bounds
         t0, t1 = time_window if time_window is not None else (-np.inf, np.inf)
         v0, v1 = speed_window if speed_window is not None else (-np.inf, np.inf)
