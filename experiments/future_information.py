@@ -52,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
         if not bank.filled.any():
             ap.error(f"{root}: its trajectory bank is empty (train or evaluate on the set once to fill it)")
         rows = np.flatnonzero(bank.filled)
-        states, present = bank.states[rows], bank.present[rows]
+        dense = [bank.dense(i) for i in rows]
+        states, present = np.stack([d[0] for d in dense]), np.stack([d[1] for d in dense])
         print(f"{root}: {len(rows)} scenarios, {int(present.sum())} target frames")
         print("  future    guess error median / p99 / max [m]   |dv| median / p99 [m/s]   moved [m]   |dheading| p99")
         for n in range(1, config.lookahead + 1):

@@ -123,10 +123,11 @@ def test_bank_holds_the_recorded_states(zam_set):
     bank.fill(range(len(sset.scenarios)))
     for i, sc in enumerate(sset.scenarios):
         states, present, _, _ = read_tracks(zam_set / sc.tracks_file, 5)
-        n = min(len(states), bank.states.shape[1])
-        np.testing.assert_array_equal(bank.states[i, :n], states[:n])
-        np.testing.assert_array_equal(bank.present[i, :n], present[:n])
-        assert not bank.present[i, n:].any()
+        held, held_present = bank.dense(i)
+        n = min(len(states), len(held))
+        np.testing.assert_array_equal(held[:n], states[:n])
+        np.testing.assert_array_equal(held_present[:n], present[:n])
+        assert not held_present[n:].any()
 
 
 def test_env_starts_at_the_planning_problem_and_ends_at_the_time_window(zam_set):

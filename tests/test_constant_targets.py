@@ -29,7 +29,8 @@ def test_constant_speed_targets_keep_their_depart_speed(tmp_path):
     for i, sc in enumerate(sc_c.scenarios):
         for m, t in enumerate(sc.targets):
             for b, exact in zip(banks, (True, False), strict=True):
-                v = b.states[i, b.present[i, :, m], m, 2]
+                states, present = b.dense(i)
+                v = states[present[:, m], m, 2]
                 if exact:
                     np.testing.assert_allclose(v, t.depart_speed, rtol=0, atol=1e-9)
                 else:

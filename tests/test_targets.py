@@ -95,8 +95,10 @@ def test_second_construction_loads_the_cache_without_sumo(set_copy, monkeypatch)
     second = TrajectoryBank(load_scenario_set(set_copy), cfg)
     assert second.filled.all()
     assert second.fill(range(len(sset.scenarios))) == 0
-    for name in ("states", "present", "sizes"):
-        np.testing.assert_array_equal(getattr(second, name), getattr(first, name))
+    np.testing.assert_array_equal(second.sizes, first.sizes)
+    for i in range(len(sset.scenarios)):
+        for a, b in zip(second.dense(i), first.dense(i), strict=True):
+            np.testing.assert_array_equal(a, b)
     # the cache is not part of the set: its content hash is unchanged
     assert scenario_set_hash(set_copy) == first.key["scenario_set_hash"]
 
@@ -113,6 +115,34 @@ def test_lazy_rows_are_saved_at_close_and_merged(set_copy):
     other.fill([1])
     again = TrajectoryBank(load_scenario_set(set_copy), cfg)
     assert np.flatnonzero(again.filled).tolist() == [1, 4]
+    fresh = TrajectoryBank(load_scenario_set(set_copy), cfg, cache=False)
+    fresh.fill([4, 1])  # the other order: the rows stored elsewhere, the same values read back
+    steps = np.arange(0, 400, 7)
+    for row in (1, 4):
+        rows = np.full(len(steps), row)
+        for a, b in zip(again.windows(rows, steps), fresh.windows(rows, steps), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_the_bank_keeps_only_the_frames_and_states_of_present_targets(set_copy):
+    sset = load_scenario_set(set_copy)
+    cfg = EnvConfig()
+    bank = TrajectoryBank(sset, cfg, cache=False)
+    bank.fill(range(len(sset.scenarios)))
+    present_states = 0
+    for i in range(len(sset.scenarios)):
+        states, present = bank.dense(i)
+        assert states.shape == (frames_needed(cfg), cfg.max_targets, 4) and present.any()
+        assert not states[~present].any()  # absent: zeros, as the dense bank held them
+        last = int(np.flatnonzero(present.any(axis=1))[-1])
+        assert bank._length[i] == last + 1  # cut at the last exit
+        present_states += int(present.sum())
+        # past the last exit every window is empty
+        s, p = bank.windows(np.array([i]), np.array([last + 1]))
+        assert not p.any() and not s.any()
+    assert bank._n_values == present_states + 1  # only present states (and the one zero state)
+    dense_bytes = len(sset.scenarios) * frames_needed(cfg) * cfg.max_targets * (4 * 8 + 1)
+    assert bank.nbytes < dense_bytes / 5
 
 
 def test_a_changed_config_key_rebuilds(set_copy, monkeypatch):
@@ -122,9 +152,12 @@ def test_a_changed_config_key_rebuilds(set_copy, monkeypatch):
     shorter = TrajectoryBank(sset, EnvConfig(time_out=5.0))
     assert shorter.path != base.path and not shorter.filled.any()
     assert shorter.fill([0]) == 1
-    assert shorter.states.shape[1] == frames_needed(EnvConfig(time_out=5.0))
+    states, present = shorter.dense(0)
+    assert len(states) == frames_needed(EnvConfig(time_out=5.0))
     # the same scenario, fewer frames: the frames it has are the long bank's
-    np.testing.assert_array_equal(shorter.states[0], base.states[0, : shorter.states.shape[1]])
+    long_states, long_present = base.dense(0)
+    np.testing.assert_array_equal(states, long_states[: len(states)])
+    np.testing.assert_array_equal(present, long_present[: len(states)])
     monkeypatch.setattr(trajectories, "sumo_version", lambda: "0.0-other")
     other_sumo = TrajectoryBank(sset, EnvConfig())
     assert other_sumo.path != base.path and not other_sumo.filled.any()

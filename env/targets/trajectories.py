@@ -4,9 +4,10 @@ Targets never react to the ego (it is not a SUMO vehicle), and with ``sigma = 0`
 deterministic, so the states a scenario's targets go through are a fixed function of the
 scenario. :class:`TrajectoryBank` runs each scenario once in libsumo, through the very code path
 :class:`env.targets.traffic.SumoTraffic` uses for a live episode, and keeps every frame an episode can
-observe (up to the time-out plus the look-ahead). Envs then read look-ahead windows out of the
-bank with one fancy index for all their environments; tests check that this is bit for bit what
-live SUMO gives.
+observe (up to the time-out plus the look-ahead), storing only the states of targets that exist
+(the default four-way set's 2000 scenarios: 32 MB, not the 497 MB of a dense array padded to the
+time-out; ``docs/speed.md``). Envs then read look-ahead windows out of the bank with two fancy
+indexes for all their environments; tests check that this is bit for bit what live SUMO gives.
 
 A bank covers every scenario of its set; rows are filled on demand (:meth:`TrajectoryBank.fill`).
 It is stored as ``<set>/.cache/bank-<sha12>.npz``, where ``sha12`` is a hash of its key (see
@@ -37,7 +38,7 @@ from generate.scenario import ScenarioSet, read_tracks, scenario_set_hash
 from sumo_net.atomic import atomic_path
 
 #: Bumped whenever the bank's arrays or their meaning change (old cache files are then ignored).
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: compact (only present states), was dense (S, H, M, 4)
 #: The sub-directory of a scenario set that holds the cache (not part of the set's content hash).
 CACHE_DIR = ".cache"
 
@@ -81,7 +82,15 @@ def cache_file(root: str | Path, key: dict) -> Path:
 
 
 class TrajectoryBank:
-    """States (S, H, M, 4), presence (S, H, M) and sizes (S, M, 2) of the S scenarios of a set.
+    """The targets of the S scenarios of a set: states [x, y, v, heading] and presence by frame and
+    slot, and sizes (S, M, 2); stored compactly (see below), read as dense windows.
+
+    Only what a target exists for is stored: a scenario's frames up to its last target's exit
+    (the frames after it, up to the time-out, are absent), and of those only the present states.
+    ``_rows`` (R, M) holds, per stored frame and slot, the index of its state in ``_values``
+    (P, 4), 0 for absent (``_values[0]`` is zeros, and ``_rows[0]`` an absent frame that stands
+    for every frame past a scenario's end); scenario ``s`` owns the rows ``_offset[s]`` to
+    ``_offset[s] + _length[s]``. Absent states read as zeros, as in the dense arrays before.
 
     Args:
         scenario_set: the set (its ``scenarios`` order is the bank's row order).
@@ -105,11 +114,15 @@ class TrajectoryBank:
         self.api = api
         self.ids = [s.id for s in scenario_set.scenarios]
         self.index = {sid: i for i, sid in enumerate(self.ids)}
-        s, m, h = len(self.ids), config.max_targets, frames_needed(config)
-        self.states = np.zeros((s, h, m, 4))
-        self.present = np.zeros((s, h, m), dtype=bool)
+        s, m = len(self.ids), config.max_targets
+        self.frames = frames_needed(config)  # frames an episode can observe (the dense length)
         self.sizes = np.zeros((s, m, 2))
         self.filled = np.zeros(s, dtype=bool)
+        self._offset = np.zeros(s, dtype=np.int64)
+        self._length = np.zeros(s, dtype=np.int64)
+        self._rows = np.zeros((1 + 64 * s, m), dtype=np.int32)
+        self._values = np.zeros((1 + 64 * s, 4))
+        self._n_rows, self._n_values = 1, 1  # the absent frame and the zero state
         self._window = np.arange(config.lookahead + 1)
         self._dirty = False
         self.key = bank_key(set_hash or scenario_set_hash(scenario_set.root), config)
@@ -127,14 +140,13 @@ class TrajectoryBank:
         if not missing:
             return 0
         cfg = self.config
-        m, h, n0 = cfg.max_targets, self.states.shape[1], cfg.lookahead + 1
+        m, h, n0 = cfg.max_targets, self.frames, cfg.lookahead + 1
         recorded = [i for i in missing if self.scenario_set.scenarios[i].tracks_file]
         if recorded:  # CommonRoad scenarios: the recorded states, read straight from their tracks files
             for i in progress(recorded) if progress else recorded:
                 sc = self.scenario_set.scenarios[i]
                 states, present, sizes, _ = read_tracks(self.scenario_set.root / sc.tracks_file, m, frames=h)
-                self.states[i], self.present[i], self.sizes[i] = states, present, sizes
-                self.filled[i] = True
+                self._put(i, states, present, sizes)
             missing = [i for i in missing if i not in set(recorded)]
             self._dirty = True
             if not missing:
@@ -142,20 +154,20 @@ class TrajectoryBank:
                     self.save()
                 return len(recorded)
         traffic = SumoTraffic(self.scenario_set.net_file, m, cfg.lookahead, cfg.step_length, api=self.api)
+        states, present = np.zeros((h, m, 4)), np.zeros((h, m), dtype=bool)
         try:
             for i in progress(missing) if progress else missing:
                 traffic.load(self.scenario_set.scenarios[i])
-                states, present = traffic.window()
-                self.states[i, :n0], self.present[i, :n0] = states, present
+                states[:], present[:] = 0.0, False
+                states[:n0], present[:n0] = traffic.window()
                 for k in range(n0, h):
                     traffic.advance()
-                    states, present = traffic.window()
-                    self.states[i, k], self.present[i, k] = states[-1], present[-1]
-                    if not present[-1].any() and traffic.sumo.simulation.getMinExpectedNumber() == 0:
-                        break  # every target has left and none is pending: the later frames stay absent (zeros)
+                    window, here = traffic.window()
+                    states[k], present[k] = window[-1], here[-1]
+                    if not here[-1].any() and traffic.sumo.simulation.getMinExpectedNumber() == 0:
+                        break  # every target has left and none is pending: the later frames stay absent
                 lengths, widths = traffic.sizes
-                self.sizes[i, :, 0], self.sizes[i, :, 1] = lengths, widths
-                self.filled[i] = True
+                self._put(i, states, present, np.stack([lengths, widths], axis=1))
         finally:
             traffic.close()
         self._dirty = True
@@ -163,16 +175,63 @@ class TrajectoryBank:
             self.save()
         return len(missing)
 
+    def _put(self, i: int, states: np.ndarray, present: np.ndarray, sizes: np.ndarray) -> None:
+        """Store scenario ``i`` from its dense states (T, M, 4), presence (T, M) and sizes (M, 2)."""
+        here = np.flatnonzero(present.any(axis=1))
+        length = int(here[-1]) + 1 if len(here) else 0
+        present = present[:length]
+        n = int(present.sum())
+        self._grow(length, n)
+        index = np.zeros(present.shape, dtype=np.int32)
+        index[present] = np.arange(self._n_values, self._n_values + n)
+        self._values[self._n_values : self._n_values + n] = states[:length][present]
+        self._rows[self._n_rows : self._n_rows + length] = index
+        self._offset[i], self._length[i] = self._n_rows, length
+        self._n_rows += length
+        self._n_values += n
+        self.sizes[i] = sizes
+        self.filled[i] = True
+
+    def _grow(self, rows: int, values: int) -> None:
+        """Room for ``rows`` more frames and ``values`` more states (capacity doubled as needed)."""
+        if self._n_rows + rows > len(self._rows):
+            grown = np.zeros((max(2 * len(self._rows), self._n_rows + rows), self._rows.shape[1]), np.int32)
+            grown[: self._n_rows] = self._rows[: self._n_rows]
+            self._rows = grown
+        if self._n_values + values > len(self._values):
+            grown = np.zeros((max(2 * len(self._values), self._n_values + values), 4))
+            grown[: self._n_values] = self._values[: self._n_values]
+            self._values = grown
+
+    def _trim(self) -> None:
+        """Drop the spare capacity (once every scenario is in)."""
+        if len(self._rows) > self._n_rows:
+            self._rows = self._rows[: self._n_rows].copy()
+        if len(self._values) > self._n_values:
+            self._values = self._values[: self._n_values].copy()
+
     # ------------------------------------------------------------ reading
     def windows(self, rows: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Look-ahead windows (E, N+1, M, 4) and presence of rows ``rows`` at ego steps ``step``
-        (beyond the stored frames: absent). The rows must be filled."""
-        h = self.states.shape[1]
+        (beyond a scenario's stored frames: absent, zeros). The rows must be filled."""
         k = step[:, None] + self._window
-        inside = k < h
-        kc = np.minimum(k, h - 1)
-        s = rows[:, None]
-        return self.states[s, kc], self.present[s, kc] & inside[..., None]
+        frame = np.where(k < self._length[rows, None], self._offset[rows, None] + k, 0)
+        index = self._rows[frame]
+        return self._values[index], index != 0
+
+    def dense(self, row: int) -> tuple[np.ndarray, np.ndarray]:
+        """Scenario ``row``'s states (H, M, 4) and presence (H, M) over every frame an episode can
+        observe (H = :func:`frames_needed`), absent ones zero."""
+        length, offset = int(self._length[row]), int(self._offset[row])
+        index = np.zeros((self.frames, self._rows.shape[1]), dtype=np.int32)
+        index[:length] = self._rows[offset : offset + length]
+        return self._values[index], index != 0
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes the bank's arrays hold in memory."""
+        arrays = (self.sizes, self.filled, self._offset, self._length, self._rows, self._values)
+        return sum(a.nbytes for a in arrays)
 
     # ------------------------------------------------------------ the disk cache
     def save(self) -> Path | None:
@@ -183,14 +242,18 @@ class TrajectoryBank:
             return None
         if self.path.exists():
             self._load(self.path, merge=True)
+        if self.filled.all():
+            self._trim()
         try:
             self.path.parent.mkdir(exist_ok=True)
             with atomic_path(self.path) as tmp, open(tmp, "wb") as f:
                 np.savez(
                     f,
                     key=np.array(json.dumps(self.key, sort_keys=True)),
-                    states=self.states,
-                    present=self.present,
+                    rows=self._rows[: self._n_rows],
+                    values=self._values[: self._n_values],
+                    offset=self._offset,
+                    length=self._length,
                     sizes=self.sizes,
                     filled=self.filled,
                     ids=np.array(self.ids, dtype=str),
@@ -219,17 +282,21 @@ class TrajectoryBank:
                 take = filled & ~self.filled
                 if not take.any():
                     return
-                states, present, sizes = data["states"], data["present"], data["sizes"]  # each read once
-                if ids != self.ids or states.shape != self.states.shape:
+                rows, values, offset, length, sizes = (data[k] for k in ("rows", "values", "offset", "length", "sizes"))
+                if ids != self.ids or rows.shape[1:] != self._rows.shape[1:] or length.max(initial=0) > self.frames:
                     raise ValueError(
-                        f"holds {len(ids)} scenarios of shape {states.shape}, "
-                        f"the set {len(self.ids)} of shape {self.states.shape}"
+                        f"holds {len(ids)} scenarios of {rows.shape[1:]} slots, "
+                        f"the set {len(self.ids)} of {self._rows.shape[1:]}"
                     )
-                if take.all():  # a fresh bank and a complete file: no copies
-                    self.states, self.present, self.sizes = states, present, sizes
+                if take.all():  # a fresh bank and a complete file: its arrays, no copies
+                    self._rows, self._values, self._offset, self._length = rows, values, offset, length
+                    self._n_rows, self._n_values = len(rows), len(values)
+                    self.sizes, self.filled = sizes, filled.copy()
                 else:
-                    self.states[take], self.present[take], self.sizes[take] = states[take], present[take], sizes[take]
-                self.filled |= take
+                    for i in np.flatnonzero(take):
+                        start, n = int(offset[i]), int(length[i])
+                        index = rows[start : start + n]
+                        self._put(int(i), values[index], index != 0, sizes[i])
                 if not merge:
                     self._dirty = False
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
