@@ -6,8 +6,8 @@ scenario. :class:`TrajectoryBank` runs each scenario once in libsumo, through th
 :class:`env.targets.traffic.SumoTraffic` uses for a live episode, and keeps every frame an episode can
 observe (up to the time-out plus the look-ahead), storing only the states of targets that exist
 (the default four-way set's 2000 scenarios: 32 MB, not the 497 MB of a dense array padded to the
-time-out; ``docs/speed.md``). Envs then read look-ahead windows out of the bank with two fancy
-indexes for all their environments; tests check that this is bit for bit what live SUMO gives.
+time-out; ``docs/speed.md``). Envs then read look-ahead windows out of the bank with two
+gathers for all their environments; tests check that this is bit for bit what live SUMO gives.
 
 A bank covers every scenario of its set; rows are filled on demand (:meth:`TrajectoryBank.fill`).
 It is stored as ``<set>/.cache/bank-<sha12>.npz``, where ``sha12`` is a hash of its key (see
@@ -216,8 +216,8 @@ class TrajectoryBank:
         (beyond a scenario's stored frames: absent, zeros). The rows must be filled."""
         k = step[:, None] + self._window
         frame = np.where(k < self._length[rows, None], self._offset[rows, None] + k, 0)
-        index = self._rows[frame]
-        return self._values[index], index != 0
+        index = self._rows.take(frame, axis=0)  # take: ~5x faster than fancy indexing here at E = 512
+        return self._values.take(index, axis=0), index != 0
 
     def dense(self, row: int) -> tuple[np.ndarray, np.ndarray]:
         """Scenario ``row``'s states (H, M, 4) and presence (H, M) over every frame an episode can
