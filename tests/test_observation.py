@@ -30,7 +30,7 @@ from env.physics.coordinates import (
 from env.physics.road import PathBatch, RoadGeometry
 from env.task.config import RewardConfig
 from env.task.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
-from env.task.reward import BONUS, REWARD_TERMS, TERMS, info, reward_terms, terminal_table, total
+from env.task.reward import BONUS, REWARD_TERMS, TERMS, info, step_reward, terminal_table, total
 from env.task.termination import CODE, OUTCOMES, dynamics_violated, goal_reached, outcome, timed_out
 
 # ---------------------------------------------------------------- layout
@@ -253,9 +253,17 @@ def test_reward_terms_and_terminal_table():
         "goal": 2000.0,
         "time_out": -100.0,
     }
-    terms = reward_terms(cfg, table, np.array([0.5, 1.0]), np.array([-0.1, 0.2]), np.array([0, CODE["goal"]]))
+    d_long, d_lat, code = np.array([0.5, 1.0]), np.array([-0.1, 0.2]), np.array([0, CODE["goal"]])
+    psi = np.array([0.25, 0.0])
+    values, bonus, reward = step_reward(cfg, table, d_long, d_lat, code, np.array([0.0, 5.0]), psi)
     assert TERMS == ("advance_long", "advance_lat", "terminal")
-    np.testing.assert_allclose(terms, [[2.5, -0.5, 0.0], [5.0, 1.0, 2000.0]])
+    np.testing.assert_allclose(np.stack(values, axis=-1), [[2.5, -0.5, 0.0], [5.0, 1.0, 2000.0]])
+    # the reward for motion (a setting, on by default) joins psi in the bonus where the ego moves
+    moving = cfg.moving if 5.0 >= cfg.moving_speed else 0.0
+    np.testing.assert_array_equal(bonus, [0.25, moving])
+    np.testing.assert_array_equal(reward, np.stack(values, axis=-1).sum(axis=1) + bonus)
+    off = RewardConfig(moving=0.0)
+    np.testing.assert_array_equal(step_reward(off, table, d_long, d_lat, code, np.array([9.0, 9.0]), psi)[1], psi)
     assert (*TERMS, BONUS) == REWARD_TERMS == ("advance_long", "advance_lat", "terminal", "dropout_bonus")
     assert info([2.5, -0.5, 0.0], 0.25) == {
         "advance_long": 2.5,

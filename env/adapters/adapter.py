@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -59,6 +60,16 @@ def check_reset_args(seed, options) -> dict:
     if options is not None and not isinstance(options, dict):
         raise ValueError(f"options must be a dict or None, got {options!r}")
     return options or {}
+
+
+class StepInfo(NamedTuple):
+    """What a step's info holds for E envs, as arrays (:meth:`Engine.info_dicts`: one dict per env)."""
+
+    terms: np.ndarray  #: (E, 3) float64 the :data:`env.task.reward.TERMS`
+    bonus: np.ndarray  #: (E,) float64 the :data:`env.task.reward.BONUS`
+    dropped: np.ndarray  #: (E, N) bool the future states the observation dropped
+    pred: np.ndarray | None  #: (E,) curriculum 2's confidence, the action's third value clipped to [-1, 1]
+    code: np.ndarray  #: (E,) outcome codes; where not 0 the info adds outcome, is_success, scenario
 
 
 class Engine:
@@ -207,33 +218,37 @@ class Engine:
         return LAYOUT.drop_future(obs, drop)
 
     # ------------------------------------------------------------ stepping
-    def step(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+    def step(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
         """Every env one step with checked actions (E, A): observations (E, 129) float32, rewards
-        (E,) float64, outcome codes (E,) and info dicts (the terminal keys where an episode ended;
-        no env is restarted here)."""
+        (E,) float64, outcome codes (E,) and the step's info as arrays (no env is restarted here)."""
         core = self.core
         core.apply(act)
         self.step_index += 1
         s = self.scenario
         states, present = self.source.windows(s, self.step_index)
-        drop, bonus = self.curriculum.drop(act, speed=core.x[:, 3])
-        bonus = bonus + reward.moving_bonus(self.config.reward, core.x[:, 3])
-        res = core.observe(states, present, self.source.sizes(s), bonus=bonus)
+        drop, psi = self.curriculum.drop(act, speed=core.x[:, 3])
+        res = core.observe(states, present, self.source.sizes(s), bonus=psi)
         self.dropped[:] = drop
         obs = LAYOUT.drop_future(res.obs, drop)
-        infos = [reward.info(row, b) for row, b in zip(res.terms.tolist(), bonus.tolist(), strict=True)]
-        for e, info in enumerate(infos):
-            info["dropped"] = self.dropped[e].copy()
-        if self._pred:
-            for e, p in enumerate(np.clip(act[:, 2], -1, 1).tolist()):
-                infos[e]["pred"] = p
-        code = res.code
+        pred = np.clip(act[:, 2], -1, 1).astype(np.float64) if self._pred else None
+        return obs, res.total, res.code, StepInfo(res.terms, res.bonus, self.dropped.copy(), pred, res.code)
+
+    def info_dicts(self, info: StepInfo) -> list[dict]:
+        """One info dict per env: every reward term by name, ``dropped`` (N,) bools, curriculum 2's
+        ``pred``; where an episode ended also ``outcome``, ``is_success`` and ``scenario``."""
+        infos = [reward.info(row, b) for row, b in zip(info.terms.tolist(), info.bonus.tolist(), strict=True)]
+        for e, d in enumerate(infos):
+            d["dropped"] = info.dropped[e].copy()
+        if info.pred is not None:
+            for d, p in zip(infos, info.pred.tolist(), strict=True):
+                d["pred"] = p
+        code = info.code
         for e in np.flatnonzero(code).tolist():
-            info = infos[e]
-            info["outcome"] = OUTCOMES[code[e]]
-            info["is_success"] = info["outcome"] == "goal"
-            info["scenario"] = self.scenario_of(e).id
-        return obs, res.total, code, infos
+            d = infos[e]
+            d["outcome"] = OUTCOMES[code[e]]
+            d["is_success"] = d["outcome"] == "goal"
+            d["scenario"] = self.scenario_of(e).id
+        return infos
 
     # ------------------------------------------------------------ curriculum hooks
     def set_mid_start(self, share: float) -> None:

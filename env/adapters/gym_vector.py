@@ -10,8 +10,6 @@ seeds and actions it returns what ``gymnasium.vector.SyncVectorEnv`` of :class:`
 
 from __future__ import annotations
 
-import itertools
-import operator
 from pathlib import Path
 
 import numpy as np
@@ -20,12 +18,22 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 from gymnasium.vector.vector_env import AutoresetMode
 
-from env.adapters.adapter import Engine, check_reset_args, effective_config
+from env.adapters.adapter import Engine, StepInfo, check_reset_args, effective_config
 from env.targets import BankSource
+from env.task import reward
 from env.task.actions import check_actions
 from env.task.config import EnvConfig
 from env.task.curriculum import Curriculum, resolve_curriculum
+from env.task.termination import OUTCOMES
 from generate.scenario import ScenarioError, load_scenario_set
+
+GOAL = OUTCOMES.index("goal")
+
+
+def _first(mask: np.ndarray) -> int | None:
+    """The first True index of ``mask``, None if there is none."""
+    i = int(np.argmax(mask))
+    return i if mask[i] else None
 
 
 class JunctionVectorEnv(VectorEnv):
@@ -71,8 +79,6 @@ class JunctionVectorEnv(VectorEnv):
         self.targets.prepare(self.engine.pool_index, progress=progress)
         self.rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._everyone = np.ones(self.num_envs, dtype=np.bool_)  # the mask of a key every env's info has
-        self._all = np.arange(self.num_envs)
         self._closed = False
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
@@ -109,73 +115,59 @@ class JunctionVectorEnv(VectorEnv):
             raise RuntimeError(f"{type(self).__name__}: step on a closed env; make a new one")
         act = check_actions(actions, (self.num_envs, self.single_action_space.shape[0]), what="actions")
         restart = np.flatnonzero(self._autoreset)
-        obs, total, code, step_infos = self.engine.step(act)  # restarting envs step too; their results are dropped
+        obs, total, code, step_info = self.engine.step(act)  # restarting envs step too; their results are dropped
         rewards = total.copy()
         terminated = code != 0
         for e in restart.tolist():
             self.engine.start(e, self.engine.choose({}, self.rngs[e]))
-            step_infos[e] = {"scenario": self.engine.scenario_of(e).id}
         if len(restart):
             obs[restart] = self.engine.first_obs(restart)
             rewards[restart] = 0.0
             terminated[restart] = False
-        infos = self._batch_infos(step_infos)
+        infos = self._vector_info(step_info, self._autoreset)
         self._autoreset = terminated.copy()
         self._obs = obs
         return obs.copy(), rewards, terminated, np.zeros(self.num_envs, dtype=bool), infos
 
-    def _batch_infos(self, env_infos: list[dict]) -> dict:
-        """The vector info of one step: what ``VectorEnv._add_info`` builds from ``env_infos[e]`` for e = 0, 1,
-        ... (each key's array typed by its first value, with its ``_key`` mask), built a key at a time instead
-        of an env and key at a time (that loop cost about as much as the engine's whole step at 32 envs).
-
-        The keys of the shortest info (every env's, in the engine: the reward terms and the dropout) are
-        read for all envs in one pass; the others (an ending episode's outcome) from the envs that have
-        them. Keys in first-seen order when every info lists the shared keys first, as the engine's do."""
-        lens = list(map(len, env_infos))
-        common = list(env_infos[lens.index(min(lens))])
-        try:
-            rows = list(map(operator.itemgetter(*common), env_infos)) if common else []
-        except KeyError:  # the shortest info has a key another lacks: no key is read in one pass
-            common, rows = [], []
-        columns = dict(zip(common, zip(*rows, strict=True), strict=True)) if len(common) > 1 else {}
-        if len(common) == 1:
-            columns = {common[0]: rows}
-        longer = [e for e, k in enumerate(lens) if k > len(common)]  # the envs with keys of their own
-        extra = dict.fromkeys(itertools.chain.from_iterable(env_infos[e] for e in longer))
-        n, out = self.num_envs, {}
-        for key in common + [k for k in extra if k not in columns]:
-            if key in columns:
-                values, idx = columns[key], None
-            else:
-                idx = [e for e in longer if key in env_infos[e]]
-                values = [env_infos[e][key] for e in idx]
-            first = values[0]
-            if key == "final_obs" or isinstance(first, dict):  # not produced by the engine: Gymnasium's own path
-                out = {}
-                for e, info in enumerate(env_infos):
-                    out = self._add_info(out, info, e)
-                return out
-            if type(first) in (int, float, bool) or issubclass(type(first), np.number):
-                if idx is None:
-                    array = np.array(values, dtype=type(first))
-                else:
-                    array = np.zeros(n, dtype=type(first))
-                    array[idx] = values
-            elif isinstance(first, np.ndarray):
-                array = np.zeros((n, *first.shape), dtype=first.dtype)
-                rows_ = np.concatenate(values) if first.ndim else np.array(values, dtype=first.dtype)
-                array[slice(None) if idx is None else idx] = rows_.reshape(len(values), *first.shape)
-            else:
-                array = np.full(n, fill_value=None, dtype=object)
-                for e, v in zip(range(n) if idx is None else idx, values, strict=True):
-                    array[e] = v
-            if idx is None:
-                mask = self._everyone.copy()
-            else:
-                mask = np.zeros(n, dtype=np.bool_)
-                mask[idx] = True
-            out[key], out[f"_{key}"] = array, mask
+    def _vector_info(self, info: StepInfo, restarted: np.ndarray) -> dict:
+        """The vector info of one step, built from the engine's arrays: what ``VectorEnv._add_info``
+        builds from :meth:`Engine.info_dicts` for e = 0, 1, ..., with each restarted env's info
+        replaced by its reset's (``{"scenario": id}``), without the per-env dicts (building and
+        batching those cost about as much as the engine's whole step at 32 envs). The same keys in
+        the same order, dtypes, values and ``_key`` masks (``tests/test_gym_vector_infos.py``)."""
+        n = self.num_envs
+        stepped = ~restarted
+        ended = stepped & (info.code != 0)
+        columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for j, name in enumerate(reward.REWARD_TERMS):
+            values = info.terms[:, j] if j < len(reward.TERMS) else info.bonus
+            columns[name] = (np.where(stepped, values, 0.0), stepped)
+        columns["dropped"] = (info.dropped & stepped[:, None], stepped)
+        if info.pred is not None:
+            columns["pred"] = (np.where(stepped, info.pred, 0.0), stepped)
+        outcome = np.full(n, None, dtype=object)
+        scenario = np.full(n, None, dtype=object)
+        for e in np.flatnonzero(ended | restarted).tolist():
+            scenario[e] = self.engine.scenario_of(e).id
+            if ended[e]:
+                outcome[e] = OUTCOMES[info.code[e]]
+        columns["outcome"] = (outcome, ended)
+        columns["is_success"] = (ended & (info.code == GOAL), ended)
+        columns["scenario"] = (scenario, ended | restarted)
+        # keys in the order the env loop first meets them: a stepped env's (its outcome keys if it
+        # ended), or a restarted env's scenario
+        step_keys = [k for k in columns if k not in ("outcome", "is_success", "scenario")]
+        kinds = [
+            (_first(stepped), step_keys),
+            (_first(ended), ["outcome", "is_success", "scenario"]),
+            (_first(restarted), ["scenario"]),
+        ]
+        out: dict = {}
+        for _, keys in sorted((k for k in kinds if k[0] is not None), key=lambda k: k[0]):
+            for key in keys:
+                if key not in out:
+                    values, mask = columns[key]
+                    out[key], out[f"_{key}"] = values, mask.copy()
         return out
 
     def set_weights(self, weights: dict[str, float] | None) -> None:

@@ -98,10 +98,10 @@ class JunctionEnv(gym.Env):
         if self._done:
             raise RuntimeError("step() called on a finished episode; call reset() first")
         act = check_actions(action, self.action_space.shape)[None]
-        obs, total, code, infos = self._engine.step(act)
+        obs, total, code, info = self._engine.step(act)
         terminated = bool(code[0] != 0)
         self._done = terminated
-        return obs[0], float(total[0]), terminated, False, infos[0]
+        return obs[0], float(total[0]), terminated, False, self._engine.info_dicts(info)[0]
 
     def render(self):
         """A top-down RGB frame (H, W, 3) uint8 with ``render_mode="rgb_array"``, else None."""

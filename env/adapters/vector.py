@@ -102,7 +102,8 @@ class BatchedJunctionVecEnv(VecEnv):
         self._actions = check_actions(actions, (self.num_envs, self.action_space.shape[0]), what="actions")
 
     def step_wait(self):
-        obs, total, code, infos = self.engine.step(self._actions)
+        obs, total, code, step_info = self.engine.step(self._actions)
+        infos = self.engine.info_dicts(step_info)
         rewards = reward.as_float32(total)
         dones = code != 0
         done_idx = np.flatnonzero(dones)

@@ -26,8 +26,7 @@ from env.physics.dynamics import TABLES, VEHICLE1
 from env.physics.road import PathBatch, RoadGeometry
 from env.task.config import EnvConfig
 from env.task.observation import LAYOUT
-from env.task.reward import terminal_table, total
-from env.task.reward import terms as reward_values
+from env.task.reward import step_reward, terminal_table
 from env.task.termination import dynamics_violated, goal_reached, outcome, timed_out
 
 _X, _Y, _HEAD, _CURV, _HALF, _CL, _CR, _BOUND = range(8)  # PathBatch.FIELDS
@@ -44,6 +43,7 @@ class StepResult(NamedTuple):
     code: np.ndarray  #: (E',) outcome codes (:data:`env.task.termination.OUTCOMES`)
     terms: np.ndarray  #: (E', 3) float64 reward terms (:data:`env.task.reward.TERMS`)
     total: np.ndarray  #: (E',) float64 reward: :func:`env.task.reward.total` of the terms and the bonus
+    bonus: np.ndarray  #: (E',) float64 the step's :data:`env.task.reward.BONUS` (dropout bonus + motion)
 
 
 class JunctionCore:
@@ -170,7 +170,8 @@ class JunctionCore:
         Args:
             states: (E', N+1, M, 4) targets [x, y, v, heading], now first; present: (E', N+1, M).
             sizes: (E', M, 2) target [length, width].
-            bonus: (E',) the curriculum's dropout bonus, added to the total (default: zero).
+            bonus: (E',) the curriculum's dropout bonus (default: zero); the reward of
+                :func:`env.task.reward.step_reward` adds the reward for motion to it.
         """
         e = self._all if idx is None else np.asarray(idx, dtype=np.int64)
         n_e = len(e)
@@ -225,5 +226,5 @@ class JunctionCore:
         if regions:
             goal[regions] = self._in_goal_region(e[regions])
         code = outcome(collision, off_road, dynamics, goal, timed_out(self.t[e], cfg.time_out, first))
-        values = reward_values(cfg.reward, self.table, d_long, d_lat, code)
-        return StepResult(obs, code, np.stack(values, axis=-1), total(values, bonus))
+        values, bonus, reward = step_reward(cfg.reward, self.table, d_long, d_lat, code, x[:, 3], bonus)
+        return StepResult(obs, code, np.stack(values, axis=-1), reward, bonus)

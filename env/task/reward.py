@@ -1,5 +1,7 @@
 """The paper's reward (section IV-A): advancement each step plus one terminal term, plus the
-curriculum's dropout bonus. This module owns the term names and the total.
+curriculum's dropout bonus and the optional reward for motion. This module owns the term names
+and the total; :func:`step_reward` is the one place a step's reward is put together (a new term
+goes there, with its name in :data:`REWARD_TERMS`).
 
 The helpers take Python floats or numpy arrays alike.
 """
@@ -38,11 +40,14 @@ def terms(cfg: RewardConfig, table: np.ndarray, d_long, d_lat, code) -> tuple:
     return cfg.rho_long * d_long, cfg.rho_lat * d_lat, table[code]
 
 
-def reward_terms(
-    cfg: RewardConfig, table: np.ndarray, d_long: np.ndarray, d_lat: np.ndarray, code: np.ndarray
-) -> np.ndarray:
-    """(E, 3): :func:`terms` as columns."""
-    return np.stack(terms(cfg, table, d_long, d_lat, code), axis=-1)
+def step_reward(cfg: RewardConfig, table: np.ndarray, d_long, d_lat, code, speed, psi) -> tuple:
+    """Every term of a step's reward and their total, for E envs: ``(values, bonus, total)``, the
+    :data:`TERMS` values (one (E,) array each), the :data:`BONUS` (curriculum 2's dropout bonus
+    ``psi`` (E,), decided by the curriculum, plus :func:`moving_bonus` of the ego's signed speed
+    ``speed`` (E,) [m/s]) and :func:`total`."""
+    values = terms(cfg, table, d_long, d_lat, code)
+    bonus = psi + moving_bonus(cfg, speed)
+    return values, bonus, total(values, bonus)
 
 
 def while_moving(value, speed, min_speed: float) -> np.ndarray:
