@@ -8,9 +8,10 @@ import pytest
 import shapely
 
 from env.physics.collision import corners, outside
+from env.physics.kernels import F_BOUND
 from env.physics.road import RoadGeometry, scenario_road
 from env.task.config import EnvConfig
-from env.task.core import _BOUND, JunctionCore
+from env.task.core import JunctionCore
 from env.task.observation import LAYOUT
 from generate.scenario import load_scenario_set
 from sumo_net.geometry import drivable_area
@@ -36,7 +37,7 @@ def test_off_road_shortcut_equals_the_polygon_test(fourway_set):
         cy = base[:, 1] + np.cos(base[:, 2]) * lat
         yaw = base[:, 2] + rng.normal(scale=0.8, size=n)
         s, lat_p = core.paths.project(np.column_stack([cx, cy]))
-        bound = core.paths.sample(s[:, None])[:, 0, _BOUND]
+        bound = core.paths.sample(s[:, None])[:, 0, F_BOUND]
         fast = core.off_road(cx, cy, yaw, bound, lat_p)
         full = np.any(outside(area, corners(cx, cy, yaw, core.params.length, core.params.width)), axis=1)
         np.testing.assert_array_equal(fast, full)
@@ -158,3 +159,28 @@ def test_apply_rejects_bad_actions_with_their_values(fourway_set):
         bad[0, 0] = np.nan
         with pytest.raises(ValueError, match="nan"):
             core.apply(bad)
+
+
+def test_the_kernel_writes_each_block_where_the_layout_says(monkeypatch):
+    """The observation kernel reads the blocks' starts from the layout (``BLOCK_STARTS``), not from
+    numbers of its own: blocks moved there move in the observation, value for value."""
+    import env.task.core as core_module
+
+    def observe():
+        core, _ = _hand_scene(2)
+        states = np.zeros((2, 5, 2, 4))
+        states[:, :, 0] = [15.0, 2.0, 4.0, 1.0]
+        present = np.zeros((2, 5, 2), dtype=bool)
+        present[:, :, 0] = True
+        core.apply(np.full((2, 2), 0.3))
+        return core.observe(states, present, np.tile([4.5, 1.8], (2, 2, 1))).obs
+
+    want = observe()
+    blocks = ("ego", "path", "goal", "road")
+    moved = {"path": 0, "road": 15, "goal": 21, "ego": 25}  # another order of the first 29 values
+    monkeypatch.setattr(core_module, "BLOCK_STARTS", np.array([*(moved[b] for b in blocks), 29]))
+    got = observe()
+    for b in blocks:
+        size = LAYOUT.slices[b].stop - LAYOUT.slices[b].start
+        np.testing.assert_array_equal(got[:, moved[b] : moved[b] + size], want[:, LAYOUT.slices[b]])
+    np.testing.assert_array_equal(got[:, 29:], want[:, 29:])

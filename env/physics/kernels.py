@@ -447,6 +447,7 @@ def observe_geometry(
     sizes,
     first,
     offroad_safe,
+    starts,
     obs,
     s_out,
     lat_out,
@@ -459,15 +460,19 @@ def observe_geometry(
 ):
     """The geometry of one observation of the envs ``idx``: the centre pose, its projection on
     the path (updates ``last``, ``prev_s``, ``prev_lat``), the 129 observation values into
-    ``obs`` (E', 129) float32 in the order of env/task/observation.py's LAYOUT (ego 0, path 4, goal
-    19, road 23, targets 29), the advancement, collision with a present target, and the
+    ``obs`` (E', 129) float32, the advancement, collision with a present target, and the
     footprint corners of the envs near the road boundary (``near_edge``) for the off-road test.
+
+    ``starts`` holds where the blocks ego, path, goal, road and targets_now begin in ``obs``, read
+    from env/task/observation.py's LAYOUT by the caller (the target blocks follow one another from
+    targets_now on); the kernel writes each block's values in the layout's order within it.
     """
     at = np.empty((offsets.size, data.shape[2]))
     blocks = np.empty((states.shape[1], N_TARGETS, TARGET_FIELDS))
     d2 = np.empty(states.shape[2])
     b, length, width = p[P_B], p[P_LENGTH], p[P_WIDTH]
     full = any_reset(last, idx)
+    ego, path, goal, road, targets = starts[0], starts[1], starts[2], starts[3], starts[4]
     for r in range(idx.size):
         e = idx[r]
         yaw = x[e, 4]
@@ -484,18 +489,19 @@ def observe_geometry(
         prev_s[e], prev_lat[e] = s, lat
         s_out[r], lat_out[r], head_err[r], d_long[r], d_lat[r] = s, lat, herr, dl, dt_
         o = obs[r]
-        o[0], o[1], o[2], o[3] = x[e, 3], prev_accel[e], x[e, 2], wrap(yaw - yaw0[e])
+        o[ego], o[ego + 1], o[ego + 2], o[ego + 3] = x[e, 3], prev_accel[e], x[e, 2], wrap(yaw - yaw0[e])
         for q in range(1, offsets.size):
             dx, dy = at[q, F_X] - cx, at[q, F_Y] - cy
-            o[4 + 3 * (q - 1)] = c * dx + s_ * dy
-            o[5 + 3 * (q - 1)] = -s_ * dx + c * dy
-            o[6 + 3 * (q - 1)] = wrap(at[q, F_HEAD] - yaw)
+            w = path + 3 * (q - 1)
+            o[w] = c * dx + s_ * dy
+            o[w + 1] = -s_ * dx + c * dy
+            o[w + 2] = wrap(at[q, F_HEAD] - yaw)
         half = at[0, F_HALF]
-        o[19], o[20], o[21], o[22] = herr, dl, dt_, time_out - t[e]
-        o[23], o[24], o[25], o[26] = at[0, F_CURV], lat, at[0, F_CL] - lat, at[0, F_CR] + lat
-        o[27], o[28] = half - lat, half + lat
+        o[goal], o[goal + 1], o[goal + 2], o[goal + 3] = herr, dl, dt_, time_out - t[e]
+        o[road], o[road + 1], o[road + 2] = at[0, F_CURV], lat, at[0, F_CL] - lat
+        o[road + 3], o[road + 4], o[road + 5] = at[0, F_CR] + lat, half - lat, half + lat
         target_block_one(cx, cy, yaw, states[r], present[r], blocks, d2)
-        k = 29
+        k = targets
         for h in range(blocks.shape[0]):
             for j in range(N_TARGETS):
                 for f in range(TARGET_FIELDS):

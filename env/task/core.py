@@ -29,11 +29,10 @@ from env.task.observation import LAYOUT
 from env.task.reward import step_reward, terminal_table
 from env.task.termination import dynamics_violated, goal_reached, outcome, timed_out
 
-_X, _Y, _HEAD, _CURV, _HALF, _CL, _CR, _BOUND = range(8)  # PathBatch.FIELDS
-# where each observation block starts (the layout is declared once, in env/task/observation.py; the
-# kernel writes it in this order)
-assert [LAYOUT.slices[name].start for name in ("ego", "path", "goal", "road", "targets_now")] == [0, 4, 19, 23, 29]
-assert [LAYOUT.slices[f"targets_future_{i}"].start for i in range(1, 5)] == [29 + 20 * i for i in range(1, 5)]
+#: Where the blocks the observation kernel writes begin, read from the one declaration of the layout
+#: (env/task/observation.py); the target blocks follow one another from targets_now on.
+BLOCK_STARTS = np.array([LAYOUT.slices[b].start for b in ("ego", "path", "goal", "road", "targets_now")])
+assert LAYOUT.slices["targets_now"].stop == LAYOUT.slices["targets_future_1"].start
 
 
 class StepResult(NamedTuple):
@@ -204,6 +203,7 @@ class JunctionCore:
             np.ascontiguousarray(sizes, dtype=np.float64),
             first,
             self.offroad_safe,
+            BLOCK_STARTS,
             obs,
             s,
             lat,
