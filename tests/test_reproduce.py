@@ -288,8 +288,7 @@ def test_progress_lines_and_eta_from_measured_iteration_times(tmp_path):
     import dataclasses
 
     from train.callbacks import CSV_FIELDS
-    from train.reproduce import Run
-    from train.reproduce_status import status_lines
+    from train.reproduce_status import Run, status_lines
     from train.reproduce_tasks import run_lock
 
     def run(name: str, done: int, seconds: float, **success) -> Run:

@@ -211,7 +211,7 @@ COPY_ATTEMPTS = 20
 
 def copy_run(run_dir: Path, dest: Path) -> Path:
     """Copy a run's ``config.json``, ``run.json`` and complete checkpoint to ``dest``: a run-like
-    directory that :class:`train.policies.RunPolicy` (so ``junction eval``) reads.
+    directory that :class:`train.run_policy.RunPolicy` (so ``junction eval``) reads.
 
     A run that is still training swaps its checkpoint (rename, rename, remove) at any time: a copy taken
     meanwhile may miss files or mix two checkpoints. The copy is therefore checked against the hashes of

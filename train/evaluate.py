@@ -65,7 +65,7 @@ def evaluate_chunk(
 ) -> list[dict]:
     """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each.
     ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines;
-    ``allow_pickle``: see :class:`train.policies.RunPolicy`."""
+    ``allow_pickle``: see :class:`train.run_policy.RunPolicy`."""
     import torch
 
     from train.policies import load_policy

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from sumo_net.errors import JunctionError
+from train import network
 from train.config import TrainConfig
 
 FORMAT = "sumo-junction-rl/agent"
@@ -45,35 +46,10 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def make_policy(p, observation_shape, action_low, action_high):
-    """An SB3 ``ActorCriticPolicy`` of the network of ``p`` (a :class:`train.config.PPOConfig`) for these
-    spaces (observations unbounded), untrained: the shape of a run's policy, to load tensors into."""
-    import gymnasium as gym
-    import torch
-    from stable_baselines3.common.policies import ActorCriticPolicy
-
-    obs_space = gym.spaces.Box(-np.inf, np.inf, tuple(int(n) for n in observation_shape), np.float32)
-    act_space = gym.spaces.Box(
-        np.asarray(action_low, dtype=np.float32), np.asarray(action_high, dtype=np.float32), dtype=np.float32
-    )
-    arch = [p.hidden_units] * p.hidden_layers
-    activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
-    return ActorCriticPolicy(
-        obs_space,
-        act_space,
-        lambda _: 0.0,
-        net_arch={"pi": arch, "vf": arch},
-        activation_fn=activation,
-        log_std_init=p.log_std_init,
-        ortho_init=False,
-        use_sde=p.use_sde,
-    )
-
-
 def export_agent(run_dir: Path, dest: Path, layout: str | None = None, allow_pickle: bool = False) -> Path:
     """Write ``run_dir``'s checkpoint as an agent directory ``dest`` (atomic); a checkpoint of release 0.3
-    or older only with ``allow_pickle`` (:class:`train.policies.RunPolicy`)."""
-    from train.policies import RunPolicy
+    or older only with ``allow_pickle`` (:class:`train.run_policy.RunPolicy`)."""
+    from train.run_policy import RunPolicy
 
     run_dir, dest = Path(run_dir), Path(dest)
     pol = RunPolicy(run_dir, allow_pickle)
@@ -154,7 +130,7 @@ class ExportedPolicy:
         self.state = {"iteration": meta["iteration"], "timesteps": meta["timesteps"]}
         arrays = _load_arrays(root / "weights.npz")
         try:
-            self.policy = make_policy(
+            self.policy = network.make_policy(
                 self.config.ppo, meta["observation_shape"], arrays["space/action_low"], arrays["space/action_high"]
             )
         except (KeyError, ValueError, TypeError) as exc:
@@ -187,8 +163,8 @@ class ExportedPolicy:
         return self.config.curriculum
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
-        """Exactly the run's own normalisation (:meth:`train.policies.RunPolicy.normalize`)."""
-        from train.policies import RunPolicy
+        """Exactly the run's own normalisation (:meth:`train.run_policy.RunPolicy.normalize`)."""
+        from train.run_policy import RunPolicy
 
         return RunPolicy.normalize(self, obs)
 

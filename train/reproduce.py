@@ -36,6 +36,7 @@ from train.config import (
     added_settings_in,
     fill_added_settings,
 )
+from train.reproduce_status import Run
 from train.table import METHODS
 
 RECORD = "reproduce.json"
@@ -89,19 +90,6 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
     p.add_argument("--allow-pickle", action="store_true", help="resume, evaluate and export: " + ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_reproduce)
-
-
-@dataclasses.dataclass(frozen=True)
-class Run:
-    layout: str
-    method: str
-    seed: int
-    config: TrainConfig
-    run_dir: Path
-
-    @property
-    def name(self) -> str:
-        return self.run_dir.name
 
 
 def _csv(text: str, kind=str) -> list:

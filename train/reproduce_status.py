@@ -1,17 +1,33 @@
-"""``junction reproduce``'s progress report: one line per run of the grid (done / running at
-iteration i of N, with its recent train success per goal direction / waiting) and an ETA from the
-iteration times the runs' ``progress.csv`` measured."""
+"""``junction reproduce``'s runs and progress report: :class:`Run`, one run of the grid, and one line
+per run (done / running at iteration i of N, with its recent train success per goal direction /
+waiting) and an ETA from the iteration times the runs' ``progress.csv`` measured."""
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from train.progress import DIRECTION_FIELDS
 
 if TYPE_CHECKING:
-    from train.reproduce import Run
+    from train.config import TrainConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One run of ``junction reproduce``'s grid: a layout, a method and a seed, trained in ``run_dir``."""
+
+    layout: str
+    method: str
+    seed: int
+    config: TrainConfig
+    run_dir: Path
+
+    @property
+    def name(self) -> str:
+        return self.run_dir.name
 
 
 def status_lines(runs: list[Run], evaluating: set[str], slots: int, failed: dict[str, str] | None = None) -> list[str]:
