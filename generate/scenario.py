@@ -23,6 +23,7 @@ import numpy as np
 from lxml import etree
 
 from sumo_net.errors import JunctionError
+from sumo_net.jsonio import read_json
 from sumo_net.layout import Layout, LayoutError
 
 SCHEMA = "sumo-junction-rl/scenario-set"
@@ -497,10 +498,7 @@ def load_scenario_set(root: str | Path) -> ScenarioSet:
     mpath = root / MANIFEST
     if not mpath.exists():
         raise ScenarioError(f"not a scenario set: {mpath} is missing (make one with `junction generate`)")
-    try:
-        data = json.loads(mpath.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{mpath}: malformed JSON: {exc}") from None
+    data = read_json(mpath, ScenarioError, object_only=False)
     if not isinstance(data, dict) or data.get("schema") != SCHEMA:
         got = data.get("schema") if isinstance(data, dict) else data
         raise ScenarioError(f"{mpath}: field 'schema' must be {SCHEMA!r}, got {got!r}")

@@ -36,6 +36,7 @@ from shapely.ops import unary_union
 from sumo_net.atomic import atomic_path
 from sumo_net.errors import JunctionError
 from sumo_net.geometry import RoutePath
+from sumo_net.jsonio import read_json
 
 MAP_SCHEMA = "sumo-junction-rl/lanelet-map"
 MAP_VERSION = 1
@@ -244,12 +245,7 @@ class LaneletMap:
 @functools.lru_cache(maxsize=8)
 def _read_map(path: str) -> LaneletMap:
     p = Path(path)
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise LaneletMapError(f"{p}: cannot read the lanelet map: {exc.strerror or exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise LaneletMapError(f"{p}: malformed JSON: {exc}") from None
+    data = read_json(p, LaneletMapError, missing=f"{p}: cannot read the lanelet map: no such file", object_only=False)
     return LaneletMap.from_dict(data, where=str(p))
 
 

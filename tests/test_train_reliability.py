@@ -271,7 +271,7 @@ def test_c1_phase_floor_never_goes_back():
 def test_config_load_names_the_file(tmp_path):
     path = tmp_path / "config.json"
     for text, message in (
-        ('{"iterations": 5', "not a readable JSON file"),
+        ('{"iterations": 5', "malformed JSON"),
         ("[1]", "expected a JSON object"),
         ('{"ppo": {"n_envs": 0}}', "ppo.n_envs must be a whole number >= 1"),
         ('{"checkpoint_every": 0}', "checkpoint_every must be a whole number >= 1"),

@@ -12,6 +12,7 @@ from env.task.curriculum import C2Config
 from sumo_net.atomic import atomic_write
 from sumo_net.config_io import from_dict, is_finite_number
 from sumo_net.errors import JunctionError
+from sumo_net.jsonio import read_json
 
 
 class ConfigError(JunctionError, ValueError):
@@ -250,14 +251,7 @@ class TrainConfig:
         the file lacks because it was written before the setting existed reads as its old value
         (:data:`ADDED_SETTINGS`), any other as its default."""
         path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"{path} is missing (is {path.parent} a run directory?)") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ConfigError(f"{path}: not a readable JSON file ({exc})") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"{path}: expected a JSON object, got {type(data).__name__}")
+        data = read_json(path, ConfigError, missing=f"{path} is missing (is {path.parent} a run directory?)")
         try:
             return cls._from_dict(fill_added_settings(data), path)
         except ConfigError:

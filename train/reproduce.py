@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 
 from env.task.curriculum import EVEN_KAPPA
+from sumo_net import jsonio
 from sumo_net.errors import JunctionError, UsageError
 from train.config import (
     ADDED_SETTINGS,
@@ -117,14 +118,8 @@ def _drop_unset_added(data: dict) -> None:
 
 
 def read_json(path: Path) -> dict:
-    """A JSON object from ``path``; a damaged file is an error naming it."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ReproduceError(f"{path}: not valid JSON ({exc}); remove it to recompute") from None
-    if not isinstance(data, dict):
-        raise ReproduceError(f"{path}: expected a JSON object")
-    return data
+    """A JSON object from ``path``; a missing or damaged file is an error naming it."""
+    return jsonio.read_json(path, ReproduceError)
 
 
 def _write_json(path: Path, data: dict) -> None:

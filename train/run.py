@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from sumo_net.errors import JunctionError, UsageError
+from sumo_net.jsonio import read_json
 from train.checkpoint import ALLOW_PICKLE_HELP
 from train.config import CURRICULA, IMPORTED_LAYOUTS, PAPER_ITERATIONS, VEC_KINDS, ConfigError, TrainConfig
 from train.overrides import apply_overrides, parse_overrides
@@ -200,12 +201,10 @@ def default_scenarios(layout: str) -> Path:
 
 def _run_scenarios(run_dir: Path) -> Path:
     path = run_dir / "run.json"
-    try:
-        return Path(json.loads(path.read_text(encoding="utf-8"))["scenarios"])
-    except FileNotFoundError:
-        raise ConfigError(f"{path} is missing (is {run_dir} a run directory?)") from None
-    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
-        raise ConfigError(f"{path}: unreadable or without 'scenarios' ({type(exc).__name__}: {exc})") from None
+    data = read_json(path, ConfigError, missing=f"{path} is missing (is {run_dir} a run directory?)")
+    if not isinstance(data.get("scenarios"), str):
+        raise ConfigError(f"{path}: without 'scenarios' (the set's directory)")
+    return Path(data["scenarios"])
 
 
 def _new_run(args) -> tuple[Path, TrainConfig, Path]:
