@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -171,11 +170,3 @@ def _strip_generated_header(path: Path, layout: Layout, tiles: int | None) -> No
         note = f"<!-- sumo-junction-rl layout {layout.to_dict()} tiles={tiles}, netconvert {SUMO_VERSION} -->"
         text = text[:start] + note + text[end:]
     path.write_text(text, encoding="utf-8")
-
-
-def copy_net(layout: Layout, dest: Path, tiles: int | None = None) -> Path:
-    """Build (cached) and copy the net to ``dest`` (atomically)."""
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(dest) as tmp:
-        shutil.copyfile(build_net(layout, tiles), tmp)
-    return dest

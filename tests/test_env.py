@@ -20,12 +20,13 @@ import numpy as np
 import pytest
 import shapely
 import sumolib.geomhelper as gh
+from kernel_calls import to_frame
 from shapely.geometry import Polygon
 
 from env.adapters.junction_env import JunctionEnv
 from env.adapters.registration import IDS, register_envs
 from env.physics.collision import corners
-from env.physics.coordinates import to_frame, wrap_angle
+from env.physics.coordinates import wrap_angle
 from env.physics.dynamics import VEHICLE1, center_pose
 from env.physics.road import scenario_road
 from env.task.config import EnvConfig

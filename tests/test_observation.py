@@ -14,22 +14,22 @@ import math
 import numpy as np
 import pytest
 import shapely
+from kernel_calls import rectangles_overlap, target_blocks, to_frame
 from shapely.geometry import Polygon, box
 
 from env.physics import kernels
-from env.physics.collision import corners, outside, rectangles_overlap
+from env.physics.collision import corners, outside
 from env.physics.coordinates import (
     centre_to_front,
     front_to_centre,
     heading_to_sumo_angle,
     sumo_angle_to_heading,
     sumo_to_centre,
-    to_frame,
     wrap_angle,
 )
 from env.physics.road import PathBatch, RoadGeometry
 from env.task.config import RewardConfig
-from env.task.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS, target_blocks
+from env.task.observation import BLOCKS, LAYOUT, N_FUTURE, N_TARGETS
 from env.task.reward import BONUS, REWARD_TERMS, TERMS, info, step_reward, terminal_table, total
 from env.task.termination import CODE, OUTCOMES, dynamics_violated, goal_reached, outcome, timed_out
 
@@ -58,17 +58,17 @@ def test_layout_blocks_are_contiguous_and_129_long():
     assert names[LAYOUT.slices["targets_future_2"].start + 3 * 4 + 2] == "targets_future_2[3].v"
 
 
-def test_layout_view_and_future_mask():
-    obs = np.arange(2 * 129, dtype=np.float32).reshape(2, 129)
+def test_layout_view_and_drop_future():
+    obs = np.arange(1, 2 * 129 + 1, dtype=np.float32).reshape(2, 129)
     np.testing.assert_array_equal(LAYOUT.view(obs, "goal"), obs[:, 19:23])
     drop = np.array([[False, True, False, True], [True, True, True, True]])
-    mask = LAYOUT.future_mask(drop)
-    assert mask.shape == (2, 129)
+    mask = LAYOUT.drop_future(np.ones((2, 129), np.float32), drop)
     for e in range(2):
         for i in range(1, N_FUTURE + 1):
             expected = 0.0 if drop[e, i - 1] else 1.0
             assert np.all(LAYOUT.view(mask, f"targets_future_{i}")[e] == expected)
         np.testing.assert_array_equal(mask[e, : LAYOUT.slices["targets_future_1"].start], 1.0)
+    np.testing.assert_array_equal(LAYOUT.drop_future(obs.copy(), drop), obs * mask)
 
 
 # ---------------------------------------------------------------- coordinates
@@ -448,7 +448,7 @@ def test_relative_target_headings_do_not_jump_for_oncoming_traffic():
 
 def test_layout_offsets_names_and_mask_from_the_blocks() -> None:
     """A layout built afresh from the blocks (the module's is built at import): offsets, the 129 names
-    of ``names()`` in block order, and the float32 dropout mask."""
+    of ``names()`` in block order, and the dropout of named future blocks."""
     from env.task.observation import BLOCKS, ObservationLayout
 
     lay = ObservationLayout(BLOCKS)
@@ -474,8 +474,9 @@ def test_layout_offsets_names_and_mask_from_the_blocks() -> None:
     ]  # fmt: skip
     assert names[29:33] == ["targets_now[0].x", "targets_now[0].y", "targets_now[0].v", "targets_now[0].heading"]
     assert names[-1] == "targets_future_4[4].heading" and len(set(names)) == 129
-    mask = lay.future_mask(np.array([[1, 0, 0, 1], [0, 0, 0, 0]]))  # ints: truthy means dropped
+    mask = lay.drop_future(np.ones((2, 129), np.float32), np.array([[True, False, False, True], [False] * 4]))
     assert mask.dtype == np.float32 and mask.shape == (2, 129)
     assert mask[0, lay.slices["targets_future_1"]].sum() == 0 and mask[0, lay.slices["targets_future_4"]].sum() == 0
     assert mask[0].sum() == 129 - 40 and mask[1].sum() == 129
-    assert lay.future_mask(np.ones(4, dtype=bool)).shape == (129,)
+    everyone = lay.drop_future(np.ones((2, 129), np.float32), np.ones((1, 4), dtype=bool))  # one row for all envs
+    assert everyone[:, lay.slices["targets_future_1"].start :].sum() == 0 and everyone.sum() == 2 * 49

@@ -9,8 +9,6 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from env.physics import kernels
-
 
 def corners(cx, cy, yaw, length, width) -> np.ndarray:
     """Corners (..., 4, 2) of rectangles centred at (cx, cy) with heading ``yaw`` [rad]."""
@@ -23,25 +21,6 @@ def corners(cx, cy, yaw, length, width) -> np.ndarray:
     x = np.asarray(cx)[..., None] + np.asarray(c)[..., None] * lx - np.asarray(s)[..., None] * ly
     y = np.asarray(cy)[..., None] + np.asarray(s)[..., None] * lx + np.asarray(c)[..., None] * ly
     return np.stack([x, y], axis=-1)
-
-
-def rectangles_overlap(a_pose: np.ndarray, a_size: np.ndarray, b_pose: np.ndarray, b_size: np.ndarray) -> np.ndarray:
-    """Separating-axis test of rectangle a against rectangles b (:func:`env.physics.kernels.overlap_one`).
-
-    Args:
-        a_pose: (E, 3) [x, y, yaw]; a_size: (2,) or (E, 2) [length, width].
-        b_pose: (E, M, 3); b_size: (E, M, 2).
-
-    Returns:
-        (E, M) bool, True where the rectangles overlap (touching counts).
-    """
-    a_pose = np.ascontiguousarray(a_pose, dtype=np.float64)
-    b_pose = np.ascontiguousarray(b_pose, dtype=np.float64)
-    a_size = np.ascontiguousarray(np.broadcast_to(a_size, (*a_pose.shape[:-1], 2)), dtype=np.float64)
-    b_size = np.ascontiguousarray(np.broadcast_to(b_size, (*b_pose.shape[:-1], 2)), dtype=np.float64)
-    out = np.empty(b_pose.shape[:-1], dtype=bool)
-    kernels.overlap_many(a_pose, a_size, b_pose, b_size, out)
-    return out
 
 
 def outside(area, pts: np.ndarray) -> np.ndarray:

@@ -56,9 +56,3 @@ RELATIVE_HEADING_MIN = kernels.RELATIVE_HEADING_MIN
 def wrap_from(a, lo):
     """Wrap to [lo, lo + 2 pi)."""
     return lo + np.mod(a - lo, 2 * np.pi)
-
-
-def to_frame(dx, dy, yaw):
-    """Rotate world offsets (dx, dy) into a frame with heading ``yaw`` (broadcasting)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return c * dx + s * dy, -s * dx + c * dy

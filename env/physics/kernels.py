@@ -1,8 +1,8 @@
 """The step's hot math, written once as compiled scalar kernels (numba) and looped over envs.
 
-One implementation serves E = 1 and E = 512: the public functions of ``env/physics/dynamics.py``,
-``env/physics/road.py`` (:class:`~env.physics.road.PathBatch`), ``env/task/observation.py`` and
-``env/physics/collision.py`` call these kernels, and :class:`env.task.core.JunctionCore` calls the two fused ones
+One implementation serves E = 1 and E = 512: the public functions of ``env/physics/dynamics.py`` and
+``env/physics/road.py`` (:class:`~env.physics.road.PathBatch`) call these kernels (tests call the
+target-block and rectangle kernels alone), and :class:`env.task.core.JunctionCore` calls the two fused ones
 (:func:`apply_actions`, :func:`observe_geometry`) once per vector step. The kernels perform the
 IEEE operations of the numpy code they replace, in the same order where numpy's order is
 defined (element-wise operations, sequential sums of a few terms), so observations compare
@@ -362,13 +362,6 @@ def target_block_one(cx, cy, yaw, states, present, out, d2):
 
 
 @njit(cache=True)
-def target_blocks_many(ego_xy, ego_yaw, states, present, out):
-    d2 = np.empty(states.shape[2])
-    for e in range(states.shape[0]):
-        target_block_one(ego_xy[e, 0], ego_xy[e, 1], ego_yaw[e], states[e], present[e], out[e], d2)
-
-
-@njit(cache=True)
 def overlap_one(ax, ay, ayaw, al, aw, bx, by, byaw, bl, bw):
     """Separating-axis test of two rectangles (centre, heading, length, width); touching counts.
     Pairs whose bounding circles are apart are decided without the axis test."""
@@ -390,24 +383,6 @@ def overlap_one(ax, ay, ayaw, al, aw, bx, by, byaw, bl, bw):
     if abs(dx * cb + dy * sb) > lb + la * cab + wa * sab:
         return False
     return not abs(-dx * sb + dy * cb) > wb + la * sab + wa * cab
-
-
-@njit(cache=True)
-def overlap_many(a_pose, a_size, b_pose, b_size, out):
-    for e in range(b_pose.shape[0]):
-        for j in range(b_pose.shape[1]):
-            out[e, j] = overlap_one(
-                a_pose[e, 0],
-                a_pose[e, 1],
-                a_pose[e, 2],
-                a_size[e, 0],
-                a_size[e, 1],
-                b_pose[e, j, 0],
-                b_pose[e, j, 1],
-                b_pose[e, j, 2],
-                b_size[e, j, 0],
-                b_size[e, j, 1],
-            )
 
 
 @njit(cache=True)

@@ -15,8 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from env.physics import kernels
-
 
 @dataclass(frozen=True)
 class Block:
@@ -64,14 +62,6 @@ class ObservationLayout:
     def view(self, obs: np.ndarray, name: str) -> np.ndarray:
         return obs[..., self.slices[name]]
 
-    def future_mask(self, drop: np.ndarray) -> np.ndarray:
-        """(E, size) multiplicative mask from (E, N) booleans: drop[e, i-1] zeroes future state i."""
-        drop = np.asarray(drop, dtype=bool)
-        mask = np.ones((*drop.shape[:-1], self.size), dtype=np.float32)
-        for i in range(1, N_FUTURE + 1):
-            mask[..., self.slices[f"targets_future_{i}"]] = np.where(drop[..., i - 1 : i], 0.0, 1.0)
-        return mask
-
     def drop_future(self, obs: np.ndarray, drop: np.ndarray) -> np.ndarray:
         """Zero, in place, future state i of every target where ``drop[e, i-1]`` (obs (E, size),
         drop (E, N) or (1, N) for all envs); returns ``obs``."""
@@ -117,27 +107,3 @@ class ObservationLayout:
 
 LAYOUT = ObservationLayout()
 assert LAYOUT.size == 129, LAYOUT.size
-
-
-def target_blocks(ego_xy: np.ndarray, ego_yaw: np.ndarray, states: np.ndarray, present: np.ndarray) -> np.ndarray:
-    """The 100 target values for each env (the kernel :func:`env.physics.kernels.target_block_one`).
-
-    Args:
-        ego_xy: (E, 2) ego centre [m]; ego_yaw: (E,) [rad].
-        states: (E, N+1, M, 4) target [x, y, v, heading], now first; present: (E, N+1, M).
-
-    Returns:
-        (E, N+1, 5, 4): per time (now, +1..+N) the 5 nearest (by current distance) targets in the
-        ego frame, heading in [-3pi/4, 5pi/4); absent entries are zero.
-    """
-    states = np.ascontiguousarray(states, dtype=np.float64)
-    e, h = states.shape[:2]
-    out = np.empty((e, h, N_TARGETS, TARGET_FIELDS))
-    kernels.target_blocks_many(
-        np.ascontiguousarray(ego_xy, dtype=np.float64),
-        np.ascontiguousarray(ego_yaw, dtype=np.float64),
-        states,
-        np.ascontiguousarray(present, dtype=np.bool_),
-        out,
-    )
-    return out
