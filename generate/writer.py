@@ -16,6 +16,7 @@ from generate.sampling import GeneratorSettings, Sampler
 from generate.scenario import MANIFEST, NET_FILE, SCHEMA, Scenario, manifest_dict, write_routes
 from sumo_net.build import build_net
 from sumo_net.errors import JunctionError
+from sumo_net.jsonio import read_json
 from sumo_net.layout import LAYOUTS
 
 
@@ -32,10 +33,9 @@ SET_ENTRIES = frozenset({MANIFEST, NET_FILE, "routes"})
 def is_scenario_set(path: Path) -> bool:
     """``path`` holds a manifest of our schema, or nothing but the entries of a set."""
     try:
-        data = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
-        if isinstance(data, dict) and data.get("schema") == SCHEMA:
+        if read_json(path / MANIFEST, ValueError).get("schema") == SCHEMA:
             return True
-    except (OSError, ValueError):
+    except ValueError:  # no manifest, or not ours
         pass
     names = {p.name for p in path.iterdir()}
     return MANIFEST in names and names <= SET_ENTRIES

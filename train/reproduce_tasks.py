@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import fcntl
 import io
-import json
 import os
 import shutil
 import tarfile
@@ -23,6 +22,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from generate.scenario import MANIFEST, scenario_set_hash
+from sumo_net.errors import JunctionError
+from sumo_net.jsonio import read_json
 
 EVAL_FILE = "eval-test.json"
 
@@ -122,7 +123,7 @@ def _policy_iteration(spec: str) -> int | None:
     from train.callbacks import checkpoint_dir
 
     state = checkpoint_dir(Path(spec)) / "state.json"
-    return json.loads(state.read_text())["iteration"] if state.exists() else None
+    return read_json(state, JunctionError)["iteration"] if state.exists() else None
 
 
 def evaluate(
@@ -175,7 +176,7 @@ def evaluate(
     if spec in ("ttc", "random"):
         curriculum = spec
     else:
-        curriculum = json.loads(Path(spec, "config.json").read_text())["curriculum"]
+        curriculum = read_json(Path(spec, "config.json"), JunctionError)["curriculum"]
     report = {
         "policy": spec,
         "scenarios": set_path,

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sumo_net.jsonio import read_json
+
 METHODS = ("none", "c1", "c2")
 BASELINES = ("ttc", "random")
 LABELS = {"none": "PPO", "c1": "Curriculum 1", "c2": "Curriculum 2", "ttc": "TTC", "random": "Random"}
@@ -332,8 +334,8 @@ def write_table(table: dict, out_dir: Path) -> None:
     changed (``table.json``'s ``command``, the command that wrote it, does not count)."""
     path = out_dir / "table.json"
     try:
-        old = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        old = read_json(path, ValueError)
+    except ValueError:  # none yet, or unreadable: written anew
         old = None
     same = isinstance(old, dict) and {k: v for k, v in old.items() if k not in _PROVENANCE} == {
         k: v for k, v in json.loads(json.dumps(table)).items() if k not in _PROVENANCE
