@@ -64,6 +64,7 @@ def main() -> int:
     if not args.files.exists():
         ap.error(f"--files: {args.files} does not exist (the ZAM set lies in ../shared/data/commonroad)")
 
+    from env.adapters.adapter import effective_config
     from env.targets.trajectories import shared_bank
     from env.task.config import EnvConfig
     from generate.commonroad import import_set
@@ -95,7 +96,7 @@ def main() -> int:
 
     # the bank of the imported set: every row read from the tracks, written to its cache
     sset = load_scenario_set(zam)
-    bank = shared_bank(sset, EnvConfig())
+    bank = shared_bank(sset, effective_config(EnvConfig(), sset))  # the set's 14.7 s episodes
     bank.fill(range(len(sset.scenarios)), save=True)
     disk = bank.path.stat().st_size if bank.path is not None and bank.path.exists() else 0
     set_bytes = sum(p.stat().st_size for p in Path(zam).rglob("*") if p.is_file() and ".cache" not in p.parts)
