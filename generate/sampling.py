@@ -21,12 +21,13 @@ import numpy as np
 import sumolib.geomhelper as gh
 from shapely.geometry import Polygon
 
+from generate.layouts import LAYOUTS
 from generate.scenario import DIRECTIONS, Ego, Goal, Scenario, Target, VType
 from sumo_net.geometry import GeometryError, read_net, route_lanes
 from sumo_net.layout import Layout
 
 #: Paper's set sizes: (scenarios, test scenarios) per layout.
-PAPER_COUNTS = {"four-way": (2000, 600), "t-junction": (544, 164)}
+PAPER_COUNTS = {kind: f.paper_counts for kind, f in LAYOUTS.items() if f.paper_counts}
 #: [m/s] the T-junction ego's start speed: the paper's T-junction egos start "with different velocities"
 #: without a range; its one stated range is the targets' [5, 10] (the public ZAM_Tjunction-1_42_T-1's ego: 5.6)
 T_EGO_SPEED = (5.0, 10.0)

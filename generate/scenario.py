@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
+from generate.layouts import GENERATED
 from sumo_net.errors import JunctionError
 from sumo_net.jsonio import read_json
 from sumo_net.layout import Layout, LayoutError
@@ -390,7 +391,7 @@ class MapLayout:
         lay = cls(**data)
         if not (isinstance(lay.kind, str) and lay.kind and lay.kind.replace("-", "").replace("_", "").isalnum()):
             raise LayoutError(f"kind must be a name of letters, digits, '-' and '_', got {lay.kind!r}")
-        if lay.kind in ("four-way", "t-junction"):
+        if lay.kind in GENERATED:
             raise LayoutError(f"kind {lay.kind!r} is a generated layout's; name the imported map otherwise")
         return lay
 

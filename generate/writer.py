@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from generate.layouts import LAYOUTS as LAYOUT_FACTS
 from generate.paths import OutputPathError, check_output_dir, pid_alive
 from generate.sampling import GeneratorSettings, Sampler
 from generate.scenario import MANIFEST, NET_FILE, SCHEMA, Scenario, manifest_dict, write_routes
@@ -75,7 +76,7 @@ def check_set_output(out: Path, force: bool) -> Path:
 
 
 def id_prefix(layout: str) -> str:
-    return {"four-way": "fw", "t-junction": "tj"}[layout]
+    return LAYOUT_FACTS[layout].id_prefix
 
 
 def sample_set(settings: GeneratorSettings, net_file: Path, progress: Iterable[int] | None = None) -> list[Scenario]:

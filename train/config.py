@@ -9,6 +9,7 @@ from pathlib import Path
 
 from env.task.config import EnvConfig
 from env.task.curriculum import C2Config
+from generate.layouts import LAYOUTS
 from sumo_net.atomic import atomic_write
 from sumo_net.config_io import from_dict, is_finite_number
 from sumo_net.errors import JunctionError
@@ -19,14 +20,11 @@ class ConfigError(JunctionError, ValueError):
     """A ``config.json`` that cannot be read, or holds unknown keys or bad values (names the file)."""
 
 
-#: Paper Table II: iterations per layout.
-PAPER_ITERATIONS = {"four-way": 650, "t-junction": 600, "zam-tjunction": 600}
+#: Paper Table II: iterations per layout (generate/layouts.py).
+PAPER_ITERATIONS = {kind: f.paper_iterations for kind, f in LAYOUTS.items()}
 #: Layouts whose sets are imported, not generated (the paper's T-junction: CommonRoad's ZAM_Tjunction-1), with
 #: how to make the default set
-IMPORTED_LAYOUTS = {
-    "zam-tjunction": "import CommonRoad's ZAM_Tjunction-1 files (https://commonroad.in.tum.de/scenarios) with "
-    "`junction import-commonroad DIR --out {root} --train 380 --seed 0`, or pass the set's directory"
-}
+IMPORTED_LAYOUTS = {kind: f.import_hint for kind, f in LAYOUTS.items() if f.import_hint}
 CURRICULA = ("none", "c1", "c2")
 VEC_KINDS = ("batched", "workers", "subproc", "dummy")
 

@@ -16,27 +16,18 @@ from pathlib import Path
 
 import numpy as np
 
+from generate.layouts import LAYOUTS
 from sumo_net.jsonio import read_json
 
 METHODS = ("none", "c1", "c2")
 BASELINES = ("ttc", "random")
 LABELS = {"none": "PPO", "c1": "Curriculum 1", "c2": "Curriculum 2", "ttc": "TTC", "random": "Random"}
 COLORS = {"none": "tab:blue", "c1": "tab:orange", "c2": "tab:green", "ttc": "tab:purple", "random": "tab:gray"}
-#: The paper's success rates on the test split [%]. Its T-junction is CommonRoad's ZAM_Tjunction
-#: (``zam-tjunction``, imported); the generated ``t-junction`` is this project's own task, shown beside
-#: the same figures for comparison.
-PAPER_SUCCESS = {
-    "zam-tjunction": {"ttc": 90.85, "none": 92.68, "c1": 99.39, "c2": 99.39},
-    "t-junction": {"ttc": 90.85, "none": 92.68, "c1": 99.39, "c2": 99.39},
-    "four-way": {"ttc": 84.33, "none": 81.33, "c1": 92.66, "c2": 93.83},
-}
-#: The paper's convergence [env steps] ("start converging around"), per layout: its T-junction and
-#: four-way training-curve paragraphs.
-PAPER_CONVERGENCE = {
-    "zam-tjunction": {"none": "8.25 M", "c1": "6 M", "c2": "6 M"},
-    "t-junction": {"none": "8.25 M", "c1": "6 M", "c2": "6 M"},
-    "four-way": {"none": "9.25 M", "c1": "7.25 M", "c2": "8.5 M"},
-}
+#: The paper's success rates on the test split [%] and its convergence [env steps] ("start converging
+#: around", its training-curve paragraphs), per layout (generate/layouts.py). Its T-junction is CommonRoad's
+#: ZAM_Tjunction (``zam-tjunction``); the generated ``t-junction`` is shown beside the same figures.
+PAPER_SUCCESS = {kind: f.paper_success for kind, f in LAYOUTS.items()}
+PAPER_CONVERGENCE = {kind: f.paper_convergence for kind, f in LAYOUTS.items()}
 CONVERGENCE_TOLERANCE = 0.05
 #: Issue 12's acceptance: every goal direction of every run at this success rate or more (test split).
 DIRECTION_FLOOR = 0.80

@@ -27,6 +27,7 @@ import numpy as np
 from env.physics.dynamics import VEHICLE1
 from env.task.config import EnvConfig
 from env.task.observation import LAYOUT, N_TARGETS
+from generate.layouts import LAYOUTS
 
 
 @dataclass(frozen=True)
@@ -53,17 +54,7 @@ class TTCConfig:
 
 #: Settings tuned for a layout other than the generated ones, on that layout's train split only
 #: (``experiments/tune_ttc.py --wide``); a layout not listed drives with :class:`TTCConfig`'s defaults.
-LAYOUT_SETTINGS: dict[str, dict[str, float]] = {
-    # CommonRoad's ZAM_Tjunction (slow constant-speed traffic, 14.7 s episodes, a follower behind the ego):
-    # 98.67 % on 150 fit scenarios (defaults: 23.33 %), 100 % on val; results/ttc/tuning-zam.json
-    "zam-tjunction": {
-        "cruise_speed": 5.0,
-        "turn_speed": 6.0,
-        "ttc_threshold": 1.5,
-        "collision_radius": 3.5,
-        "max_accel": 2.5,
-    },
-}
+LAYOUT_SETTINGS: dict[str, dict[str, float]] = {kind: f.ttc_settings for kind, f in LAYOUTS.items() if f.ttc_settings}
 
 
 def ttc_config(layout: str | None = None) -> TTCConfig:

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from generate.layouts import LAYOUTS
+
 #: id -> the layout its scenario set must have; ZAMTJunction is the paper's T-junction (an imported CommonRoad set)
-IDS = {
-    "junction/FourWay-v0": "four-way",
-    "junction/TJunction-v0": "t-junction",
-    "junction/ZAMTJunction-v0": "zam-tjunction",
-}
+IDS = {f.gym_id: kind for kind, f in LAYOUTS.items()}
 
 
 def register_envs() -> None:
