@@ -70,7 +70,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
     old = paper.to_dict()
     del old["ppo"]["use_sde"], old["ppo"]["sde_sample_freq"], old["ppo"]["weight_decay"], old["ppo"]["lr_schedule"]
     del old["c1_ramp"], old["oversample_failures"], old["mid_start"], old["obs_noise"], old["env"]["ego_v_min"]
-    del old["snapshot_every"], old["env"]["goal_check"]
+    del old["snapshot_every"], old["env"]["goal_check"], old["env"]["traffic"]
     del old["c2"]["psi_min_speed"], old["env"]["reward"]["moving"], old["env"]["reward"]["moving_speed"]
     old["ppo"]["batch_size"] = 16384  # the whole batch was stored as its number when the table started
     assert config_hash(paper) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
@@ -92,6 +92,7 @@ def test_settings_added_later_keep_an_older_tables_hash():
         {"c2": {"psi_min_speed": 1.0}},
         {"env": {"reward": {"moving": 1.0}}},
         {"env": {"reward": {"moving_speed": 2.0}}},
+        {"env": {"traffic": "reactive"}},
     ):
         assert config_hash(from_dict(TrainConfig, _merged(paper.to_dict(), changed))) != config_hash(paper)
 
@@ -138,7 +139,7 @@ def test_baseline_reports_keep_their_hash_while_a_later_env_setting_is_unset():
     paper = from_dict(TrainConfig, {"env": {"reward": {"moving": 0.0}}, "c1_ramp": 0})
     for name in ("ttc", "random"):
         settings, digest = baseline_settings(name, paper)
-        env = {k: v for k, v in paper.env.to_dict().items() if k not in ("ego_v_min", "goal_check")}
+        env = {k: v for k, v in paper.env.to_dict().items() if k not in ("ego_v_min", "goal_check", "traffic")}
         env["reward"] = {k: v for k, v in env["reward"].items() if k not in ("moving", "moving_speed")}
         old = {**settings, "env": env}
         assert digest == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
@@ -146,6 +147,8 @@ def test_baseline_reports_keep_their_hash_while_a_later_env_setting_is_unset():
         assert baseline_settings(name, no_reverse)[1] != digest
         moving = from_dict(TrainConfig, {"env": {"reward": {"moving": 1.0}}})
         assert baseline_settings(name, moving)[1] != digest
+        reactive = from_dict(TrainConfig, {"env": {"traffic": "reactive", "reward": {"moving": 0.0}}})
+        assert baseline_settings(name, reactive)[1] != digest
 
 
 def test_numpy_scalars_are_finite_numbers_and_bools_nans_strings_are_not():

@@ -50,6 +50,7 @@ ADDED_SETTINGS = {
     ("c2", "psi_min_speed"): None,
     ("env", "reward", "moving"): 0.0,
     ("env", "reward", "moving_speed"): 1.0,
+    ("env", "traffic"): "replay",
 }
 
 

@@ -146,7 +146,8 @@ class Engine:
         (:meth:`set_mid_start`)."""
         sc = self.scenario_set.scenarios[i]
         road = self.road(i)
-        self.source.start(np.array([i]))
+        if not self.reactive:
+            self.source.start(np.array([i]))
         self.core.reset(e, road, sc.ego.s, sc.ego.speed, sc.goal.heading_tolerance)
         if sc.recorded is not None:
             self._start_recorded(e, sc, road)
@@ -154,6 +155,8 @@ class Engine:
         self.step_index[e] = 0
         if rng is not None and self.mid_start > 0 and rng.random() < self.mid_start:
             self._start_midway(e, sc, road, rng)
+        if self.reactive:
+            self.source.begin(e, i)
 
     def _start_recorded(self, e: int, sc: Scenario, road) -> None:
         """A CommonRoad scenario: the planning problem's exact start, its goal region; with
@@ -197,10 +200,28 @@ class Engine:
         core.t[e] = step * self.config.step_length
         self.step_index[e] = step
 
+    @property
+    def reactive(self) -> bool:
+        """The targets answer the ego (``EnvConfig.traffic="reactive"``, :mod:`env.targets.reactive`)."""
+        return getattr(self.source, "reactive", False)
+
+    def windows(self, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The targets' look-ahead windows of envs ``idx`` (default: all) at their current steps:
+        states (E', N+1, M, 4) and presence (E', N+1, M)."""
+        idx = np.arange(self.n) if idx is None else idx
+        if self.reactive:
+            return self.source.env_windows(idx)
+        return self.source.windows(self.scenario[idx], self.step_index[idx])
+
+    def ego_poses(self) -> np.ndarray:
+        """(E, 4) every ego's centre [x, y] [m], speed [m/s] and heading [rad]."""
+        x, b = self.core.x, self.core.params.b
+        return np.stack([x[:, 0] + b * np.cos(x[:, 4]), x[:, 1] + b * np.sin(x[:, 4]), x[:, 3], x[:, 4]], axis=1)
+
     def first_obs(self, idx: np.ndarray) -> np.ndarray:
         """(E', 129) observations of the envs ``idx`` at the start of their episodes."""
         s = self.scenario[idx]
-        states, present = self.source.windows(s, self.step_index[idx])
+        states, present = self.windows(idx)
         obs = self.core.observe(states, present, self.source.sizes(s), first=True, idx=idx).obs
         drop, _ = self.curriculum.drop(None)
         self.dropped[idx] = drop
@@ -215,7 +236,9 @@ class Engine:
         core.apply(act)
         self.step_index += 1
         s = self.scenario
-        states, present = self.source.windows(s, self.step_index)
+        if self.reactive:  # SUMO one step, each ego at its new pose: the targets answer it
+            self.source.advance(self.ego_poses())
+        states, present = self.windows()
         drop, bonus = self.curriculum.drop(act, speed=core.x[:, 3])
         bonus = bonus + reward.moving_bonus(self.config.reward, core.x[:, 3])
         res = core.observe(states, present, self.source.sizes(s), bonus=bonus)
@@ -242,6 +265,8 @@ class Engine:
         paper, whose ego always starts in its start lane, at its scenario's speed)."""
         if not 0.0 <= float(share) < 1.0:
             raise ValueError(f"mid_start must be in [0, 1), got {share}")
+        if share > 0 and self.reactive:
+            raise ValueError("mid_start needs traffic='replay': reactive targets start at their scenario's frame 0")
         self.mid_start = float(share)
 
     def set_weights(self, weights: dict[str, float] | None) -> None:

@@ -21,7 +21,7 @@ from gymnasium.vector.utils import batch_space
 from gymnasium.vector.vector_env import AutoresetMode
 
 from env.adapters.adapter import Engine, check_reset_args, effective_config
-from env.targets import BankSource
+from env.targets import make_source
 from env.task.actions import check_actions
 from env.task.config import EnvConfig
 from env.task.curriculum import Curriculum, resolve_curriculum
@@ -57,7 +57,7 @@ class JunctionVectorEnv(VectorEnv):
             raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")
         self.num_envs = int(num_envs)
         self.curriculum = resolve_curriculum(curriculum, evaluation)
-        self.targets = BankSource(self.scenario_set, self.config)
+        self.targets = make_source("bank", self.scenario_set, self.config, n_envs=self.num_envs)
         self.engine = Engine(
             self.scenario_set, self.pool, split, self.num_envs, self.curriculum, self.config, self.targets
         )

@@ -164,7 +164,7 @@ class JunctionEnv(gym.Env):
         if not self._started:
             raise RuntimeError("target_window() before reset(); call reset() first")
         eng = self._engine
-        states, present = self.targets.windows(eng.scenario, eng.step_index)
+        states, present = eng.windows()
         return states[0].copy(), present[0].copy()
 
     def target_sizes(self) -> np.ndarray:

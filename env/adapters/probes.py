@@ -31,7 +31,7 @@ def constant_speed_outcome(env, scenario_id: str) -> tuple[str, int]:
         core.prev_accel[0] = 0.0
         core.t[0] = k * dt
         eng.step_index[0] = k
-        states, present = eng.source.windows(eng.scenario, eng.step_index)
+        states, present = eng.windows()
         code = int(core.observe(states, present, sizes).code[0])
         if code:
             return OUTCOMES[code], k

@@ -21,7 +21,7 @@ from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from env.adapters.adapter import Engine, effective_config
-from env.targets import BankSource
+from env.targets import make_source
 from env.task import reward
 from env.task.actions import check_actions
 from env.task.config import EnvConfig
@@ -54,7 +54,7 @@ class BatchedJunctionVecEnv(VecEnv):
             raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")
         self.curriculum = resolve_curriculum(curriculum, evaluation)
         self.render_mode = None
-        self.targets = BankSource(self.scenario_set, self.config, cache=cache)
+        self.targets = make_source("bank", self.scenario_set, self.config, n_envs=n_envs, cache=cache)
         self.engine = Engine(self.scenario_set, self.pool, split, n_envs, self.curriculum, self.config, self.targets)
         super().__init__(n_envs, self.engine.observation_space, self.engine.action_space)
         for i in self.engine.pool_index.tolist():

@@ -21,6 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
+from env.targets.reactive import ReactiveSource, reactive_error
 from env.targets.traffic import RecordedTraffic, SumoTraffic
 from env.targets.trajectories import TrajectoryBank, shared_bank
 from env.task.config import EnvConfig
@@ -163,11 +164,22 @@ class LiveSource:
 
 
 def make_source(
-    kind: str, scenario_set: ScenarioSet, config: EnvConfig, api: str = "libsumo"
-) -> BankSource | LiveSource:
-    """``"bank"`` (the default of every env) or ``"live"``."""
+    kind: str, scenario_set: ScenarioSet, config: EnvConfig, api: str = "libsumo", n_envs: int = 1, cache: bool = True
+) -> BankSource | LiveSource | ReactiveSource:
+    """``"bank"`` (the default of every env) or ``"live"``; with ``config.traffic="reactive"`` a
+    :class:`env.targets.reactive.ReactiveSource` of ``n_envs`` envs (``kind`` must then be ``"bank"``, the
+    default: reactive targets are always a live simulation)."""
+    if config.traffic == "reactive":
+        why = reactive_error(scenario_set)
+        if why:
+            raise ValueError(why)
+        if kind != "bank":
+            raise ValueError(f"targets={kind!r} replays SUMO; with traffic='reactive' leave targets at its default")
+        return ReactiveSource(scenario_set, config, n_envs, api=api)
+    if n_envs != 1 and kind == "live":
+        raise ValueError(f"a live SUMO source runs one env, got n_envs={n_envs}")
     if kind == "bank":
-        return BankSource(scenario_set, config, api=api)
+        return BankSource(scenario_set, config, cache=cache, api=api)
     if kind == "live":
         return LiveSource(scenario_set, config, api=api)
     raise ValueError(f"targets must be 'bank' or 'live', got {kind!r}")

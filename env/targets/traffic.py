@@ -48,6 +48,10 @@ class SumoTraffic:
         sumo_binary: binary for traci (``"sumo"`` or ``"sumo-gui"``).
     """
 
+    #: SUMO's ``--collision.action``: ``warn`` reports a collision and changes nothing (replay targets never
+    #: meet the ego inside SUMO; the project's own checks judge the ego)
+    COLLISION_ACTION = "warn"
+
     def __init__(
         self,
         net_file: str | Path,
@@ -112,7 +116,7 @@ class SumoTraffic:
             "--collision.check-junctions",
             "true",
             "--collision.action",
-            "warn",
+            self.COLLISION_ACTION,
             "--time-to-teleport",
             "-1",
             "--seed",

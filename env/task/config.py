@@ -6,6 +6,9 @@ from dataclasses import asdict, dataclass, field
 
 from sumo_net.config_io import from_dict, is_finite_number
 
+#: The target-traffic modes (``EnvConfig.traffic``).
+TRAFFIC = ("replay", "reactive")
+
 
 @dataclass(frozen=True)
 class RewardConfig:
@@ -62,6 +65,12 @@ class EnvConfig:
     # ego's centre in the goal region) or "strict" (also inside the goal's time and speed windows);
     # generated sets have neither window and ignore it
     goal_check: str = "position"
+    #: "replay" (the paper's, the default): targets drive their SUMO trajectories blind to the ego, which
+    #: is not a SUMO vehicle, and the future states are ground truth. "reactive": the ego is a SUMO vehicle
+    #: placed at its KS1 pose each step, so targets brake behind it and yield to it by the net's right of
+    #: way; their future states are then a constant-velocity prediction (docs/environment.md). Generated
+    #: sets only: CommonRoad sets' obstacles are recorded
+    traffic: str = "replay"
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -73,6 +82,8 @@ class EnvConfig:
             raise ValueError("time_out and step_length must be positive")
         if self.goal_check not in ("position", "strict"):
             raise ValueError(f"goal_check must be 'position' or 'strict', got {self.goal_check!r}")
+        if self.traffic not in TRAFFIC:
+            raise ValueError(f"traffic must be one of {', '.join(TRAFFIC)}, got {self.traffic!r}")
         if not -50.0 <= self.ego_v_min <= 0.0:  # also refuses NaN
             raise ValueError(f"ego_v_min must be a speed in [-50, 0] m/s: {self.ego_v_min}")
 
