@@ -7,6 +7,7 @@ nothing, on one net and on a tiled one.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -152,3 +153,41 @@ def test_reactive_config_errors(tmp_path: Path):
     zam = import_set(files, tmp_path / "zam", n_train=2, seed=0)
     with pytest.raises(ValueError, match="replay-only"):
         JunctionEnv(zam, config=REACTIVE)
+
+
+@pytest.mark.slow
+def test_cli_train_and_eval_in_reactive_traffic(tmp_path: Path, fourway_set: Path):
+    """``--set env.traffic=reactive`` trains on reactive traffic (stored in the run's config); ``junction eval``
+    evaluates in the run's traffic, or the one its ``--set`` asks for, and its report says which."""
+    from cli_helpers import junction
+
+    from train.report_io import read_report
+
+    tiny = ["--envs", "2", "--n-steps", "32", "--batch-size", "32", "--no-progress"]
+    r = junction("train", "--scenarios", fourway_set, "--iterations", "1", "--out", tmp_path, "--name", "re", *tiny,
+                 "--set", "env.traffic=reactive")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    run = tmp_path / "re"
+    assert json.loads((run / "config.json").read_text())["env"]["traffic"] == "reactive"
+    out = tmp_path / "eval.json"
+    r = junction("eval", run, "--scenarios", fourway_set, "--limit", "2", "--out", out, "--set", "env.time_out=3")
+    assert r.returncode != 0 and "only env.traffic=replay|reactive can be set" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    r = junction("eval", run, "--scenarios", fourway_set, "--limit", "2", "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert read_report(out)["traffic"] == "reactive" and "reactive traffic" in r.stdout
+
+
+def test_eval_traffic_setting(fourway_set: Path):
+    from sumo_net.errors import UsageError
+    from train.evaluate import eval_traffic, evaluate_chunk
+
+    assert eval_traffic([]) is None
+    assert eval_traffic(["env.traffic=reactive"]) == "reactive"
+    for bad in (["env.traffic=blind"], ["env.time_out=3"], ["env.traffic"]):
+        with pytest.raises(UsageError, match="eval --set"):
+            eval_traffic(bad)
+    ids = ["fw-00000", "fw-00001"]
+    rows = evaluate_chunk("ttc", str(fourway_set), ids, traffic="reactive")
+    assert [r["scenario"] for r in rows] == ids
+    assert all(r["outcome"] in ("goal", "collision", "off_road", "dynamics", "time_out") for r in rows)

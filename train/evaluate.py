@@ -50,6 +50,15 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "the per-episode rows go beside it, in X.episodes.jsonl",
     )
     p.add_argument("--record", type=Path, help="save every episode to this directory")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="env.traffic=MODE",
+        help="the target traffic to evaluate in: env.traffic=replay (the run's own, default) or env.traffic=reactive "
+        "(targets answer the ego); the rest of the task is the run's",
+    )
     p.add_argument("--allow-pickle", action="store_true", help=ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_eval)
 
@@ -62,10 +71,14 @@ def evaluate_chunk(
     record: str | None = None,
     env_config=None,
     allow_pickle: bool = False,
+    traffic: str | None = None,
 ) -> list[dict]:
     """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each.
     ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines;
-    ``allow_pickle``: see :class:`train.policies.RunPolicy`."""
+    ``allow_pickle``: see :class:`train.policies.RunPolicy`; ``traffic``: ``EnvConfig.traffic`` to
+    evaluate in instead of the task's own."""
+    import dataclasses
+
     import torch
 
     from train.policies import load_policy
@@ -77,6 +90,8 @@ def evaluate_chunk(
 
         layout = load_scenario_set(scenarios).layout.kind
     policy, curriculum, config = load_policy(spec, seed, env_config, layout=layout, allow_pickle=allow_pickle)
+    if traffic is not None:
+        config = dataclasses.replace(config, traffic=traffic)
     return evaluate_policy(policy, curriculum, config, scenarios, ids, record)
 
 
@@ -221,6 +236,24 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     return out
 
 
+def eval_traffic(overrides: list[str]) -> str | None:
+    """The traffic mode ``junction eval --set`` asks for (None: the task's own); only ``env.traffic``
+    can be set, since the rest of the task is the run's."""
+    from env.task.config import TRAFFIC
+
+    traffic = None
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if key.strip() != "env.traffic" or not sep:
+            raise UsageError(
+                f"eval --set {item!r}: only env.traffic=replay|reactive can be set (the task is the run's)"
+            )
+        if value.strip() not in TRAFFIC:
+            raise UsageError(f"eval --set {item!r}: env.traffic must be one of {', '.join(TRAFFIC)}")
+        traffic = value.strip()
+    return traffic
+
+
 def run_eval(args: argparse.Namespace) -> int:
     from generate.scenario import load_scenario_set
 
@@ -228,6 +261,7 @@ def run_eval(args: argparse.Namespace) -> int:
         raise UsageError("give either RUN_DIR or --policy ttc|random")
     spec = args.policy or str(args.run_dir)
     allow_pickle = bool(getattr(args, "allow_pickle", False))
+    traffic = eval_traffic(getattr(args, "overrides", []))
     snapshot = None
     try:
         sset = load_scenario_set(args.scenarios)
@@ -261,12 +295,16 @@ def run_eval(args: argparse.Namespace) -> int:
     chunks = [ids[i::workers] for i in range(workers)]
     record = str(args.record) if args.record else None
     if workers == 1:
-        results = evaluate_chunk(spec, str(args.scenarios), ids, args.seed, record, allow_pickle=allow_pickle)
+        results = evaluate_chunk(
+            spec, str(args.scenarios), ids, args.seed, record, allow_pickle=allow_pickle, traffic=traffic
+        )
     else:
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             futures = [
-                pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record, None, allow_pickle)
+                pool.submit(
+                    evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record, None, allow_pickle, traffic
+                )
                 for i, c in enumerate(chunks)
             ]
             results = [r for f in futures for r in f.result()]
@@ -280,14 +318,20 @@ def run_eval(args: argparse.Namespace) -> int:
     if args.run_dir is not None:
         report["curriculum"] = run_policy.curriculum
         report["iteration"] = run_policy.state["iteration"]
+        report["traffic"] = traffic or run_policy.config.env.traffic
     else:
         report["curriculum"] = args.policy
+        report["traffic"] = traffic or "replay"
     out.parent.mkdir(parents=True, exist_ok=True)
     write_report(out, report)  # the summary and X.episodes.jsonl
     o = report["outcomes"]
     print(
         f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
-        f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}"
+        f"{len(results)} ("
+        + ", ".join(f"{k} {v}" for k, v in o.items())
+        + ")"
+        + (f", {report['traffic']} traffic" if report["traffic"] != "replay" else "")
+        + f"; report {out}"
     )
     for g, sub in report.get("by_goal", {}).items():
         failures = ", ".join(f"{k} {v}" for k, v in sub["outcomes"].items() if k != "goal" and v)

@@ -174,8 +174,11 @@ def evaluate(
         r["goal"] = direction[r["scenario"]]
     if spec in ("ttc", "random"):
         curriculum = spec
+        traffic = (env_config or {}).get("traffic", "replay")
     else:
-        curriculum = json.loads(Path(spec, "config.json").read_text())["curriculum"]
+        run_config = json.loads(Path(spec, "config.json").read_text())
+        curriculum = run_config["curriculum"]
+        traffic = run_config.get("env", {}).get("traffic", "replay")
     report = {
         "policy": spec,
         "scenarios": set_path,
@@ -185,6 +188,7 @@ def evaluate(
         **summarize(results),
         "results": results,
         "curriculum": curriculum,
+        "traffic": traffic,
         "iteration": iteration,
         "policy_hash": policy_hash,
     }

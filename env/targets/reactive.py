@@ -99,6 +99,7 @@ class ReactiveTraffic(SumoTraffic):
         super().__init__(
             net, config.max_targets, config.lookahead, config.step_length, api=api, sumo_binary=sumo_binary
         )
+        self._origin_list = self.origins.tolist()
         self.ego_size = (float(ego_size[0]), float(ego_size[1]))
         m = config.max_targets
         self.now = np.zeros((n_envs, m, 4))  # [x, y, v, heading] in the tile's own frame (tile 0's)
@@ -121,14 +122,19 @@ class ReactiveTraffic(SumoTraffic):
 
     # ------------------------------------------------------------ episodes
     def _clear(self, e: int) -> None:
-        sumo = self._sumo
-        alive = set(sumo.vehicle.getIDList()) | set(sumo.simulation.getPendingVehicles())
+        """Remove tile ``e``'s vehicles (those SUMO has not removed already: arrived at their route's end)."""
+        vehicle, error = self._sumo.vehicle, self._sumo.TraCIException
         for vid in self._tile_ids[e]:
-            if vid in alive:
-                sumo.vehicle.unsubscribe(vid)
-                sumo.vehicle.remove(vid)
-        if self._ego[e] in alive:
-            sumo.vehicle.remove(self._ego[e])
+            try:  # a pending vehicle's subscription would break the next step: unsubscribe first
+                vehicle.unsubscribe(vid)
+                vehicle.remove(vid)
+            except error:  # gone (arrived), or never added (absent from the whole replay)
+                pass
+        if self._ego[e] is not None:
+            try:
+                vehicle.remove(self._ego[e])
+            except error:
+                pass
         self._tile_ids[e], self._tile_lengths[e], self._ego[e] = [], [], None
 
     def _route(self, edges: list[str]) -> str:
@@ -241,19 +247,23 @@ class ReactiveTraffic(SumoTraffic):
         results = sumo.vehicle.getAllSubscriptionResults()
         c = sumo.constants
         pos, ang, spd, invalid = c.VAR_POSITION, c.VAR_ANGLE, c.VAR_SPEED, c.INVALID_DOUBLE_VALUE
-        now, here = self.now, self.here
+        envs, slots, rows = [], [], []
         for e, (ids, lengths) in enumerate(zip(self._tile_ids, self._tile_lengths, strict=True)):
-            ox, oy = self.origins[e]
+            ox, oy = self._origin_list[e]
             for slot, (vid, length) in enumerate(zip(ids, lengths, strict=True)):
                 r = results.get(vid)
-                if not r or r[spd] == invalid:
-                    now[e, slot] = 0.0
-                    here[e, slot] = False
+                if not r or r[spd] == invalid:  # pending, or gone: absent
                     continue
                 x, y = r[pos]
                 cx, cy, heading = sumo_to_centre(x - ox, y - oy, r[ang], length)
-                now[e, slot] = (cx, cy, r[spd], heading)
-                here[e, slot] = True
+                envs.append(e)
+                slots.append(slot)
+                rows.append((cx, cy, r[spd], heading))
+        self.now[:] = 0.0
+        self.here[:] = False
+        if rows:
+            self.now[envs, slots] = rows
+            self.here[envs, slots] = True
 
     def windows(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States (E', N+1, M, 4), now first, and presence (E', N+1, M) of envs ``idx``: now as SUMO
