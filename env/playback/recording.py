@@ -241,6 +241,8 @@ class EpisodeRecorder(gym.Wrapper):
             "step_length": base.config.step_length,
             "lookahead": base.config.lookahead,
             "path_resolution": base.config.path_resolution,
+            # replay: targets blind to the ego; reactive: they answered it (the states are what they did)
+            "traffic": base.config.traffic,
             "steps": len(rows["reward"]),
             "outcome": outcome,
             "total_reward": float(np.sum(arrays["reward"])),
