@@ -29,7 +29,8 @@ class JunctionEnv(gym.Env):
         render_mode: None or ``"rgb_array"`` (a top-down frame, see :mod:`env.playback.render`).
         targets: ``"bank"`` (default: the set's trajectory bank, see :mod:`env.targets`; any number
             of envs per process) or ``"live"`` (a running SUMO simulation; libsumo allows one per
-            process).
+            process). With ``config.traffic="reactive"`` leave it at ``"bank"``: the targets are then a
+            running simulation in which the ego is a SUMO vehicle (:mod:`env.targets.reactive`).
 
     ``reset(options={"scenario": id})`` starts scenario ``id`` of this env's split (another
     split's id is refused unless ``options["any_split"]`` is true). ``step`` accepts what

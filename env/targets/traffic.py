@@ -51,8 +51,6 @@ class SumoTraffic:
     #: SUMO's ``--collision.action``: ``warn`` reports a collision and changes nothing (replay targets never
     #: meet the ego inside SUMO; the project's own checks judge the ego)
     COLLISION_ACTION = "warn"
-    #: SUMO's ``--collision.check-junctions``
-    CHECK_JUNCTIONS = "true"
 
     def __init__(
         self,
@@ -116,7 +114,7 @@ class SumoTraffic:
             "--no-warnings",
             "true",
             "--collision.check-junctions",
-            self.CHECK_JUNCTIONS,
+            "true",
             "--collision.action",
             self.COLLISION_ACTION,
             "--time-to-teleport",
