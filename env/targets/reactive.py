@@ -74,6 +74,9 @@ class ReactiveTraffic(SumoTraffic):
     """
 
     COLLISION_ACTION = "none"
+    #: nothing reads SUMO's collision reports here: checking inside junctions cost 20 % of a SUMO step at
+    #: 128 tiles (3.7 against 4.5 ms, CPU clock)
+    CHECK_JUNCTIONS = "false"
 
     def __init__(
         self,

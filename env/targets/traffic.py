@@ -51,6 +51,8 @@ class SumoTraffic:
     #: SUMO's ``--collision.action``: ``warn`` reports a collision and changes nothing (replay targets never
     #: meet the ego inside SUMO; the project's own checks judge the ego)
     COLLISION_ACTION = "warn"
+    #: SUMO's ``--collision.check-junctions`` (reports only; it never changes how vehicles move)
+    CHECK_JUNCTIONS = "true"
 
     def __init__(
         self,
@@ -114,7 +116,7 @@ class SumoTraffic:
             "--no-warnings",
             "true",
             "--collision.check-junctions",
-            "true",
+            self.CHECK_JUNCTIONS,
             "--collision.action",
             self.COLLISION_ACTION,
             "--time-to-teleport",
