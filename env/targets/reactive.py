@@ -74,8 +74,8 @@ class ReactiveTraffic(SumoTraffic):
     """
 
     COLLISION_ACTION = "none"
-    #: nothing reads SUMO's collision reports here: checking inside junctions cost 20 % of a SUMO step at
-    #: 128 tiles (3.7 against 4.5 ms, CPU clock)
+    #: nothing reads SUMO's collision reports here, so SUMO need not look for them inside junctions (at 128
+    #: tiles: 3.7 against 4.5 ms a step once, 6.0 against 6.0 ms in a second run: within the load's noise)
     CHECK_JUNCTIONS = "false"
 
     def __init__(
