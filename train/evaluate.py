@@ -55,6 +55,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="evaluate a run or agent on a set of another layout than the one it was trained on (the report "
         "names both)",
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="env.traffic=MODE",
+        help="the target traffic to evaluate in: env.traffic=replay (the run's own, default) or env.traffic=reactive "
+        "(targets answer the ego); the rest of the task is the run's",
     )
     p.add_argument("--allow-pickle", action="store_true", help=ALLOW_PICKLE_HELP)
     p.set_defaults(func=run_eval)
@@ -68,10 +75,14 @@ def evaluate_chunk(
     record: str | None = None,
     env_config=None,
     allow_pickle: bool = False,
+    traffic: str | None = None,
 ) -> list[dict]:
     """Run the scenarios ``ids`` once each with ``spec``'s policy; one result dict each.
     ``env_config`` (an ``EnvConfig``) is the task of the ``ttc`` and ``random`` baselines;
-    ``allow_pickle``: see :class:`train.run_policy.RunPolicy`."""
+    ``allow_pickle``: see :class:`train.run_policy.RunPolicy`; ``traffic``: ``EnvConfig.traffic`` to
+    evaluate in instead of the task's own."""
+    import dataclasses
+
     import torch
 
     from train.policies import load_policy
@@ -83,6 +94,8 @@ def evaluate_chunk(
 
         layout = load_scenario_set(scenarios).layout.kind
     policy, curriculum, config = load_policy(spec, seed, env_config, layout=layout, allow_pickle=allow_pickle)
+    if traffic is not None:
+        config = dataclasses.replace(config, traffic=traffic)
     return evaluate_policy(policy, curriculum, config, scenarios, ids, record)
 
 
@@ -227,6 +240,24 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     return out
 
 
+def eval_traffic(overrides: list[str]) -> str | None:
+    """The traffic mode ``junction eval --set`` asks for (None: the task's own); only ``env.traffic``
+    can be set, since the rest of the task is the run's."""
+    from env.task.config import TRAFFIC
+
+    traffic = None
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if key.strip() != "env.traffic" or not sep:
+            raise UsageError(
+                f"eval --set {item!r}: only env.traffic=replay|reactive can be set (the task is the run's)"
+            )
+        if value.strip() not in TRAFFIC:
+            raise UsageError(f"eval --set {item!r}: env.traffic must be one of {', '.join(TRAFFIC)}")
+        traffic = value.strip()
+    return traffic
+
+
 def run_eval(args: argparse.Namespace) -> int:
     from generate.scenario import load_scenario_set
 
@@ -234,6 +265,7 @@ def run_eval(args: argparse.Namespace) -> int:
         raise UsageError("give either RUN_DIR or --policy ttc|random")
     spec = args.policy or str(args.run_dir)
     allow_pickle = bool(getattr(args, "allow_pickle", False))
+    traffic = eval_traffic(getattr(args, "overrides", []))
     snapshot = None
     try:
         sset = load_scenario_set(args.scenarios)
@@ -268,12 +300,16 @@ def run_eval(args: argparse.Namespace) -> int:
     chunks = [ids[i::workers] for i in range(workers)]
     record = str(args.record) if args.record else None
     if workers == 1:
-        results = evaluate_chunk(spec, str(args.scenarios), ids, args.seed, record, allow_pickle=allow_pickle)
+        results = evaluate_chunk(
+            spec, str(args.scenarios), ids, args.seed, record, allow_pickle=allow_pickle, traffic=traffic
+        )
     else:
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             futures = [
-                pool.submit(evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record, None, allow_pickle)
+                pool.submit(
+                    evaluate_chunk, spec, str(args.scenarios), c, args.seed + i, record, None, allow_pickle, traffic
+                )
                 for i, c in enumerate(chunks)
             ]
             results = [r for f in futures for r in f.result()]
@@ -289,14 +325,20 @@ def run_eval(args: argparse.Namespace) -> int:
         if trained and trained != sset.layout.kind:
             report["trained_on"] = trained  # --zero-shot
         report["iteration"] = run_policy.state["iteration"]
+        report["traffic"] = traffic or run_policy.config.env.traffic
     else:
         report["curriculum"] = args.policy
+        report["traffic"] = traffic or "replay"
     out.parent.mkdir(parents=True, exist_ok=True)
     write_report(out, report)  # the summary and X.episodes.jsonl
     o = report["outcomes"]
     print(
         f"{report['policy']} on {args.scenarios} [{args.split}]: success {report['success_rate']:.2%} of "
-        f"{len(results)} (" + ", ".join(f"{k} {v}" for k, v in o.items()) + f"); report {out}"
+        f"{len(results)} ("
+        + ", ".join(f"{k} {v}" for k, v in o.items())
+        + ")"
+        + (f", {report['traffic']} traffic" if report["traffic"] != "replay" else "")
+        + f"; report {out}"
     )
     for g, sub in report.get("by_goal", {}).items():
         failures = ", ".join(f"{k} {v}" for k, v in sub["outcomes"].items() if k != "goal" and v)

@@ -175,8 +175,11 @@ def evaluate(
         r["goal"] = direction[r["scenario"]]
     if spec in ("ttc", "random"):
         curriculum = spec
+        traffic = (env_config or {}).get("traffic", "replay")
     else:
-        curriculum = read_json(Path(spec, "config.json"), JunctionError)["curriculum"]
+        run_config = read_json(Path(spec, "config.json"), JunctionError)
+        curriculum = run_config["curriculum"]
+        traffic = run_config.get("env", {}).get("traffic", "replay")
     report = {
         "policy": spec,
         "scenarios": set_path,
@@ -186,6 +189,7 @@ def evaluate(
         **summarize(results),
         "results": results,
         "curriculum": curriculum,
+        "traffic": traffic,
         "iteration": iteration,
         "policy_hash": policy_hash,
     }

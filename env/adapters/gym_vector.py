@@ -19,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 from gymnasium.vector.vector_env import AutoresetMode
 
 from env.adapters.adapter import Engine, StepInfo, check_reset_args, effective_config
-from env.targets import BankSource
+from env.targets import make_source
 from env.task import reward
 from env.task.actions import check_actions
 from env.task.config import EnvConfig
@@ -65,7 +65,7 @@ class JunctionVectorEnv(VectorEnv):
             raise ScenarioError(f"{self.scenario_set.root}: split {split!r} has no scenarios")
         self.num_envs = int(num_envs)
         self.curriculum = resolve_curriculum(curriculum, evaluation)
-        self.targets = BankSource(self.scenario_set, self.config)
+        self.targets = make_source("bank", self.scenario_set, self.config, n_envs=self.num_envs)
         self.engine = Engine(
             self.scenario_set, self.pool, split, self.num_envs, self.curriculum, self.config, self.targets
         )

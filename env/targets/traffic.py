@@ -48,6 +48,12 @@ class SumoTraffic:
         sumo_binary: binary for traci (``"sumo"`` or ``"sumo-gui"``).
     """
 
+    #: SUMO's ``--collision.action``: ``warn`` reports a collision and changes nothing (replay targets never
+    #: meet the ego inside SUMO; the project's own checks judge the ego)
+    COLLISION_ACTION = "warn"
+    #: SUMO's ``--collision.check-junctions`` (reports only; it never changes how vehicles move)
+    CHECK_JUNCTIONS = "true"
+
     def __init__(
         self,
         net_file: str | Path,
@@ -110,9 +116,9 @@ class SumoTraffic:
             "--no-warnings",
             "true",
             "--collision.check-junctions",
-            "true",
+            self.CHECK_JUNCTIONS,
             "--collision.action",
-            "warn",
+            self.COLLISION_ACTION,
             "--time-to-teleport",
             "-1",
             "--seed",
