@@ -55,6 +55,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="evaluate a run or agent on a set of another layout than the one it was trained on (the report "
         "names both)",
+    )
+    p.add_argument(
         "--set",
         dest="overrides",
         action="append",
