@@ -26,15 +26,19 @@ def main(roots: list[str]) -> int:
         sset = load_scenario_set(root)
         bank = shared_bank(sset, config)
         bank.fill(np.arange(len(sset.scenarios)))
-        st, pr = bank.states, bank.present  # (S, H, M, 4), (S, H, M)
-        h = st.shape[1]
         print(f"{root}: {len(sset.scenarios)} scenarios")
-        for k in range(1, config.lookahead + 1):
-            now, later = st[:, : h - k], st[:, k:]
-            ok = pr[:, : h - k] & pr[:, k:]
-            px = now[..., 0] + now[..., 2] * np.cos(now[..., 3]) * k * dt
-            py = now[..., 1] + now[..., 2] * np.sin(now[..., 3]) * k * dt
-            err = np.hypot(px - later[..., 0], py - later[..., 1])[ok]
+        errors: dict[int, list[np.ndarray]] = {k: [] for k in range(1, config.lookahead + 1)}
+        for i in range(len(sset.scenarios)):  # one scenario's dense frames at a time (the bank is compact)
+            st, pr = bank.dense(i)  # (H, M, 4), (H, M)
+            h = st.shape[0]
+            for k in errors:
+                now, later = st[: h - k], st[k:]
+                ok = pr[: h - k] & pr[k:]
+                px = now[..., 0] + now[..., 2] * np.cos(now[..., 3]) * k * dt
+                py = now[..., 1] + now[..., 2] * np.sin(now[..., 3]) * k * dt
+                errors[k].append(np.hypot(px - later[..., 0], py - later[..., 1])[ok])
+        for k, parts in errors.items():
+            err = np.concatenate(parts)
             p95, p99 = np.percentile(err, [95, 99])
             print(f"  {k * dt:.1f} s ahead: mean {err.mean():.3f} m, p95 {p95:.3f}, p99 {p99:.3f}, max {err.max():.3f}")
     return 0

@@ -319,8 +319,8 @@ class ReactiveSource:
 
     def begin(self, e: int, i: int) -> None:
         """Env ``e`` begins an episode of scenario ``i`` (set index)."""
-        bank = self.bank
-        self.traffic.begin(e, self.scenario_set.scenarios[i], bank.states[i], bank.present[i])
+        states, present = self.bank.dense(i)  # the compact bank's frames of scenario i, as dense arrays
+        self.traffic.begin(e, self.scenario_set.scenarios[i], states, present)
 
     def advance(self, ego: np.ndarray) -> None:
         self.traffic.advance(ego)
