@@ -16,17 +16,18 @@ positions at the vehicle centre (:mod:`env.physics.coordinates` converts to SUMO
 Version 1 files (before the scenario-set hash) are refused with a message to re-record them:
 without the hash a replay cannot tell whether a scenario set is the one recorded.
 Files are written atomically (a temporary file in the same directory, then a link/rename),
-so a reader never sees a half-written episode.
+so a reader never sees a half-written episode. Every file is sealed with the SHA-256 of its bytes
+(:mod:`sumo_net.integrity`), checked before numpy parses it; files written before the seal are checked
+by zip's CRC of every member instead.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
 import time
-import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +40,7 @@ from generate.paths import pid_alive
 from generate.scenario import scenario_set_hash, target_ids
 from sumo_net.config_io import is_finite_number
 from sumo_net.errors import JunctionError
+from sumo_net.integrity import IntegrityError, check_zip, seal
 
 FORMAT = "sumo-junction-rl/episode"
 VERSION = 2  # 2: the header holds ``scenario_set_hash``
@@ -276,8 +278,10 @@ def save_episode(directory: Path, header: dict, arrays: dict[str, np.ndarray]) -
     fd, tmp = tempfile.mkstemp(prefix=f"{PARTIAL}{os.getpid()}-{header['scenario']}-", suffix=".npz.tmp", dir=directory)
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; an episode is an ordinary file
+        buf = io.BytesIO()
+        np.savez_compressed(buf, header=np.array(json.dumps(header)), **arrays)
         with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, header=np.array(json.dumps(header)), **arrays)
+            f.write(seal(buf.getvalue()))  # every byte covered by a SHA-256 (sumo_net.integrity)
             f.flush()
             os.fsync(f.fileno())
         for k in range(100_000):
@@ -318,6 +322,10 @@ def load_episode(path: str | Path) -> Episode:
     if not path.is_file():
         raise EpisodeFormatError(f"{path}: no such episode file")
     try:
+        check_zip(path)  # before numpy parses anything: a flipped bit is found, not loaded
+    except (IntegrityError, OSError) as exc:
+        raise EpisodeFormatError(f"{path}: truncated or corrupt episode file ({exc})") from None
+    try:
         with np.load(path, allow_pickle=False) as data:
             names = set(data.files)
             if "header" not in names:
@@ -330,21 +338,7 @@ def load_episode(path: str | Path) -> Episode:
             arrays = {k: data[k] for k in FIELDS}
     except EpisodeFormatError:
         raise
-    except (
-        zipfile.BadZipFile,
-        zlib.error,
-        EOFError,
-        OSError,
-        ValueError,
-        KeyError,
-        TypeError,
-        UnicodeDecodeError,
-        NotImplementedError,
-        RuntimeError,
-        MemoryError,
-        OverflowError,
-        IndexError,
-    ) as exc:
+    except Exception as exc:  # numpy's parser (its tokenizer too) raises anything on crafted bytes: name the file
         raise EpisodeFormatError(f"{path}: truncated or corrupt episode file ({type(exc).__name__}: {exc})") from None
     _check_arrays(path, header, arrays)
     return Episode(path=path, header=header, **arrays)

@@ -12,8 +12,9 @@ A bank covers every scenario of its set; rows are filled on demand (:meth:`Traje
 It is stored as ``<set>/.cache/bank-<sha12>.npz``, where ``sha12`` is a hash of its key (see
 :func:`bank_key`): the set's content hash, the config fields that change the frames, SUMO's
 version and :data:`FORMAT_VERSION`. Another key is another file, so a changed set or config
-rebuilds; a file that cannot be read raises :class:`BankCacheError` naming it (delete it to
-rebuild). Where the set's directory is not writable the bank lives in memory only (one warning).
+rebuilds; a file that cannot be read, or whose bytes do not match the SHA-256 it is sealed with
+(:mod:`sumo_net.integrity`), raises :class:`BankCacheError` naming it (delete it to rebuild).
+Where the set's directory is not writable the bank lives in memory only (one warning).
 In one process envs of one set and key share one bank (:func:`shared_bank`).
 """
 
@@ -24,7 +25,6 @@ import json
 import math
 import warnings
 import weakref
-import zipfile
 from collections.abc import Callable, Iterable
 from importlib import metadata
 from pathlib import Path
@@ -35,6 +35,8 @@ from env.targets.traffic import SumoTraffic
 from env.task.config import EnvConfig
 from generate.scenario import ScenarioSet, read_tracks, scenario_set_hash
 from sumo_net.atomic import atomic_path
+from sumo_net.errors import JunctionError
+from sumo_net.integrity import check_zip, seal_file
 
 #: Bumped whenever the bank's arrays or their meaning change (old cache files are then ignored).
 FORMAT_VERSION = 1
@@ -42,7 +44,7 @@ FORMAT_VERSION = 1
 CACHE_DIR = ".cache"
 
 
-class BankCacheError(RuntimeError):
+class BankCacheError(JunctionError, RuntimeError):
     """A trajectory-bank cache file exists but cannot be read."""
 
 
@@ -195,6 +197,8 @@ class TrajectoryBank:
                     filled=self.filled,
                     ids=np.array(self.ids, dtype=str),
                 )
+                f.flush()
+                seal_file(tmp)  # the SHA-256 of every byte, checked before the next read parses it
         except OSError as exc:
             warnings.warn(
                 f"trajectory bank: cannot write its cache {self.path} ({exc.strerror or exc}); "
@@ -211,6 +215,7 @@ class TrajectoryBank:
         """Read the cache ``path``: rows this bank has not filled are taken from it. A file of
         another key (a hash collision of the name) is ignored; an unreadable one raises."""
         try:
+            check_zip(path)  # the seal (every member's CRC for a cache written before it) before numpy parses
             with np.load(path, allow_pickle=False) as data:
                 key = json.loads(str(data["key"]))
                 if key != self.key:
@@ -232,7 +237,7 @@ class TrajectoryBank:
                 self.filled |= take
                 if not merge:
                     self._dirty = False
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        except Exception as exc:  # numpy's parser raises anything on damaged bytes: name the file
             raise BankCacheError(
                 f"{path}: unreadable trajectory-bank cache ({type(exc).__name__}: {exc}); delete it and it is rebuilt"
             ) from None
