@@ -298,9 +298,53 @@ def _check_v2(ck: Path, path: Path, state: dict) -> None:
     if not isinstance(files, dict) or set(files) != set(required):
         raise CheckpointError(f"{path}: 'files' must list exactly {', '.join(required)}")
     _check_hashes(ck, path, files, FILES, required)
-    model = state.get("model")
-    if not isinstance(model, dict) or not all(k in model for k in ("n_updates", "observation_shape", "action_low")):
-        raise CheckpointError(f"{path}: 'model' must describe the spaces and updates")
+    _check_model(path, state.get("model"))
+    opt = state.get("optimizer")
+    if not (
+        isinstance(opt, dict)
+        and isinstance(opt.get("param_groups"), list)
+        and all(isinstance(g, dict) for g in opt["param_groups"])
+        and isinstance(opt.get("scalars"), dict)
+    ):
+        raise CheckpointError(f"{path}: 'optimizer' must hold 'param_groups' (objects) and 'scalars'")
+    norm = state.get("normalizer", {})
+    flags = ("norm_obs", "norm_reward")
+    numbers = ("clip_obs", "clip_reward", "gamma", "epsilon")
+    if not (
+        isinstance(norm, dict)
+        and (not norm or norm.get("class") in ("masked", "plain"))
+        and all(isinstance(norm.get(k), bool) for k in flags if norm)
+        and all(_finite(norm.get(k)) and norm[k] > 0 for k in numbers if norm)
+        and (not norm or norm["gamma"] <= 1)
+    ):
+        raise CheckpointError(f"{path}: 'normalizer' must give its class, flags and settings (finite, > 0)")
+
+
+def _finite(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_model(path: Path, model) -> None:
+    ok = isinstance(model, dict)
+    if ok:
+        n, shape = model.get("n_updates"), model.get("observation_shape")
+        low, high = model.get("action_low"), model.get("action_high")
+        ok = (
+            isinstance(n, int)
+            and not isinstance(n, bool)
+            and n >= 0
+            and isinstance(shape, list)
+            and len(shape) == 1
+            and all(isinstance(d, int) and not isinstance(d, bool) and 0 < d < 1_000_000 for d in shape)
+            and isinstance(low, list)
+            and isinstance(high, list)
+            and 0 < len(low) == len(high) < 1000
+            and all(_finite(v) for v in low + high)
+        )
+    if not ok:
+        raise CheckpointError(
+            f"{path}: 'model' must give the update count and the spaces (whole numbers, finite bounds)"
+        )
 
 
 def _check_legacy(ck: Path, path: Path, state: dict) -> None:
@@ -408,9 +452,6 @@ def read_normalizer_arrays(run_dir: Path, state: dict | None = None) -> tuple[di
         want |= {"obs_rms/mean", "obs_rms/var", "obs_rms/count"}
     if not isinstance(settings, dict) or settings.get("class") not in ("masked", "plain") or not want <= set(arrays):
         raise CheckpointError(f"{ck / NORM}: normaliser statistics missing or of an unknown kind")
-    for key in ("clip_obs", "clip_reward", "gamma", "epsilon"):
-        if not isinstance(settings.get(key), int | float) or isinstance(settings.get(key), bool):
-            raise CheckpointError(f"{ck / STATE}: normaliser setting {key!r} must be a number")
     return arrays, settings
 
 

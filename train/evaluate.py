@@ -221,6 +221,20 @@ def _check_request(args: argparse.Namespace, split: list[str]) -> Path:
     return out
 
 
+def _trained_layout(path: Path) -> str | None:
+    """The layout in a run's (or agent's) ``run.json``; None without the file."""
+    if not path.exists():
+        return None
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+        layout = info.get("layout")
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError) as exc:
+        raise UsageError(f"{path}: unreadable run.json ({type(exc).__name__}: {exc})") from None
+    if layout is not None and not isinstance(layout, str):
+        raise UsageError(f"{path}: 'layout' must be a layout name, got {layout!r}")
+    return layout
+
+
 def run_eval(args: argparse.Namespace) -> int:
     from generate.scenario import load_scenario_set
 
@@ -242,8 +256,7 @@ def run_eval(args: argparse.Namespace) -> int:
                 run_policy = load_policy(spec, allow_pickle=allow_pickle)[0]
             except JunctionError as exc:
                 raise type(exc)(str(exc).replace(spec, str(args.run_dir))) from None
-            info_file = args.run_dir / "run.json"
-            trained = json.loads(info_file.read_text()).get("layout") if info_file.exists() else None
+            trained = _trained_layout(args.run_dir / "run.json")
             if trained and trained != sset.layout.kind:
                 raise UsageError(
                     f"{args.run_dir} was trained on {trained} scenarios, {args.scenarios} is {sset.layout.kind}"

@@ -2,8 +2,9 @@
 
 An agent directory holds exactly:
 
-* ``agent.json``: format tag, curriculum, layout, iteration, normaliser settings, network shape and the
-  sha256 of ``weights.npz``;
+* ``agent.json``: format tag, curriculum, layout, iteration, normaliser settings, network shape, the
+  sha256 of ``weights.npz``, ``config.json`` and ``run.json``, and its own (``self_sha256``; agents exported
+  before release 0.4 have neither of the last two);
 * ``config.json``: the run's resolved :class:`train.config.TrainConfig` (plain JSON);
 * ``weights.npz``: the policy's tensors (``policy/...``), the normaliser's running mean and variance
   (``obs_rms/...``) and the bounds of the action space (``space/...``), as plain numeric arrays;
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import shutil
 import tempfile
 import types
@@ -102,8 +104,9 @@ def export_agent(run_dir: Path, dest: Path, layout: str | None = None, allow_pic
             "source": run_dir.name,
             "observation_shape": list(policy.observation_space.shape),
             "normalizer": {"enabled": pol.obs_rms is not None, "clip_obs": pol.clip_obs, "epsilon": pol.epsilon},
-            "sha256": {"weights.npz": _sha256(tmp / "weights.npz"), "config.json": _sha256(tmp / "config.json")},
+            "sha256": {name: _sha256(tmp / name) for name in ("weights.npz", "config.json", "run.json")},
         }
+        meta["self_sha256"] = _meta_sha256(meta)
         (tmp / "agent.json").write_text(json.dumps(meta, indent=1) + "\n")
         if dest.exists():
             shutil.rmtree(dest)
@@ -128,20 +131,71 @@ def _read_meta(root: Path) -> dict:
         raise AgentError(f"{root / 'agent.json'}: not JSON ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT or meta.get("version") != VERSION:
         raise AgentError(f"{root / 'agent.json'}: not a {FORMAT} v{VERSION} file")
-    for name, digest in meta.get("sha256", {}).items():
-        if name in AGENT_FILES and _sha256(root / name) != digest:
+    if "self_sha256" in meta and meta["self_sha256"] != _meta_sha256(meta):
+        raise AgentError(f"{root / 'agent.json'}: corrupt (its content does not match its own SHA-256)")
+    _check_meta(root / "agent.json", meta)
+    for name, digest in meta["sha256"].items():
+        if _sha256(root / name) != digest:
             raise AgentError(f"{root / name}: sha256 does not match agent.json (the file was changed)")
-    if set(meta.get("sha256", {})) != {"weights.npz", "config.json"}:
-        raise AgentError(f"{root / 'agent.json'}: sha256 must list weights.npz and config.json")
     return meta
+
+
+#: agent.json's keys; ``self_sha256`` (its own hash) and ``sha256["run.json"]`` since release 0.4
+META_KEYS = {"format", "version", "curriculum", "layout", "iteration", "timesteps", "source"}
+META_KEYS |= {"observation_shape", "normalizer", "sha256", "self_sha256"}
+
+
+def _meta_sha256(meta: dict) -> str:
+    body = {k: v for k, v in meta.items() if k != "self_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _count(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _check_meta(path: Path, meta: dict) -> None:
+    """Every field of agent.json of the right kind (so that no later read of it can fail)."""
+    unknown = sorted(set(meta) - META_KEYS)
+    if unknown:
+        raise AgentError(f"{path}: unknown field {unknown[0]!r}")
+    hashes, shape, norm = meta.get("sha256"), meta.get("observation_shape"), meta.get("normalizer")
+    problems = {
+        "sha256": not (
+            isinstance(hashes, dict)
+            and set(hashes) in ({"weights.npz", "config.json"}, {"weights.npz", "config.json", "run.json"})
+            and all(isinstance(v, str) for v in hashes.values())
+        ),
+        "iteration": not _count(meta.get("iteration")),
+        "timesteps": not _count(meta.get("timesteps")),
+        "observation_shape": not (
+            isinstance(shape, list) and len(shape) == 1 and all(_count(d) and 0 < d < 1_000_000 for d in shape)
+        ),
+        "normalizer": not (
+            isinstance(norm, dict)
+            and isinstance(norm.get("enabled"), bool)
+            and all(
+                isinstance(norm.get(k), int | float)
+                and not isinstance(norm.get(k), bool)
+                and math.isfinite(norm[k])
+                and norm[k] > 0
+                for k in ("clip_obs", "epsilon")
+            )
+        ),
+        "curriculum": not isinstance(meta.get("curriculum"), str),
+        "layout": not isinstance(meta.get("layout"), str | None),
+    }
+    bad = [k for k, wrong in problems.items() if wrong]
+    if bad:
+        raise AgentError(f"{path}: field {bad[0]!r} is missing or of the wrong kind")
 
 
 def _load_arrays(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (ValueError, OSError, EOFError) as exc:  # object arrays need pickle: refused
-        raise AgentError(f"{path}: not a plain numeric npz ({exc})") from None
+    except Exception as exc:  # object arrays need pickle: refused; numpy's parser raises anything on crafted bytes
+        raise AgentError(f"{path}: not a plain numeric npz ({type(exc).__name__}: {exc})") from None
 
 
 class ExportedPolicy:
@@ -180,7 +234,10 @@ class ExportedPolicy:
         if norm["enabled"]:
             if "obs_rms/mean" not in arrays or "obs_rms/var" not in arrays:
                 raise AgentError(f"{root / 'weights.npz'}: normaliser statistics missing")
-            self.obs_rms = types.SimpleNamespace(mean=arrays["obs_rms/mean"], var=arrays["obs_rms/var"])
+            mean, var = arrays["obs_rms/mean"], arrays["obs_rms/var"]
+            if mean.shape != tuple(meta["observation_shape"]) or var.shape != mean.shape or mean.dtype.kind != "f":
+                raise AgentError(f"{root / 'weights.npz'}: normaliser statistics of shape {mean.shape}, {var.shape}")
+            self.obs_rms = types.SimpleNamespace(mean=mean, var=var)
 
     @property
     def curriculum(self) -> str:

@@ -53,7 +53,7 @@ def _json(path: Path) -> object:
         raise PlotInputError(f"{path}: is a directory, expected a JSON file") from None
     except OSError as exc:
         raise PlotInputError(f"{path}: cannot read it ({exc.strerror or exc})") from None
-    except (UnicodeDecodeError, ValueError) as exc:
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise PlotInputError(f"{path}: malformed JSON ({exc})") from None
 
 
@@ -69,6 +69,10 @@ def load_report(path: Path) -> dict:
         raise PlotInputError(f"{path}: is a {data['schema']} file, not an eval report (junction eval writes those)")
     if not isinstance(data, dict):
         raise PlotInputError(f"{path}: not an eval report (a JSON {type(data).__name__}, expected an object)")
+    from train.report_io import summary_intact
+
+    if not summary_intact(data):
+        raise PlotInputError(f"{path}: corrupt (its content does not match its own SHA-256 in 'summary_sha256')")
     for key, ok in (
         ("layout", lambda v: isinstance(v, str)),
         ("success_rate", _rate),

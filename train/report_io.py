@@ -4,7 +4,8 @@
 
 - ``X.json``: everything but the per-episode rows (success rate, outcomes, per goal direction,
   pred statistics, the command...), plus ``episodes_file`` (the rows file's name, in the same
-  directory), ``episodes_sha256`` and ``episodes_rows``;
+  directory), ``episodes_sha256``, ``episodes_rows`` and ``summary_sha256`` (its own SHA-256, so a
+  flipped digit is found; reports written before release 0.4 have none);
 - ``X.episodes.jsonl``: one JSON object per episode (scenario, outcome, reward, length,
   mean_pred, goal), in evaluation order.
 
@@ -57,9 +58,20 @@ def write_report(path: str | Path, report: dict) -> Path:
     summary.update(
         episodes_file=rows_file.name, episodes_sha256=hashlib.sha256(data).hexdigest(), episodes_rows=len(rows)
     )
+    summary["summary_sha256"] = _summary_sha256(summary)
     atomic_write(rows_file, data)
     atomic_write(path, json.dumps(summary, indent=1) + "\n")
     return path
+
+
+def _summary_sha256(summary: dict) -> str:
+    body = {k: v for k, v in summary.items() if k != "summary_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def summary_intact(data: dict) -> bool:
+    """False if ``data`` (a summary) holds a ``summary_sha256`` that its content does not match."""
+    return "summary_sha256" not in data or data["summary_sha256"] == _summary_sha256(data)
 
 
 def _load_json(path: Path) -> dict:
@@ -67,10 +79,12 @@ def _load_json(path: Path) -> dict:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ReportError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise ReportError(f"{path}: not a readable JSON file ({exc})") from None
     if not isinstance(data, dict):
         raise ReportError(f"{path}: not an eval report (a JSON {type(data).__name__}, expected an object)")
+    if not summary_intact(data):
+        raise ReportError(f"{path}: corrupt (its content does not match its own SHA-256 in 'summary_sha256')")
     return data
 
 

@@ -156,5 +156,5 @@ def restore(model, arrays: dict[str, np.ndarray], info: dict, where: str) -> lis
         model._last_obs = arrays["model/last_obs"].copy()
         model._last_episode_starts = arrays["model/last_episode_starts"].copy()
         return [np.nan if r is None else float(r) for r in info["rewards10"]]
-    except (KeyError, TypeError, ValueError, IndexError, AttributeError, RuntimeError) as exc:
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, RuntimeError, OverflowError) as exc:
         raise ValueError(f"{where}: the saved episode and random states do not fit this run ({exc})") from None
