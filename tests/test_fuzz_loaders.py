@@ -3,7 +3,8 @@
 Each input either loads or raises the project's own error naming the file: ScenarioError
 (scenario sets, routes files), EpisodeFormatError (episodes), PlotInputError (eval reports given
 to ``junction plot``), ValueError naming the file (``config.json``). Never another exception
-type, never a hang. Derandomized and bounded (max_examples), so the suite takes seconds.
+type, never a hang. Derandomized and bounded (60 examples per test; ``JUNCTION_FUZZ_EXAMPLES=2000``
+for the long run, docs/reliability.md).
 The env is fuzzed against one real env (libsumo): a bad action raises ValueError and leaves
 the episode usable.
 """
@@ -11,6 +12,7 @@ the episode usable.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -28,7 +30,7 @@ from train.plot import PlotInputError, load_report
 pytestmark = pytest.mark.slow  # hundreds of derandomized examples per loader
 
 FUZZ = settings(
-    max_examples=60,
+    max_examples=int(os.environ.get("JUNCTION_FUZZ_EXAMPLES", "60")),
     deadline=None,
     derandomize=True,
     database=None,
