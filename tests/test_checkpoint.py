@@ -15,6 +15,7 @@ from run_helpers import untrained_run
 from train.checkpoint import (
     STATE,
     CheckpointError,
+    _json_sha256,
     checkpoint_dir,
     copy_run,
     load_model,
@@ -40,7 +41,10 @@ def _state(run) -> dict:
 
 
 def _write_state(run, **changes) -> None:
-    (checkpoint_dir(run) / STATE).write_text(json.dumps({**_state(run), **changes}))
+    """``state.json`` with ``changes``, its own SHA-256 recomputed (so the checks behind it are reached)."""
+    state = {**_state(run), **changes}
+    state["sha256"] = _json_sha256(state)
+    (checkpoint_dir(run) / STATE).write_text(json.dumps(state))
 
 
 def test_state_records_the_counters_and_every_file_hash(run):
@@ -63,8 +67,8 @@ def test_state_records_the_counters_and_every_file_hash(run):
         ({"timesteps": -1}, "'timesteps' must be a whole number, got -1"),
         ({"phase": -2}, "'phase' must be a whole number, got -2"),
         ({"phase": 1.0}, "'phase' must be a whole number, got 1.0"),
-        ({"files": []}, "'files' must be an object of SHA-256 hashes"),
-        ({"files": {"extra.bin": "0"}}, "unknown checkpoint file 'extra.bin'"),
+        ({"files": []}, "'files' must list exactly policy.safetensors, optimizer.safetensors, normalizer"),
+        ({"files": {"extra.bin": "0"}}, "'files' must list exactly policy.safetensors"),
     ],
 )
 def test_read_state_refuses_bad_counters_and_file_lists_naming_the_file(run, changes, message):
@@ -73,13 +77,14 @@ def test_read_state_refuses_bad_counters_and_file_lists_naming_the_file(run, cha
         read_state(run)
 
 
-def test_read_state_accepts_phase_minus_one_and_old_states_without_hashes(run):
+def test_read_state_accepts_phase_minus_one_and_refuses_a_changed_state(run):
     _write_state(run, phase=-1, iteration=0, timesteps=0)
     assert read_state(run)["phase"] == -1
     state = _state(run)
-    del state["files"]  # written before release 0.3
+    state["iteration"] = 1  # its own SHA-256 not recomputed: a flipped digit
     (checkpoint_dir(run) / STATE).write_text(json.dumps(state))
-    assert read_state(run)["iteration"] == 0
+    with pytest.raises(CheckpointError, match=r"state\.json: corrupt \(its content does not match its own SHA-256\)$"):
+        read_state(run)
 
 
 def test_read_state_names_what_is_missing_or_unreadable(run, tmp_path):
@@ -99,7 +104,7 @@ def test_read_state_names_what_is_missing_or_unreadable(run, tmp_path):
         CheckpointError, match=f"^no checkpoint to resume in {re.escape(str(ck))} \\(state.json missing"
     ):
         read_state(run)
-    with pytest.raises(CheckpointError, match=re.escape(str(tmp_path / "none" / "checkpoint" / "model.zip"))):
+    with pytest.raises(CheckpointError, match=re.escape(str(tmp_path / "none" / "checkpoint"))):
         load_model(tmp_path / "none", None)
 
 

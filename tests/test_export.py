@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from cli_helpers import junction
 
-from train.export import AGENT_FILES, AgentError, ExportedPolicy, export_agent
+from train.export import AGENT_FILES, AgentError, ExportedPolicy, _meta_sha256, export_agent
 from train.report_io import read_report
 
 pytestmark = pytest.mark.slow  # end to end: subprocess commands, training, kills
@@ -98,7 +98,7 @@ def test_a_foreign_file_is_refused_by_name(run_and_agent, tmp_path, fourway_set)
 
 
 def test_an_object_array_is_refused_even_with_a_matching_hash(run_and_agent, tmp_path):
-    """A shared agent whose author also fixed agent.json's hash: np.load(allow_pickle=False) refuses it."""
+    """A shared agent whose author also fixed agent.json's hashes: np.load(allow_pickle=False) refuses it."""
     agent = _copy(run_and_agent[1], tmp_path)
     with np.load(agent / "weights.npz", allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
@@ -106,6 +106,7 @@ def test_an_object_array_is_refused_even_with_a_matching_hash(run_and_agent, tmp
     np.savez(agent / "weights.npz", **arrays)
     meta = json.loads((agent / "agent.json").read_text())
     meta["sha256"]["weights.npz"] = hashlib.sha256((agent / "weights.npz").read_bytes()).hexdigest()
+    meta["self_sha256"] = _meta_sha256(meta)
     (agent / "agent.json").write_text(json.dumps(meta))
     with pytest.raises(AgentError, match=r"weights\.npz: not a plain numeric npz"):
         ExportedPolicy(agent)
@@ -118,6 +119,7 @@ def test_a_wrong_tensor_shape_is_refused(run_and_agent, tmp_path):
     (agent / "config.json").write_text(json.dumps(cfg))
     meta = json.loads((agent / "agent.json").read_text())
     meta["sha256"]["config.json"] = hashlib.sha256((agent / "config.json").read_bytes()).hexdigest()
+    meta["self_sha256"] = _meta_sha256(meta)
     (agent / "agent.json").write_text(json.dumps(meta))
     with pytest.raises(AgentError, match=r"weights\.npz: tensor .* has shape"):
         ExportedPolicy(agent)
