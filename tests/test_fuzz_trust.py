@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from test_fuzz_loaders import JSON, bytes_mutation, mutate
 
@@ -102,6 +102,13 @@ def _resume_loads(run: Path, cfg, venv) -> None:
     RunPolicy(run)
 
 
+def _changed(blob: bytes, mutations) -> bytes:
+    """``blob`` mutated; examples whose mutations cancel out (the same byte flipped twice) are skipped."""
+    new = mutate(blob, mutations)
+    assume(new != blob)
+    return new
+
+
 def _same_json(a: bytes, b: bytes) -> bool:
     try:
         return json.loads(a) == json.loads(b)
@@ -140,7 +147,7 @@ def test_fuzz_checkpoint_bytes(trained, tmp_path, which, mutations):
     copy = Path(shutil.copytree(run, tmp_path / "run", dirs_exist_ok=True))
     target = copy / "checkpoint" / which
     original = target.read_bytes()
-    target.write_bytes(mutate(original, mutations))
+    target.write_bytes(_changed(original, mutations))
     _refused(lambda: _resume_loads(copy, cfg, venv), target, original)
 
 
@@ -217,7 +224,7 @@ def test_fuzz_agent_bytes(trained, tmp_path, which, mutations):
     agent = Path(shutil.copytree(trained[1], tmp_path / "agent", dirs_exist_ok=True))
     target = agent / which
     original = target.read_bytes()
-    target.write_bytes(mutate(original, mutations))
+    target.write_bytes(_changed(original, mutations))
     _refused(lambda: ExportedPolicy(agent), target, original)
 
 
@@ -265,7 +272,7 @@ def test_fuzz_report_bytes(report, tmp_path, rows_file, mutations):
         shutil.copyfile(p, tmp_path / p.name)
     path = tmp_path / report.name
     target = rows_path(path) if rows_file else path
-    target.write_bytes(mutate(target.read_bytes(), mutations))
+    target.write_bytes(_changed(target.read_bytes(), mutations))
     if rows_file:  # the rows are hashed byte for byte in the summary
         _refused(lambda: read_report(path), target)
     else:  # the summary hashes its content: only whitespace may change
@@ -299,7 +306,7 @@ def test_fuzz_bank_cache_bytes(trained, bank_file, base_set, mutations):
     original = bank_file.read_bytes()
     sset = load_scenario_set(base_set)
     try:
-        bank_file.write_bytes(mutate(original, mutations))
+        bank_file.write_bytes(_changed(original, mutations))
         _refused(lambda: TrajectoryBank(sset, trained[2].env, cache=True), bank_file)
     finally:
         bank_file.write_bytes(original)
@@ -327,7 +334,7 @@ def test_fuzz_episode_bytes_never_load(episode_file, tmp_path, mutations):
     from env.playback.recording import EpisodeFormatError, load_episode
 
     bad = tmp_path / "ep.npz"
-    bad.write_bytes(mutate(episode_file.read_bytes(), mutations))
+    bad.write_bytes(_changed(episode_file.read_bytes(), mutations))
     with pytest.raises(EpisodeFormatError, match=str(bad).replace(".", r"\.")):
         load_episode(bad)
 
