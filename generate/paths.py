@@ -16,6 +16,7 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
+from sumo_net.atomic import pid_alive as pid_alive  # re-exported: the writers of sets and episodes
 from sumo_net.errors import JunctionError
 
 
@@ -79,14 +80,3 @@ def check_output_dir(path: str | Path, what: str = "output directory") -> Path:
         return path
     _writable_ancestor(path, what)
     return path
-
-
-def pid_alive(pid: int) -> bool:
-    """Whether process ``pid`` exists (temporaries named by a dead writer's pid are stale)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process
-        return True
-    return True

@@ -10,14 +10,17 @@ One helper for every writer of the project (``sumo_net`` is at the bottom of the
   :func:`complete_dir` finds the complete directory after a kill at any point of the swap.
 
 Files are fsynced before the rename and the parent directory after it, so that a power loss
-does not undo the order either. Temporary names start with ``.NAME.tmp-PID`` in the target's
-directory (``os.replace`` is atomic within one file system only).
+does not undo the order either. Temporaries are ``.NAME.tmp-PID-TOKEN`` in the target's directory
+(``os.replace`` is atomic within one file system only): unique per write, so two writers of one
+target (two processes, two threads, two hosts whose PIDs coincide) never share one. A later write
+removes only the temporaries of writers that are dead (and its own process's).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -52,8 +55,44 @@ def fsync_file(path: str | Path) -> None:
         os.close(fd)
 
 
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (temporaries named by a dead writer's pid are stale)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
 def _tmp_name(path: Path, tag: str = "tmp") -> Path:
-    return path.with_name(f".{path.name}.{tag}-{os.getpid()}")
+    return path.with_name(f".{path.name}.{tag}-{os.getpid()}-{secrets.token_hex(6)}")
+
+
+def _reserve(path: Path) -> Path:
+    """A new, empty temporary file beside ``path`` (created exclusively: no other writer has its name)."""
+    while True:
+        tmp = _tmp_name(path)
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+            return tmp
+        except FileExistsError:
+            continue
+
+
+#: The temporary directories this process is writing now (a nested or threaded write of one target
+#: must not remove another's).
+_HELD: set[Path] = set()
+
+
+def _stale(tmp: Path, prefix: str) -> bool:
+    """Whether ``tmp`` (named ``prefix + PID[-TOKEN]``) is left by a dead writer, or by this process and
+    no longer written."""
+    pid = tmp.name[len(prefix) :].split("-", 1)[0]
+    if not pid.isdigit():
+        return False  # not a name this module makes
+    return tmp not in _HELD if int(pid) == os.getpid() else not pid_alive(int(pid))
 
 
 @contextlib.contextmanager
@@ -66,9 +105,7 @@ def atomic_path(path: str | Path, overwrite: bool = True) -> Iterator[Path]:
     (a hard link, which never replaces; a plain rename after a check where links are unsupported).
     """
     path = Path(path)
-    tmp = _tmp_name(path)
-    with contextlib.suppress(FileNotFoundError):
-        tmp.unlink()
+    tmp = _reserve(path)
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
@@ -131,8 +168,10 @@ def _recover(path: Path) -> None:
         else:
             os.replace(old, path)
             fsync_dir(path.parent)
-    for stale in path.parent.glob(f".{path.name}.tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
+    prefix = f".{path.name}.tmp-"
+    for stale in path.parent.glob(prefix + "*"):
+        if stale.is_dir() and _stale(stale, prefix):  # a live writer's temporary is its own
+            shutil.rmtree(stale, ignore_errors=True)
 
 
 def _fsync_tree(root: Path) -> None:
@@ -155,7 +194,8 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     _recover(path)
     tmp = _tmp_name(path)
-    tmp.mkdir()
+    tmp.mkdir()  # exclusive: a name another writer holds raises (never shared)
+    _HELD.add(tmp)
     try:
         yield tmp
         os.chmod(tmp, 0o777 & ~_umask())
@@ -168,4 +208,5 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
         fsync_dir(path.parent)
         shutil.rmtree(old, ignore_errors=True)
     finally:
+        _HELD.discard(tmp)
         shutil.rmtree(tmp, ignore_errors=True)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -132,3 +134,49 @@ def test_atomic_write_without_overwrite_refuses_an_existing_file(tmp_path):
         atomic_write(path, b"second", overwrite=False)
     assert path.read_bytes() == b"first"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ep-000.npz"]
+
+
+def test_atomic_dir_removes_only_its_own_and_dead_writers_temporaries(tmp_path):
+    """A write of ``ck`` cleans up what killed writers left, never the temporary of a live one (another
+    process writing ``ck`` at the same time, or an outer write of this process)."""
+    target = tmp_path / "ck"
+    live = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"], stdin=subprocess.PIPE)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    try:
+        temps = {
+            "live": tmp_path / f".ck.tmp-{live.pid}-aaaa",
+            "dead": tmp_path / f".ck.tmp-{dead.pid}-bbbb",
+            "own_left": tmp_path / f".ck.tmp-{os.getpid()}-cccc",
+            "foreign": tmp_path / ".ck.tmp-notapid",
+        }
+        for t in temps.values():
+            t.mkdir()
+            (t / "a.bin").write_text("half")
+        with atomic_dir(target) as outer:
+            _write_version(tmp_path / "other", "x")  # another target's write: not ours to clean
+            _write_version(target, "inner")  # a nested write of the same target: the outer one is held
+            assert outer.is_dir()
+            for name in ("a.bin", "b.bin", "state.json"):
+                (outer / name).write_text(f"outer:{name}")
+        assert _version_of(target) == "outer"
+        assert temps["live"].is_dir() and (temps["live"] / "a.bin").read_text() == "half"
+        assert temps["foreign"].is_dir()
+        assert not temps["dead"].exists() and not temps["own_left"].exists()
+    finally:
+        live.stdin.close()
+        live.wait()
+    _write_version(target, "after")  # once the live writer has ended, its temporary is stale
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".ck.tmp-notapid", "ck", "other"]
+
+
+def test_two_writes_of_one_file_never_share_a_temporary(tmp_path):
+    """Before, the temporary was ``.NAME.tmp-PID``: a second write of one target in the same process (or on
+    another host whose PID coincides) took the same name, removed the first's file and broke its rename."""
+    path = tmp_path / "eval.json"
+    with atomic_path(path) as a, atomic_path(path) as b:
+        assert a != b and a.exists() and b.exists()
+        a.write_text("first")
+        b.write_text("second")
+    assert path.read_text() == "first"  # the outer write ends last and wins; neither failed
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["eval.json"]
