@@ -65,11 +65,51 @@ def test_rows_that_do_not_match_their_summary_are_refused_by_name(tmp_path):
 
 
 def test_a_summary_naming_a_file_elsewhere_is_refused(tmp_path):
+    from train.report_io import _summary_sha256
+
     out = write_report(tmp_path / "a.json", REPORT)
-    out.write_text(json.dumps({**json.loads(out.read_text()), "episodes_file": "../x.jsonl"}))
+    summary = {**json.loads(out.read_text()), "episodes_file": "../x.jsonl"}
+    out.write_text(json.dumps(summary))
+    with pytest.raises(ReportError, match=r"corrupt \(its content does not match its own SHA-256"):
+        read_report(out)  # a changed field, its hash not recomputed
+    out.write_text(json.dumps({**summary, "summary_sha256": _summary_sha256(summary)}))
     with pytest.raises(ReportError, match="'episodes_file' must name a file beside it"):
         read_report(out)
 
 
 def test_a_name_without_json_gets_the_suffix_appended(tmp_path):
     assert rows_path(tmp_path / "report") == tmp_path / "report.episodes.jsonl"
+
+
+def test_two_evals_to_one_out_leave_one_evals_pair(tmp_path, monkeypatch):
+    """Eval A has written its rows and not yet its summary when eval B writes the same --out. Before, B's
+    rows and summary landed in between and A's summary then named B's rows: the report was unreadable. B
+    now waits for A's pair (a flock of the directory), so the files on disk are one eval's."""
+    import threading
+
+    from train import report_io
+
+    out = tmp_path / "eval.json"
+    a = {**REPORT, "policy": "A", "results": ROWS}
+    b = {**REPORT, "policy": "B", "results": ROWS[:2], "episodes": 2}
+    real = report_io.atomic_write
+    started = threading.Event()
+
+    def b_writes():
+        started.set()
+        write_report(out, b)
+
+    thread = threading.Thread(target=b_writes)
+
+    def atomic_write(path, data, **kw):
+        real(path, data, **kw)
+        if path == rows_path(out) and not thread.is_alive() and not started.is_set():
+            thread.start()  # B starts between A's rows and A's summary
+            started.wait()
+            thread.join(timeout=1.0)  # B blocks on the lock; without it B finishes here
+
+    monkeypatch.setattr(report_io, "atomic_write", atomic_write)
+    write_report(out, a)
+    thread.join()
+    got = read_report(out)
+    assert got["policy"] == "B" and got["results"] == ROWS[:2]

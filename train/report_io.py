@@ -12,7 +12,9 @@
 The rows are written first and the summary last, each atomically (:func:`sumo_net.atomic.atomic_write`):
 the summary is the commit point. A kill between the two leaves the previous summary, which every
 summary reader (``junction plot``, the table) still reads as it was; :func:`read_report` refuses
-rows that do not match their summary's SHA-256, by name, instead of pairing them with it.
+rows that do not match their summary's SHA-256, by name, instead of pairing them with it. Two evals
+writing one ``--out`` at once take turns (an exclusive ``flock`` of the report's directory around
+the pair; :func:`read_report` takes it shared), so the pair on disk is always one eval's.
 
 Old single-file reports (the rows under ``results`` in the one JSON file) are still read by
 :func:`read_report` and :func:`read_summary`.
@@ -20,8 +22,12 @@ Old single-file reports (the rows under ``results`` in the one JSON file) are st
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 from sumo_net.atomic import atomic_write
@@ -59,9 +65,26 @@ def write_report(path: str | Path, report: dict) -> Path:
         episodes_file=rows_file.name, episodes_sha256=hashlib.sha256(data).hexdigest(), episodes_rows=len(rows)
     )
     summary["summary_sha256"] = _summary_sha256(summary)
-    atomic_write(rows_file, data)
-    atomic_write(path, json.dumps(summary, indent=1) + "\n")
+    with _pair_lock(path, fcntl.LOCK_EX):  # another eval to the same --out waits: never its rows, our summary
+        atomic_write(rows_file, data)
+        atomic_write(path, json.dumps(summary, indent=1) + "\n")
     return path
+
+
+@contextlib.contextmanager
+def _pair_lock(path: Path, kind: int) -> Iterator[None]:
+    """``flock`` of ``path``'s directory (exclusive to write a summary and its rows, shared to read them);
+    none where the directory cannot be opened."""
+    try:
+        fd = os.open(path.parent if str(path.parent) else ".", os.O_RDONLY)
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(fd, kind)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _summary_sha256(summary: dict) -> str:
@@ -125,9 +148,10 @@ def read_report(path: str | Path) -> dict:
     """The whole report at ``path`` with its rows under ``results``, as ``junction eval`` built it
     (the summary's ``episodes_*`` fields included). An old single-file report is returned as is."""
     path = Path(path)
-    data = _load_json(path)
-    if "results" in data and "episodes_file" not in data:  # the old single-file form
-        if not isinstance(data["results"], list):
-            raise ReportError(f"{path}: field 'results' must be a list of episodes")
-        return data
-    return {**data, "results": read_rows(path, data)}
+    with _pair_lock(path, fcntl.LOCK_SH):
+        data = _load_json(path)
+        if "results" in data and "episodes_file" not in data:  # the old single-file form
+            if not isinstance(data["results"], list):
+                raise ReportError(f"{path}: field 'results' must be a list of episodes")
+            return data
+        return {**data, "results": read_rows(path, data)}
