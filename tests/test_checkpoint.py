@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import shutil
 from pathlib import Path
@@ -125,3 +126,82 @@ def test_copies_of_a_run_hold_its_config_and_checkpoint_byte_for_byte(run, tmp_p
         copy_run(tmp_path, tmp_path / "x")
     (run / "run.json").unlink()
     assert "run.json" not in files(copy_run(run, tmp_path / "copy2"))
+
+
+@pytest.fixture(scope="module")
+def other_run(tmp_path_factory):
+    return untrained_run(tmp_path_factory.mktemp("other") / "run", seed=1)
+
+
+def _files(d: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
+
+
+def _swapping_copytree(monkeypatch, run: Path, new_ck: Path, at: set[int]):
+    """``shutil.copytree`` as ``copy_run`` calls it, with the live run swapping in ``new_ck`` (as
+    ``save_checkpoint`` does: :func:`sumo_net.atomic.atomic_dir`) just before the k-th file copied, for k
+    in ``at`` (counted over all attempts)."""
+    from sumo_net.atomic import atomic_dir
+
+    real = shutil.copytree
+    count = [0]
+
+    def swap_then_copy(src, dst, **kw):
+        count[0] += 1
+        if count[0] in at:
+            with atomic_dir(run / "checkpoint") as tmp:
+                for p in new_ck.iterdir():
+                    shutil.copyfile(p, tmp / p.name)
+        return shutil.copy2(src, dst, **kw)
+
+    monkeypatch.setattr(shutil, "copytree", lambda src, dst, **kw: real(src, dst, copy_function=swap_then_copy))
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_a_copy_taken_while_the_run_swaps_its_checkpoint_is_one_whole_checkpoint(
+    run, other_run, tmp_path, monkeypatch, k
+):
+    """snapshot_run (eval) and snapshots copy a live run's checkpoint: a swap before the k-th file gives a
+    mix of two checkpoints, found by the copy's own hashes and copied again."""
+    new_ck = checkpoint_dir(other_run)
+    _swapping_copytree(monkeypatch, run, new_ck, at={k})
+    dest = copy_run(run, tmp_path / "copy")
+    assert _files(dest / "checkpoint") == _files(new_ck) == _files(checkpoint_dir(run))
+    assert read_state(dest)["files"] == read_state(other_run)["files"]
+
+
+def test_a_copy_of_the_previous_checkpoint_that_vanishes_mid_copy_is_taken_again(run, other_run, tmp_path, monkeypatch):
+    """A kill between a swap's two renames leaves only ``.checkpoint.old``, which the copy reads; the run's
+    next save removes it mid-copy. Before, copytree's shutil.Error (files vanished) escaped copy_run."""
+    from train.policies import snapshot_run
+
+    os.replace(run / "checkpoint", run / ".checkpoint.old")
+    assert checkpoint_dir(run) == run / ".checkpoint.old"
+    new_ck = checkpoint_dir(other_run)
+    _swapping_copytree(monkeypatch, run, new_ck, at={2})
+    dest = snapshot_run(run, tmp_path / "snap")
+    assert _files(dest / "checkpoint") == _files(new_ck)
+
+
+def test_a_checkpoint_swapped_during_every_copy_is_refused_naming_it(run, other_run, tmp_path, monkeypatch):
+    from train.checkpoint import COPY_ATTEMPTS
+
+    cks = [checkpoint_dir(other_run), tmp_path / "mine"]
+    shutil.copytree(checkpoint_dir(run), cks[1])
+    n = len(list(cks[1].iterdir()))
+    from sumo_net.atomic import atomic_dir
+
+    real = shutil.copytree
+    count = [0]
+
+    def swap_then_copy(src, dst, **kw):  # a swap after every file: never two files of one checkpoint
+        count[0] += 1
+        with atomic_dir(run / "checkpoint") as tmp:
+            for p in cks[count[0] % 2].iterdir():
+                shutil.copyfile(p, tmp / p.name)
+        return shutil.copy2(src, dst, **kw)
+
+    monkeypatch.setattr(shutil, "copytree", lambda src, dst, **kw: real(src, dst, copy_function=swap_then_copy))
+    with pytest.raises(CheckpointError, match=f"^{re.escape(str(run / 'checkpoint'))}: no whole copy in"):
+        copy_run(run, tmp_path / "copy")
+    assert count[0] == COPY_ATTEMPTS * n

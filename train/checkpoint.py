@@ -233,11 +233,11 @@ def copy_run(run_dir: Path, dest: Path) -> Path:
             shutil.copytree(checkpoint_dir(run_dir), dest / CHECKPOINT)
             check_files(dest / CHECKPOINT)
             return dest
-        except (FileNotFoundError, CheckpointError) as exc:  # swapped while copied: copy again
-            problem = exc
+        except (FileNotFoundError, shutil.Error, CheckpointError) as exc:  # swapped while copied: copy again
+            problem = exc  # shutil.Error: copytree's list of the files that vanished mid-copy
     if isinstance(problem, CheckpointError):
         raise CheckpointError(f"{checkpoint_dir(run_dir)}: no whole copy in {COPY_ATTEMPTS} tries ({problem})")
-    raise FileNotFoundError(f"no checkpoint in {run_dir} ({problem})")
+    raise FileNotFoundError(f"no checkpoint in {run_dir} ({type(problem).__name__}: {problem})")
 
 
 def save_snapshot(run_dir: Path, iteration: int) -> Path:
