@@ -2,8 +2,10 @@
 
 ``from_dict(TrainConfig, data, where="runs/x/config.json")`` builds nested dataclass fields from
 nested dicts and JSON lists into tuple fields, and refuses a key that no field has, with a one-line
-error that names the dotted key, where it was read, and the known keys. Values are checked by the
-dataclasses' own ``__post_init__``.
+error that names the dotted key, where it was read, and the known keys. Each value is checked against
+its field's type hint (``float`` takes any real number but a bool, ``int`` a whole number, ``str`` a
+string, ``tuple[...]`` a list, ``X | None`` either): a wrongly typed value is refused by its dotted
+key, not passed on to break later. Ranges are checked by the dataclasses' own ``__post_init__``.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import types
 import typing
 from typing import Any, TypeVar
 
@@ -31,6 +34,44 @@ def is_finite_number(v) -> bool:
     with NumPy often is; NumPy's ``bool_`` is not a ``numbers.Real``, Python's ``bool`` is refused
     by name."""
     return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
+_KINDS = {float: "a number", int: "a whole number", str: "a string", bool: "true or false", type(None): "null"}
+
+
+def _describe(hint) -> str:
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in typing.get_args(hint))
+    if typing.get_origin(hint) is tuple:
+        args = typing.get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return "a list of " + _describe(args[0]).removeprefix("a ") + "s"
+        return f"a list of {len(args)} values" if args else "a list"
+    if typing.get_origin(hint) is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(hint))
+    return _KINDS.get(hint, getattr(hint, "__name__", str(hint)))
+
+
+def fits(hint, value) -> bool:
+    """Whether ``value`` (read from JSON) is of the type ``hint``; hints this reader does not know pass."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(fits(a, value) for a in args)
+    if origin is typing.Literal:
+        return any(value == a and type(value) is type(a) for a in args)
+    if origin is tuple:
+        if not isinstance(value, tuple | list):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(fits(args[0], v) for v in value)
+        return not args or (len(value) == len(args) and all(fits(a, v) for a, v in zip(args, value, strict=True)))
+    if hint is float:
+        return isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if hint in (str, bool, type(None)):
+        return isinstance(value, hint)
+    return True
 
 
 def check_keys(
@@ -67,7 +108,8 @@ def from_dict(
         error: the exception raised for a non-dict or an unknown key (e.g. the caller's ConfigError).
 
     Raises:
-        error: ``data`` (or a nested group) is not a dict, or holds a key no field has.
+        error: ``data`` (or a nested group) is not a dict, holds a key no field has, or a value not of its
+            field's type.
     """
     head = f"{where}: " if where else ""
     if not isinstance(data, dict):
@@ -80,7 +122,10 @@ def from_dict(
         hint = hints.get(name)
         if isinstance(hint, type) and dataclasses.is_dataclass(hint):
             value = from_dict(hint, value, where=where, prefix=f"{prefix}{name}.", kind=kind, error=error)
-        elif typing.get_origin(hint) is tuple and isinstance(value, list):
-            value = tuple(value)
+        else:
+            if not fits(hint, value):
+                raise error(f"{head}{prefix}{name} must be {_describe(hint)}, got {value!r}")
+            if typing.get_origin(hint) is tuple and isinstance(value, list):
+                value = tuple(value)
         kwargs[name] = value
     return cls(**kwargs)

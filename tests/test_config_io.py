@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -45,6 +46,34 @@ def test_a_group_that_is_not_an_object_is_named():
 def test_values_are_still_checked_by_the_dataclass():
     with pytest.raises(ValueError, match="waypoint_offsets needs 5 values"):
         from_dict(EnvConfig, {"waypoint_offsets": [1.0, 2.0]})
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"lookahead": 4.0}, "lookahead must be a whole number, got 4.0"),  # 4.0 == 4 passed __post_init__
+        ({"waypoint_offsets": "abcde"}, "waypoint_offsets must be a list of numbers, got 'abcde'"),  # 5 chars
+        ({"waypoint_offsets": [2, 5, 10, 15, "25"]}, "waypoint_offsets must be a list of numbers, got"),
+        ({"step_length": True}, "step_length must be a number, got True"),  # True > 0
+        ({"time_out": "150"}, "time_out must be a number, got '150'"),  # was a TypeError
+        ({"path_resolution": None}, "path_resolution must be a number, got None"),
+        ({"goal_check": ["position"]}, "goal_check must be a string, got ['position']"),
+        ({"reward": {"goal": "2000"}}, "reward.goal must be a number, got '2000'"),
+    ],
+)
+def test_env_config_from_dict_refuses_wrongly_typed_values_by_name(data, message):
+    """Before, EnvConfig.from_dict passed these on: some slipped through __post_init__ and broke later."""
+    with pytest.raises(ValueError, match=f"^cfg\\.json: {re.escape(message)}"):
+        EnvConfig.from_dict(data, where="cfg.json")
+
+
+def test_well_typed_values_still_load_and_a_train_config_names_the_dotted_key():
+    cfg = EnvConfig.from_dict({"time_out": 150, "waypoint_offsets": [2, 5, 10, 15, 25], "ego_v_min": 0})
+    assert cfg.time_out == 150 and cfg.waypoint_offsets == (2, 5, 10, 15, 25)  # JSON whole numbers are numbers
+    with pytest.raises(ConfigError, match=r"^x\.json: env\.lookahead must be a whole number, got '4'$"):
+        from_dict(TrainConfig, {"env": {"lookahead": "4"}}, where="x.json", error=ConfigError)
+    with pytest.raises(ConfigError, match=r"^x\.json: c2\.psi_min_speed must be a number or null, got 'x'$"):
+        from_dict(TrainConfig, {"c2": {"psi_min_speed": "x"}}, where="x.json", error=ConfigError)
 
 
 def _merged(base: dict, changed: dict) -> dict:
