@@ -17,6 +17,7 @@ reads the state, the normaliser, the model and the episodes' state; ``eval`` bui
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -208,7 +209,8 @@ def test_fuzz_checkpoint_state_fields(trained, tmp_path, path, value, drop):
         state.pop(path[0], None)
     else:
         _set_path(state, path, value)
-    state["sha256"] = _json_sha256(state)
+    with contextlib.suppress(ValueError):  # NaN, Infinity: not JSON, the old hash stays (and is refused)
+        state["sha256"] = _json_sha256(state)
     state_file.write_text(json.dumps(state))
     _loads_or_names(lambda: _resume_loads(copy, cfg, venv), copy / "checkpoint")
 

@@ -285,7 +285,11 @@ def _check_hashes(ck: Path, path: Path, files: dict, allowed: tuple[str, ...], r
 def _check_v2(ck: Path, path: Path, state: dict) -> None:
     if state.get("format") != FORMAT or state.get("version") != VERSION:
         raise CheckpointError(f"{path}: not a {FORMAT} v{VERSION} state (format {state.get('format')!r})")
-    if state.get("sha256") != _json_sha256(state):
+    try:
+        own = _json_sha256(state)
+    except ValueError:  # json.loads reads NaN and Infinity, which the writer never writes
+        raise CheckpointError(f"{path}: corrupt (it holds a NaN or infinite number)") from None
+    if state.get("sha256") != own:
         raise CheckpointError(f"{path}: corrupt (its content does not match its own SHA-256)")
     unknown = sorted(set(state) - _STATE_KEYS)
     if unknown:
