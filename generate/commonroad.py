@@ -85,7 +85,7 @@ def _format_of(path: Path) -> str:
                 raise CommonRoadError(f"{path}: not a CommonRoad file (root element <{el.tag}>, expected <commonRoad>)")
             return str(el.get("commonRoadVersion", ""))
     except etree.XMLSyntaxError as exc:
-        raise CommonRoadError(f"{path}: not a CommonRoad file (malformed XML: {exc})") from None
+        raise CommonRoadError(f"{path}: not a CommonRoad file (malformed XML: {' '.join(str(exc).split())})") from None
     except OSError as exc:
         raise CommonRoadError(f"{path}: cannot read it: {exc}") from None
     raise CommonRoadError(f"{path}: not a CommonRoad file (empty)")
@@ -153,7 +153,26 @@ def read_file(path: Path) -> Imported:
             warnings.simplefilter("ignore")
             scenario, problems = CommonRoadFileReader(str(path)).open()
     except Exception as exc:  # commonroad-io raises many kinds on a damaged file
-        raise CommonRoadError(f"{path}: commonroad-io cannot read it ({type(exc).__name__}: {exc})") from None
+        raise CommonRoadError(f"{path}: commonroad-io cannot read it ({_one_line(exc)})") from None
+    try:
+        return _imported(path, scenario, problems)
+    except CommonRoadError:
+        raise
+    except (TypeError, ValueError, AttributeError, IndexError, KeyError, LaneletMapError, OverflowError) as exc:
+        # a value of the wrong kind that commonroad-io passed on (None for a position, a NaN, ...)
+        raise CommonRoadError(f"{path}: cannot become a scenario ({_one_line(exc)})") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(f"{type(exc).__name__}: {exc}".split())
+
+
+def _finite(path: Path, what: str, *values) -> None:
+    if not all(math.isfinite(float(v)) for v in values):
+        raise CommonRoadError(f"{path}: {what} is not finite ({', '.join(map(str, values))})")
+
+
+def _imported(path: Path, scenario, problems) -> Imported:
     pps = list(problems.planning_problem_dict.values())
     if len(pps) != 1:
         raise CommonRoadError(f"{path}: holds {len(pps)} planning problems, a scenario needs exactly one")
@@ -165,11 +184,15 @@ def read_file(path: Path) -> Imported:
     sid = str(scenario.scenario_id)
 
     polys, goal_lanelets, time_steps, speed = _goal_of(path, pp, lmap)
+    bad_speed = speed is not None and not all(map(math.isfinite, speed))
+    if not 0 <= time_steps[0] <= time_steps[1] < 1_000_000 or bad_speed:
+        raise CommonRoadError(f"{path}: the goal's time window {time_steps} or speed window {speed} is out of range")
 
     # the ego's start and its route
     st = pp.initial_state
     x0, y0 = (float(v) for v in st.position[:2])
     yaw0, v0 = float(st.orientation), float(st.velocity)
+    _finite(path, "the ego's initial state", x0, y0, yaw0, v0)
     starts = lmap.lanelets_at(x0, y0)
     if not starts:
         raise CommonRoadError(f"{path}: the ego's initial position ({x0:.2f}, {y0:.2f}) is on no lanelet")
@@ -203,6 +226,8 @@ def read_file(path: Path) -> Imported:
     del goal_start
 
     rows = _obstacle_rows(path, scenario, int(time_steps[1]))
+    for p in polys:
+        _finite(path, "the goal region", *np.asarray(p, dtype=float).ravel())
     horizon = int(time_steps[1])
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     task = RecordedTask(
@@ -260,6 +285,8 @@ def _obstacle_rows(path: Path, scenario, horizon: int) -> list[tuple]:
                 "shape; targets are rectangles about their position"
             )
         length, width = float(shape.length), float(shape.width)
+        if not (math.isfinite(length) and math.isfinite(width) and length > 0 and width > 0):
+            raise CommonRoadError(f"{path}: obstacle {ob.obstacle_id} has a size of {length} x {width} m")
         if isinstance(ob, StaticObstacle):
             s = ob.initial_state
             for k in range(horizon + 1):
@@ -275,7 +302,9 @@ def _obstacle_rows(path: Path, scenario, horizon: int) -> list[tuple]:
             )
         states += list(traj.state_list)
         for s in states:
-            rows.append((ob.obstacle_id, int(s.time_step), *_state(s, None), length, width))
+            row = (ob.obstacle_id, int(s.time_step), *_state(s, None), length, width)
+            _finite(path, f"obstacle {ob.obstacle_id}'s state at step {row[1]}", *row[2:])
+            rows.append(row)
     return rows
 
 
