@@ -113,3 +113,17 @@ def test_two_evals_to_one_out_leave_one_evals_pair(tmp_path, monkeypatch):
     thread.join()
     got = read_report(out)
     assert got["policy"] == "B" and got["results"] == ROWS[:2]
+
+
+def test_a_flip_in_the_hash_key_does_not_make_a_report_look_old(tmp_path):
+    """Reports before release 0.4 have no summary_sha256 and still load; a flipped byte in that key's name
+    (the 2,000-example fuzz found it) would have made a changed report look like one of them."""
+    out = write_report(tmp_path / "a.json", REPORT)
+    text = out.read_text()
+    old = json.loads(text)
+    del old["summary_sha256"]
+    out.write_text(json.dumps(old))
+    assert read_report(out)["policy"] == "ttc"  # an old report: no hash to check
+    out.write_text(text.replace('"summary_sha256"', '"rummary_sha256"').replace('"ttc"', '"TTC"', 1))
+    with pytest.raises(ReportError, match=r"a\.json: corrupt"):
+        read_report(out)

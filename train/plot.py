@@ -72,7 +72,7 @@ def load_report(path: Path) -> dict:
     from train.report_io import summary_intact
 
     if not summary_intact(data):
-        raise PlotInputError(f"{path}: corrupt (its content does not match its own SHA-256 in 'summary_sha256')")
+        raise PlotInputError(f"{path}: corrupt (its content does not match its own SHA-256, or that key is damaged)")
     for key, ok in (
         ("layout", lambda v: isinstance(v, str)),
         ("success_rate", _rate),

@@ -93,8 +93,26 @@ def _summary_sha256(summary: dict) -> str:
 
 
 def summary_intact(data: dict) -> bool:
-    """False if ``data`` (a summary) holds a ``summary_sha256`` that its content does not match."""
-    return "summary_sha256" not in data or data["summary_sha256"] == _summary_sha256(data)
+    """False if ``data`` (a summary) holds a ``summary_sha256`` that its content does not match, or holds
+    none but a key a few edits from that name (a flipped byte there would make it look like a report
+    written before release 0.4, which has no hash to check)."""
+    if "summary_sha256" in data:
+        return data["summary_sha256"] == _summary_sha256(data)
+    return not any(_edits(str(k), "summary_sha256", 3) <= 3 for k in data)
+
+
+def _edits(a: str, b: str, limit: int) -> int:
+    """Levenshtein distance of ``a`` and ``b``, or ``limit + 1`` once it exceeds ``limit``."""
+    if abs(len(a) - len(b)) > limit:
+        return limit + 1
+    row = list(range(len(b) + 1))
+    for i, ca in enumerate(a, 1):
+        prev, row[0] = row[0], i
+        for j, cb in enumerate(b, 1):
+            prev, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, prev + (ca != cb))
+        if min(row) > limit:
+            return limit + 1
+    return row[-1]
 
 
 def _load_json(path: Path) -> dict:
@@ -107,7 +125,7 @@ def _load_json(path: Path) -> dict:
     if not isinstance(data, dict):
         raise ReportError(f"{path}: not an eval report (a JSON {type(data).__name__}, expected an object)")
     if not summary_intact(data):
-        raise ReportError(f"{path}: corrupt (its content does not match its own SHA-256 in 'summary_sha256')")
+        raise ReportError(f"{path}: corrupt (its content does not match its own SHA-256, or that key is damaged)")
     return data
 
 
