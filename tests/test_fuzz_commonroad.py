@@ -1,4 +1,5 @@
-"""Fuzz (hypothesis) the CommonRoad reader (``junction import-commonroad``) on the real fixture files.
+"""Fuzz (hypothesis) the CommonRoad reader (``junction import-commonroad``) on the real fixture files, and
+the files of a set imported from them.
 
 A file with changed bytes (truncated, flipped, inserted), or with an element's text or attribute set to
 any value or removed, is read into a scenario or refused with :class:`CommonRoadError` naming the file;
@@ -12,9 +13,11 @@ pure-Python implementation (:func:`generate.commonroad.read_files`), one for the
 from __future__ import annotations
 
 import concurrent.futures
+import itertools
 import math
 import multiprocessing
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -154,3 +157,49 @@ def test_fuzz_commonroad_elements(reader, tmp_path, which, tag, index, edit, att
     path = tmp_path / FILES[which].name
     tree.write(str(path))
     _check(reader, path)
+
+
+# ---------------------------------------------------------------- a set imported from CommonRoad files
+
+
+@pytest.fixture(scope="module")
+def imported_set(tmp_path_factory) -> Path:
+    from generate.commonroad import import_set
+
+    return import_set(FILES, tmp_path_factory.mktemp("zam") / "set", n_train=2, seed=0)
+
+
+_COPIES = itertools.count()
+
+
+def _set_files(root: Path) -> list[Path]:
+    return [root / "manifest.json", root / "map.json", root / "net.net.xml", *sorted((root / "tracks").iterdir())]
+
+
+def _load_all(root: Path) -> None:
+    """What an env of the set reads: the manifest, map and net (``load_scenario_set``), and every tracks file."""
+    from generate.scenario import load_scenario_set, read_tracks
+
+    sset = load_scenario_set(root)
+    for sc in sset.scenarios:
+        read_tracks(root / sc.tracks_file, 5)
+
+
+@FUZZ
+@given(which=st.integers(0, 5), mutations=st.lists(bytes_mutation(), min_size=1, max_size=3))
+def test_fuzz_imported_set_bytes(imported_set, tmp_path, which, mutations):
+    """An imported set's manifest, lanelet map, net or tracks file with changed bytes: the set loads or is
+    refused with the project's error naming the set or the file (a fresh copy per example: the map reader
+    caches by path)."""
+    from sumo_net.errors import JunctionError
+
+    root = Path(shutil.copytree(imported_set, tmp_path / f"set{next(_COPIES)}"))
+    target = _set_files(root)[which]
+    blob = target.read_bytes()
+    new = mutate(blob, mutations)
+    assume(new != blob)
+    target.write_bytes(new)
+    try:
+        _load_all(root)
+    except JunctionError as exc:
+        assert str(root) in str(exc) and "\n" not in str(exc), exc
