@@ -109,7 +109,7 @@ def test_choose_takes_the_best_rate_and_the_later_of_ties():
 def test_snapshot_every_is_a_whole_number_at_least_zero(tmp_path):
     assert TrainConfig().snapshot_every == 0
     path = tmp_path / "config.json"
-    for bad in ("-1", "2.5", "true"):
+    for bad, message in (("-1", " >= 0"), ("2.5", ", got 2.5"), ("true", ", got True")):  # range, then type
         path.write_text(f'{{"snapshot_every": {bad}}}')
-        with pytest.raises(ConfigError, match="snapshot_every must be a whole number >= 0"):
+        with pytest.raises(ConfigError, match=f"snapshot_every must be a whole number{message}"):
             TrainConfig.load(path)
