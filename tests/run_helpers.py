@@ -23,19 +23,29 @@ class _BoxEnv(gym.Env):
 
 
 def untrained_run(run_dir: Path, seed: int) -> Path:
-    """A run directory (``config.json`` + checkpoint) of an untrained PPO model with ``seed``'s weights."""
+    """A run directory (``config.json`` + checkpoint) of an untrained PPO model with ``seed``'s weights: a
+    tiny network (1 layer of 4 units), built from the config it stores (eval builds the policy from it),
+    after one optimiser step."""
+    import dataclasses
+
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from train.checkpoint import save_checkpoint
     from train.config import TrainConfig
+    from train.run import build_model
 
+    base = TrainConfig()
+    ppo = dataclasses.replace(base.ppo, n_envs=1, n_steps=8, batch_size=8, hidden_layers=1, hidden_units=4)
+    cfg = dataclasses.replace(base, ppo=ppo, seed=seed)
     torch.manual_seed(seed)
     venv = VecNormalize(DummyVecEnv([_BoxEnv]))
     venv.obs_rms.mean[:] = seed + 1.0  # the normalisers differ too
-    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=seed, device="cpu", policy_kwargs={"net_arch": [4]})
+    model = build_model(cfg, venv)
+    loss = sum((p**2).sum() for p in model.policy.parameters())  # one Adam step: the optimiser has a state,
+    loss.backward()  # which differs by seed as the weights do
+    model.policy.optimizer.step()
     run_dir.mkdir(parents=True)
-    TrainConfig().save(run_dir / "config.json")
+    cfg.save(run_dir / "config.json")
     save_checkpoint(run_dir, model, iteration=1, phase=0)
     return run_dir

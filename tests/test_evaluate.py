@@ -151,9 +151,10 @@ def test_junction_eval_report_equals_the_episodes_and_is_printed(fourway_set, tm
 
 def test_junction_eval_of_a_run_reads_its_checkpoint_and_names_its_layout(fourway_set, tmp_path, capsys):
     run = untrained_run(tmp_path / "run", seed=0)
-    code, _, err = _eval(capsys, run, "--scenarios", fourway_set, "--split", "val", "--limit", 1)
+    out = tmp_path / "eval-val.json"
+    code, _, err = _eval(capsys, run, "--scenarios", fourway_set, "--split", "val", "--limit", 1, "--out", out)
     assert code == 0, err
-    rep = read_report(run / "eval-val.json")
+    rep = read_report(out)
     split = [s.id for s in load_scenario_set(fourway_set).split("val")]
     want = (str(run), TrainConfig().curriculum, 1, "val")
     assert (rep["policy"], rep["curriculum"], rep["iteration"], rep["split"]) == want
