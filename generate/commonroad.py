@@ -158,8 +158,7 @@ def read_file(path: Path) -> Imported:
         return _imported(path, scenario, problems)
     except CommonRoadError:
         raise
-    except (TypeError, ValueError, AttributeError, IndexError, KeyError, LaneletMapError, OverflowError) as exc:
-        # a value of the wrong kind that commonroad-io passed on (None for a position, a NaN, ...)
+    except Exception as exc:  # a value commonroad-io passed on (None for a position, a NaN vertex for GEOS, ...)
         raise CommonRoadError(f"{path}: cannot become a scenario ({_one_line(exc)})") from None
 
 
@@ -168,8 +167,9 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _finite(path: Path, what: str, *values) -> None:
-    if not all(math.isfinite(float(v)) for v in values):
-        raise CommonRoadError(f"{path}: {what} is not finite ({', '.join(map(str, values))})")
+    bad = [v for v in values if not math.isfinite(float(v))]
+    if bad:
+        raise CommonRoadError(f"{path}: {what} holds a non-finite value ({bad[0]})")
 
 
 def _imported(path: Path, scenario, problems) -> Imported:
@@ -181,6 +181,8 @@ def _imported(path: Path, scenario, problems) -> Imported:
         raise CommonRoadError(f"{path}: time step {scenario.dt} s; the environment steps 0.1 s")
     name = str(scenario.scenario_id).split("_")
     lmap = read_map(scenario.lanelet_network, "_".join(name[:2]) if len(name) >= 2 else str(scenario.scenario_id))
+    for ll in lmap.lanelets.values():
+        _finite(path, f"lanelet {ll.id}'s bounds", *ll.left.ravel(), *ll.right.ravel())
     sid = str(scenario.scenario_id)
 
     polys, goal_lanelets, time_steps, speed = _goal_of(path, pp, lmap)

@@ -49,7 +49,7 @@ class RunPolicy:
         self.model = policy  # predict(obs, deterministic=...) as PPO's
         found = read_normalizer_arrays(run_dir, self.state)
         if self.config.ppo.norm_obs and (found is None or not found[1]["norm_obs"]):
-            raise FileNotFoundError(
+            raise CheckpointError(  # the state and config.json disagree: a changed file, named
                 f"{checkpoint_dir(run_dir)}: no normaliser, but the model was trained on normalised observations"
             )
         if found is not None and found[1]["norm_obs"]:
