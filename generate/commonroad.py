@@ -186,6 +186,8 @@ def _imported(path: Path, scenario, problems) -> Imported:
     sid = str(scenario.scenario_id)
 
     polys, goal_lanelets, time_steps, speed = _goal_of(path, pp, lmap)
+    for p in polys:
+        _finite(path, "the goal region", *np.asarray(p, dtype=float).ravel())
     bad_speed = speed is not None and not all(map(math.isfinite, speed))
     if not 0 <= time_steps[0] <= time_steps[1] < 1_000_000 or bad_speed:
         raise CommonRoadError(f"{path}: the goal's time window {time_steps} or speed window {speed} is out of range")
@@ -228,8 +230,6 @@ def _imported(path: Path, scenario, problems) -> Imported:
     del goal_start
 
     rows = _obstacle_rows(path, scenario, int(time_steps[1]))
-    for p in polys:
-        _finite(path, "the goal region", *np.asarray(p, dtype=float).ravel())
     horizon = int(time_steps[1])
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     task = RecordedTask(
