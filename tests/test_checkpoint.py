@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import shutil
 from pathlib import Path
@@ -15,6 +16,7 @@ from run_helpers import untrained_run
 from train.checkpoint import (
     STATE,
     CheckpointError,
+    _json_sha256,
     checkpoint_dir,
     copy_run,
     load_model,
@@ -40,7 +42,10 @@ def _state(run) -> dict:
 
 
 def _write_state(run, **changes) -> None:
-    (checkpoint_dir(run) / STATE).write_text(json.dumps({**_state(run), **changes}))
+    """``state.json`` with ``changes``, its own SHA-256 recomputed (so the checks behind it are reached)."""
+    state = {**_state(run), **changes}
+    state["sha256"] = _json_sha256(state)
+    (checkpoint_dir(run) / STATE).write_text(json.dumps(state))
 
 
 def test_state_records_the_counters_and_every_file_hash(run):
@@ -63,8 +68,8 @@ def test_state_records_the_counters_and_every_file_hash(run):
         ({"timesteps": -1}, "'timesteps' must be a whole number, got -1"),
         ({"phase": -2}, "'phase' must be a whole number, got -2"),
         ({"phase": 1.0}, "'phase' must be a whole number, got 1.0"),
-        ({"files": []}, "'files' must be an object of SHA-256 hashes"),
-        ({"files": {"extra.bin": "0"}}, "unknown checkpoint file 'extra.bin'"),
+        ({"files": []}, "'files' must list exactly policy.safetensors, optimizer.safetensors, normalizer"),
+        ({"files": {"extra.bin": "0"}}, "'files' must list exactly policy.safetensors"),
     ],
 )
 def test_read_state_refuses_bad_counters_and_file_lists_naming_the_file(run, changes, message):
@@ -73,13 +78,14 @@ def test_read_state_refuses_bad_counters_and_file_lists_naming_the_file(run, cha
         read_state(run)
 
 
-def test_read_state_accepts_phase_minus_one_and_old_states_without_hashes(run):
+def test_read_state_accepts_phase_minus_one_and_refuses_a_changed_state(run):
     _write_state(run, phase=-1, iteration=0, timesteps=0)
     assert read_state(run)["phase"] == -1
     state = _state(run)
-    del state["files"]  # written before release 0.3
+    state["iteration"] = 1  # its own SHA-256 not recomputed: a flipped digit
     (checkpoint_dir(run) / STATE).write_text(json.dumps(state))
-    assert read_state(run)["iteration"] == 0
+    with pytest.raises(CheckpointError, match=r"state\.json: corrupt \(its content does not match its own SHA-256\)$"):
+        read_state(run)
 
 
 def test_read_state_names_what_is_missing_or_unreadable(run, tmp_path):
@@ -99,7 +105,7 @@ def test_read_state_names_what_is_missing_or_unreadable(run, tmp_path):
         CheckpointError, match=f"^no checkpoint to resume in {re.escape(str(ck))} \\(state.json missing"
     ):
         read_state(run)
-    with pytest.raises(CheckpointError, match=re.escape(str(tmp_path / "none" / "checkpoint" / "model.zip"))):
+    with pytest.raises(CheckpointError, match=re.escape(str(tmp_path / "none" / "checkpoint"))):
         load_model(tmp_path / "none", None)
 
 
@@ -120,3 +126,82 @@ def test_copies_of_a_run_hold_its_config_and_checkpoint_byte_for_byte(run, tmp_p
         copy_run(tmp_path, tmp_path / "x")
     (run / "run.json").unlink()
     assert "run.json" not in files(copy_run(run, tmp_path / "copy2"))
+
+
+@pytest.fixture(scope="module")
+def other_run(tmp_path_factory):
+    return untrained_run(tmp_path_factory.mktemp("other") / "run", seed=1)
+
+
+def _files(d: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
+
+
+def _swapping_copytree(monkeypatch, run: Path, new_ck: Path, at: set[int]):
+    """``shutil.copytree`` as ``copy_run`` calls it, with the live run swapping in ``new_ck`` (as
+    ``save_checkpoint`` does: :func:`sumo_net.atomic.atomic_dir`) just before the k-th file copied, for k
+    in ``at`` (counted over all attempts)."""
+    from sumo_net.atomic import atomic_dir
+
+    real = shutil.copytree
+    count = [0]
+
+    def swap_then_copy(src, dst, **kw):
+        count[0] += 1
+        if count[0] in at:
+            with atomic_dir(run / "checkpoint") as tmp:
+                for p in new_ck.iterdir():
+                    shutil.copyfile(p, tmp / p.name)
+        return shutil.copy2(src, dst, **kw)
+
+    monkeypatch.setattr(shutil, "copytree", lambda src, dst, **kw: real(src, dst, copy_function=swap_then_copy))
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_a_copy_taken_while_the_run_swaps_its_checkpoint_is_one_whole_checkpoint(
+    run, other_run, tmp_path, monkeypatch, k
+):
+    """snapshot_run (eval) and snapshots copy a live run's checkpoint: a swap before the k-th file gives a
+    mix of two checkpoints, found by the copy's own hashes and copied again."""
+    new_ck = checkpoint_dir(other_run)
+    _swapping_copytree(monkeypatch, run, new_ck, at={k})
+    dest = copy_run(run, tmp_path / "copy")
+    assert _files(dest / "checkpoint") == _files(new_ck) == _files(checkpoint_dir(run))
+    assert read_state(dest)["files"] == read_state(other_run)["files"]
+
+
+def test_a_copy_of_the_previous_checkpoint_that_vanishes_mid_copy_is_taken_again(run, other_run, tmp_path, monkeypatch):
+    """A kill between a swap's two renames leaves only ``.checkpoint.old``, which the copy reads; the run's
+    next save removes it mid-copy. Before, copytree's shutil.Error (files vanished) escaped copy_run."""
+    from train.policies import snapshot_run
+
+    os.replace(run / "checkpoint", run / ".checkpoint.old")
+    assert checkpoint_dir(run) == run / ".checkpoint.old"
+    new_ck = checkpoint_dir(other_run)
+    _swapping_copytree(monkeypatch, run, new_ck, at={2})
+    dest = snapshot_run(run, tmp_path / "snap")
+    assert _files(dest / "checkpoint") == _files(new_ck)
+
+
+def test_a_checkpoint_swapped_during_every_copy_is_refused_naming_it(run, other_run, tmp_path, monkeypatch):
+    from train.checkpoint import COPY_ATTEMPTS
+
+    cks = [checkpoint_dir(other_run), tmp_path / "mine"]
+    shutil.copytree(checkpoint_dir(run), cks[1])
+    n = len(list(cks[1].iterdir()))
+    from sumo_net.atomic import atomic_dir
+
+    real = shutil.copytree
+    count = [0]
+
+    def swap_then_copy(src, dst, **kw):  # a swap after every file: never two files of one checkpoint
+        count[0] += 1
+        with atomic_dir(run / "checkpoint") as tmp:
+            for p in cks[count[0] % 2].iterdir():
+                shutil.copyfile(p, tmp / p.name)
+        return shutil.copy2(src, dst, **kw)
+
+    monkeypatch.setattr(shutil, "copytree", lambda src, dst, **kw: real(src, dst, copy_function=swap_then_copy))
+    with pytest.raises(CheckpointError, match=f"^{re.escape(str(run / 'checkpoint'))}: no whole copy in"):
+        copy_run(run, tmp_path / "copy")
+    assert count[0] == COPY_ATTEMPTS * n
