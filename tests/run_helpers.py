@@ -49,3 +49,16 @@ def untrained_run(run_dir: Path, seed: int) -> Path:
     cfg.save(run_dir / "config.json")
     save_checkpoint(run_dir, model, iteration=1, phase=0)
     return run_dir
+
+
+def write_signed_state(path: Path, state: dict) -> None:
+    """Write a checkpoint's ``state.json`` that a test edited, its own SHA-256 recomputed (format 2 states
+    carry one), so that the edit itself, not the seal, is what the loader meets."""
+    import json
+
+    from train.checkpoint import _json_sha256
+
+    state = dict(state)
+    if "sha256" in state:
+        state["sha256"] = _json_sha256(state)
+    path.write_text(json.dumps(state, indent=1) + "\n")

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 from cli_helpers import junction, progress_rows
+from run_helpers import write_signed_state
 
 from train.config import TrainConfig, c1_phase
 from train.schedule import c1_rebudget_change
@@ -62,7 +63,7 @@ def stopped_run(tmp_path_factory, fourway_set) -> Path:
     state_file = run / "checkpoint" / "state.json"
     state = json.loads(state_file.read_text())
     assert state["iteration"] == 2
-    state_file.write_text(json.dumps({**state, "phase": 0}, indent=1) + "\n")
+    write_signed_state(state_file, {**state, "phase": 0})
     (run / "COMPLETE").unlink()
     return run
 

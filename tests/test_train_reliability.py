@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from cli_helpers import junction
 from cli_helpers import progress_rows as rows
+from run_helpers import write_signed_state
 
 from train.config import ConfigError, TrainConfig, c1_phase
 from train.progress import DIRECTION_FIELDS
@@ -254,13 +255,13 @@ def test_failure_sampler_averages_continue_on_resume(tmp_path):
     assert len(ids) == 21 and len(state["sampler"]["failure"]) == 21  # the train split's 21 scenarios
     # mark every average 0.25: after one more iteration those of scenarios it did not draw are still 0.25
     state["sampler"]["failure"] = [0.25] * 21
-    state_file.write_text(json.dumps(state))
+    write_signed_state(state_file, state)
     proc = junction("train", "--resume", tmp_path / "f", "--iterations", "2", "--no-progress")
     assert proc.returncode == 0, proc.stderr
     after = json.loads(state_file.read_text())["sampler"]
     assert after["ids"] == ids and after["failure"].count(0.25) >= 10 and set(after["failure"]) != {0.25}
     after["ids"] = ids[:-1]
-    state_file.write_text(json.dumps({**json.loads(state_file.read_text()), "sampler": after}))
+    write_signed_state(state_file, {**json.loads(state_file.read_text()), "sampler": after})
     proc = junction("train", "--resume", tmp_path / "f", "--iterations", "3", "--no-progress")
     assert proc.returncode == 2 and str(state_file) in proc.stderr and "not for this run's 21 scenarios" in proc.stderr
 
@@ -297,6 +298,8 @@ def test_rollout_runs_on_one_thread_and_the_update_on_the_configured_count(tmp_p
     before = torch.get_num_threads()
     cfg = TrainConfig(curriculum="none", iterations=2)
     monitor = TrainingMonitor(tmp_path, cfg, 0, progress=False, update_threads=2, rollout_threads=1)
+    # no model: the iteration-boundary capture (of a model's envs and random states) is not what this tests
+    monitor.model, monitor._capture = None, lambda model: {}
     try:
         monitor._on_rollout_start()
         assert torch.get_num_threads() == 1
