@@ -2,21 +2,20 @@
 one (the previous or the new), ``--resume`` works, and TensorBoard agrees with progress.csv.
 
 Every kill point inside the checkpoint swap itself is covered call by call in test_atomic.py; here
-the kills land wherever the seeded delays put them (rollout, update, log rows, checkpoint save).
+the kills land at seeded calls of the work (an env step of a rollout, an Adam step of an update, a
+tensor file of a checkpoint write; ``tests/kill_at.py``), so at the same point on any machine at any load.
 """
 
 from __future__ import annotations
 
 import csv
-import os
 import random
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from cli_helpers import ROOT
 
 pytestmark = pytest.mark.slow  # end to end: subprocess commands, training, kills
 
@@ -40,61 +39,28 @@ def _rows(run: Path) -> int:
         return 0
 
 
-def _last_iteration_s(run: Path) -> float:
-    """Rollout + update seconds of the last complete row (0 if none)."""
-    try:
-        with (run / "progress.csv").open(newline="") as f:
-            table = [r for r in csv.DictReader(f) if None not in r.values()]
-        return float(table[-1]["rollout_s"]) + float(table[-1]["update_s"]) if table else 0.0
-    except (FileNotFoundError, ValueError):
-        return 0.0
+#: calls of each kill point per iteration of TINY (2 envs x 16 steps; one minibatch, 10 epochs; --checkpoint-every 1)
+PER_ITERATION = {"rollout": 16, "update": 10, "checkpoint": 4}
 
 
-_LIVE: list[subprocess.Popen] = []
+def _seeded_kill(rng: random.Random) -> tuple[str, int]:
+    """A kill point and call: within the process's 2nd or 3rd iteration, so a cycle advances at most 3."""
+    point = rng.choice(sorted(PER_ITERATION))
+    per = PER_ITERATION[point]
+    return point, per * rng.randrange(1, 3) + 1 + rng.randrange(per)
 
 
-@pytest.fixture(autouse=True)
-def _no_process_left():
-    """A failed assertion must not leave a trainer running."""
-    yield
-    while _LIVE:
-        proc = _LIVE.pop()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-
-
-def _start(args: list[str]) -> subprocess.Popen:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "train.cli", "train", *args],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
+def _killed(args: list[str], rng: random.Random) -> int:
+    """``junction train ARGS`` killed with SIGKILL at a seeded point; its return code (-9 when it got there)."""
+    point, n = _seeded_kill(rng)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "kill_at.py"), point, str(n), "train", *args],
+        capture_output=True,
         text=True,
+        timeout=300,
+        check=False,
     )
-    _LIVE.append(proc)
-    return proc
-
-
-def _kill_after_progress(proc: subprocess.Popen, run: Path, rng: random.Random) -> bool:
-    """kill -9 the process at a seeded random point: after 1 or 2 new rows of progress.csv, plus a random
-    fraction of an iteration (at most 3 iterations per cycle, at any machine speed).
-    False if the process ended first."""
-    from train.checkpoint import CheckpointError, read_state
-
-    try:
-        done = read_state(run)["iteration"]  # the resumed process truncates progress.csv to this
-    except CheckpointError:
-        done = 0  # a new run
-    target = done + 1 + rng.randrange(2)
-    fraction = rng.random()
-    while proc.poll() is None and _rows(run) < target:
-        time.sleep(0.01)
-    time.sleep(fraction * _last_iteration_s(run))
-    if proc.poll() is not None:
-        return False
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    return True
+    return r.returncode
 
 
 def _check_checkpoint(run: Path, previous: int) -> int:
@@ -139,24 +105,19 @@ def test_kill_minus_9_at_random_points_then_resume(tmp_path, tiny_set):
         "r",
         *TINY,
     ]
-    done, kills = 0, 0
-    proc = _start(args)
-    for _ in range(KILLS):
-        killed = _kill_after_progress(proc, run, rng)
-        if not killed:
-            break
-        kills += 1
+    done = 0
+    resume = ["--resume", str(run), "--no-progress"]
+    for k in range(KILLS):
+        assert _killed(args if k == 0 else resume, rng) == -9
         done = _check_checkpoint(run, done)
         assert not (run / "COMPLETE").exists()
-        proc = _start(["--resume", str(run), "--no-progress"])
-    assert proc.wait(timeout=120) == 0, proc.stderr.read()
-    assert kills == KILLS
+    r = subprocess.run([sys.executable, "-m", "train.cli", "train", *resume], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
     assert (run / "COMPLETE").exists()
     _assert_logs_agree(run, ITERATIONS)
 
     # an extended run killed part-way must not keep the finished run's COMPLETE
-    proc = _start(["--resume", str(run), "--iterations", str(EXTENDED), "--no-progress"])
-    assert _kill_after_progress(proc, run, rng)
+    assert _killed(["--resume", str(run), "--iterations", str(EXTENDED), "--rebudget", "--no-progress"], rng) == -9
     assert not (run / "COMPLETE").exists()
     _check_checkpoint(run, ITERATIONS)
     r = subprocess.run(
