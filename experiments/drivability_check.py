@@ -216,7 +216,7 @@ def report(results: list[Result], placement: str = "centre") -> str:
             if IO_ROUTE
             else "- the commonroad-io `Rectangle` route was not run (it needs commonroad-io < 2026)"
         ),
-        f"- ego placement: max |ego_pose - checker's KS `_array_to_state`| = "
+        f"- ego placement: max |ego_pose - {'the checker' if IO_ROUTE else 'CommonRoad'}'s KS pose of the state| = "
         f"{max(r.pose_error for r in results):.2e} (m / rad)",
     ]
     if coll:
