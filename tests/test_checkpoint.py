@@ -39,8 +39,15 @@ def _state(run) -> dict:
     return json.loads((checkpoint_dir(run) / STATE).read_text())
 
 
-def _write_state(run, **changes) -> None:
-    (checkpoint_dir(run) / STATE).write_text(json.dumps({**_state(run), **changes}))
+def _signed(state: dict) -> dict:
+    """``state`` with its own SHA-256 (over the rest of it, keys sorted) recomputed, as the writer does."""
+    body = {k: v for k, v in state.items() if k != "sha256"}
+    return {**body, "sha256": hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()}
+
+
+def _write_state(run, sign: bool = True, **changes) -> None:
+    state = {**_state(run), **changes}
+    (checkpoint_dir(run) / STATE).write_text(json.dumps(_signed(state) if sign else state))
 
 
 def test_state_records_the_counters_and_every_file_hash(run):
@@ -63,8 +70,12 @@ def test_state_records_the_counters_and_every_file_hash(run):
         ({"timesteps": -1}, "'timesteps' must be a whole number, got -1"),
         ({"phase": -2}, "'phase' must be a whole number, got -2"),
         ({"phase": 1.0}, "'phase' must be a whole number, got 1.0"),
-        ({"files": []}, "'files' must be an object of SHA-256 hashes"),
-        ({"files": {"extra.bin": "0"}}, "unknown checkpoint file 'extra.bin'"),
+        ({"files": []}, "'files' must list exactly policy.safetensors, optimizer.safetensors"),
+        ({"files": {"extra.bin": "0"}}, "'files' must list exactly policy.safetensors, optimizer.safetensors"),
+        ({"format": "other"}, "not a sumo-junction-rl/checkpoint v2 state (format 'other')"),
+        ({"version": 3}, "not a sumo-junction-rl/checkpoint v2 state"),
+        ({"extra": 1}, "unknown key 'extra'"),
+        ({"model": {"n_updates": 0}}, "'model' must describe the spaces and updates"),
     ],
 )
 def test_read_state_refuses_bad_counters_and_file_lists_naming_the_file(run, changes, message):
@@ -73,13 +84,26 @@ def test_read_state_refuses_bad_counters_and_file_lists_naming_the_file(run, cha
         read_state(run)
 
 
-def test_read_state_accepts_phase_minus_one_and_old_states_without_hashes(run):
+def test_read_state_accepts_phase_minus_one_and_refuses_a_state_changed_after_its_hash(run):
     _write_state(run, phase=-1, iteration=0, timesteps=0)
-    assert read_state(run)["phase"] == -1
+    assert (read_state(run)["phase"], read_state(run)["iteration"]) == (-1, 0)
+    _write_state(run, sign=False, iteration=7)  # a valid state, but not the one its own SHA-256 was taken of
+    path = re.escape(str(checkpoint_dir(run) / STATE))
+    with pytest.raises(CheckpointError, match=f"^{path}: corrupt \\(its content does not match its own SHA-256\\)$"):
+        read_state(run)
     state = _state(run)
-    del state["files"]  # written before release 0.3
-    (checkpoint_dir(run) / STATE).write_text(json.dumps(state))
-    assert read_state(run)["iteration"] == 0
+    del state["files"]
+    (checkpoint_dir(run) / STATE).write_text(json.dumps(_signed(state)))
+    with pytest.raises(CheckpointError, match=f"^{path}: 'files' must list exactly"):
+        read_state(run)
+
+
+def test_read_state_refuses_a_file_whose_hash_differs_naming_it(run):
+    ck = checkpoint_dir(run)
+    name = sorted(_state(run)["files"])[0]
+    _write_state(run, files={**_state(run)["files"], name: "0" * 64})
+    with pytest.raises(CheckpointError, match=f"^{re.escape(str(ck / name))}: corrupt \\(its SHA-256 differs from"):
+        read_state(run)
 
 
 def test_read_state_names_what_is_missing_or_unreadable(run, tmp_path):
@@ -99,7 +123,8 @@ def test_read_state_names_what_is_missing_or_unreadable(run, tmp_path):
         CheckpointError, match=f"^no checkpoint to resume in {re.escape(str(ck))} \\(state.json missing"
     ):
         read_state(run)
-    with pytest.raises(CheckpointError, match=re.escape(str(tmp_path / "none" / "checkpoint" / "model.zip"))):
+    none = re.escape(str(tmp_path / "none" / "checkpoint"))
+    with pytest.raises(CheckpointError, match=f"^no checkpoint to resume in {none} \\(state.json missing\\)$"):
         load_model(tmp_path / "none", None)
 
 
