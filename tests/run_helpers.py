@@ -24,18 +24,24 @@ class _BoxEnv(gym.Env):
 
 def untrained_run(run_dir: Path, seed: int) -> Path:
     """A run directory (``config.json`` + checkpoint) of an untrained PPO model with ``seed``'s weights."""
+    import dataclasses
+
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from train.checkpoint import save_checkpoint
     from train.config import TrainConfig
+    from train.run import build_model
 
     torch.manual_seed(seed)
     venv = VecNormalize(DummyVecEnv([_BoxEnv]))
     venv.obs_rms.mean[:] = seed + 1.0  # the normalisers differ too
-    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=seed, device="cpu", policy_kwargs={"net_arch": [4]})
+    # a tiny network, and the config says so: a format-2 checkpoint is loaded into the network of config.json
+    base = TrainConfig()
+    ppo = dataclasses.replace(base.ppo, n_envs=1, n_steps=8, hidden_layers=1, hidden_units=4)
+    cfg = dataclasses.replace(base, seed=seed, ppo=ppo)
+    model = build_model(cfg, venv)
     run_dir.mkdir(parents=True)
-    TrainConfig().save(run_dir / "config.json")
+    cfg.save(run_dir / "config.json")
     save_checkpoint(run_dir, model, iteration=1, phase=0)
     return run_dir

@@ -149,11 +149,13 @@ def test_junction_eval_report_equals_the_episodes_and_is_printed(fourway_set, tm
         assert line.startswith(f"  goal {g}: success {sub['success_rate']:.2%} of {sub['episodes']}")
 
 
-def test_junction_eval_of_a_run_reads_its_checkpoint_and_names_its_layout(fourway_set, tmp_path, capsys):
+def test_junction_eval_of_a_run_reads_its_checkpoint_and_names_its_layout(fourway_set, tmp_path, capsys, monkeypatch):
     run = untrained_run(tmp_path / "run", seed=0)
+    monkeypatch.chdir(tmp_path)  # the default report goes to the working directory, named after the run
     code, _, err = _eval(capsys, run, "--scenarios", fourway_set, "--split", "val", "--limit", 1)
     assert code == 0, err
-    rep = read_report(run / "eval-val.json")
+    assert not list(run.glob("eval-*"))
+    rep = read_report(tmp_path / "eval-run-val.json")
     split = [s.id for s in load_scenario_set(fourway_set).split("val")]
     want = (str(run), TrainConfig().curriculum, 1, "val")
     assert (rep["policy"], rep["curriculum"], rep["iteration"], rep["split"]) == want

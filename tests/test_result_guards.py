@@ -79,11 +79,12 @@ def test_a_checkpoint_file_that_loads_but_is_not_the_hashed_one_is_refused(tmp_p
     load_policy(a)
     load_policy(b)
     ck_a, ck_b = checkpoint_dir(a), checkpoint_dir(b)
-    names = sorted(p.name for p in ck_a.iterdir() if p.is_file() and p.name != STATE)
-    assert len(names) >= 2  # the model and the normaliser, whatever their format
+    # the files that differ between the two seeds (an untrained optimiser has no state: the same file)
+    names = sorted(p.name for p in ck_a.iterdir() if p.is_file() and p.read_bytes() != (ck_b / p.name).read_bytes())
+    assert STATE in names and {"policy.safetensors", "normalizer.safetensors"} <= set(names)
+    names.remove(STATE)
     for name in names:
         original = (ck_a / name).read_bytes()
-        assert (ck_b / name).read_bytes() != original
         shutil.copyfile(ck_b / name, ck_a / name)
         with pytest.raises(CheckpointError, match=f"^{re.escape(str(ck_a / name))}: .*SHA-256"):
             load_policy(a)
