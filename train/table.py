@@ -175,9 +175,9 @@ def render_markdown(table: dict) -> str:
         lines += [
             f"## {layout}",
             "",
-            "| method | best | mean ± sd | min | paper | "
-            + " | ".join(f"goal {g}" for g in goals)
-            + " | convergence [iteration / M steps] | paper convergence |",
+            "| method | best | mean ± sd | min | paper |"
+            + "".join(f" goal {g} |" for g in goals)
+            + " convergence [iteration / M steps] | paper convergence |",
             "|---" * (7 + len(goals)) + "|",
         ]
         for name in (*BASELINES, *METHODS):
@@ -190,9 +190,9 @@ def render_markdown(table: dict) -> str:
             if name in METHODS and s["n"] < len(table.get("seeds") or ()):
                 spread += f" ({s['n']} of {len(table['seeds'])} seeds)"
             lines.append(
-                f"| {LABELS[name]} | {_pct(s['best'])} | {spread} | {_pct(s['min'])} | {paper} | "
-                + " | ".join(_pct(r["by_goal"].get(g)) for g in goals)
-                + f" | {conv} | {r.get('paper_convergence') or ''} |"
+                f"| {LABELS[name]} | {_pct(s['best'])} | {spread} | {_pct(s['min'])} | {paper} |"
+                + "".join(f" {_pct(r['by_goal'].get(g))} |" for g in goals)
+                + f" {conv} | {r.get('paper_convergence') or ''} |"
             )
         if "pred" in rows.get("c2", {}):
             p = rows["c2"]["pred"]
@@ -220,7 +220,7 @@ def _run_rows(rows: dict) -> list[str]:
         "",
         "Every run:",
         "",
-        "| run | success | " + " | ".join(f"goal {g}" for g in goals) + " | weakest | time-outs | convergence |",
+        "| run | success |" + "".join(f" goal {g} |" for g in goals) + " weakest | time-outs | convergence |",
         "|---" * (5 + len(goals)) + "|",
     ]
     below, unknown = [], []
@@ -233,9 +233,9 @@ def _run_rows(rows: dict) -> list[str]:
         worst = "" if weakest is None else f"{weakest} {_pct(x['by_goal'][weakest])}"
         waited = f"{x['time_outs']} of {x['episodes']}" if "time_outs" in x else ""  # tables older than the field
         lines.append(
-            f"| {x['run']} | {_pct(x['success_rate'])} | "
-            + " | ".join(_pct(x["by_goal"].get(g)) for g in goals)
-            + f" | {worst} | {waited} | {_conv(x)} |"
+            f"| {x['run']} | {_pct(x['success_rate'])} |"
+            + "".join(f" {_pct(x['by_goal'].get(g))} |" for g in goals)
+            + f" {worst} | {waited} | {_conv(x)} |"
         )
     lines += [
         "",
