@@ -69,3 +69,47 @@ def test_random_policy_defaults_to_seed_0_and_two_actions():
     assert state is None and actions.dtype == np.float32 and np.array_equal(actions, want)
     again, _ = RandomPolicy(action_dim=3, seed=5).predict(obs[0])
     assert np.array_equal(again, np.random.default_rng(5).uniform(-1.0, 1.0, (1, 3)).astype(np.float32))
+
+
+def _straight(v: float, steer: float = 0.0, last_heading: float = 0.0) -> np.ndarray:
+    o = np.zeros(LAYOUT.size)
+    o[LAYOUT.slices["ego"]] = [v, 0.0, steer, 0.0]
+    path = np.column_stack([[2.0, 5.0, 10.0, 15.0, 25.0], np.zeros(5), np.zeros(5)])
+    path[-1, 2] = last_heading
+    o[LAYOUT.slices["path"]] = path.ravel()
+    return o
+
+
+def test_a_turn_is_a_last_waypoint_heading_above_turn_heading_not_at_it():
+    cfg, a_max = TTCConfig(), VEHICLE1.a_max
+    assert (cfg.turn_heading, cfg.turn_speed, cfg.cruise_speed, cfg.max_accel) == (0.6, 5.0, 8.0, 2.0)
+    policy = TTCPolicy(cfg)
+    at, _ = policy.predict(_straight(5.0, last_heading=0.6))
+    above, _ = policy.predict(_straight(5.0, last_heading=-0.61))
+    assert at[0, 1] == np.float32(2.0 / a_max)  # cruise: 8 - 5 m/s, clipped to max_accel
+    assert above[0, 1] == np.float32(0.0)  # the turn speed already
+
+
+def test_below_the_ttc_threshold_it_brakes_and_at_0_1_m_s_stops_in_one_step():
+    policy = TTCPolicy()
+    o = _straight(0.1)
+    o[LAYOUT.slices["targets_now"].start] = 5.0  # a stationary target 5 m ahead: TTC 0.1 s
+    assert policy.time_to_collision(o) < TTCConfig().ttc_threshold
+    (crawl,), _ = policy.predict(o)
+    assert crawl[1] == np.float32(-0.1 / 0.1 / VEHICLE1.a_max)  # -v / step_length: not the full brake
+    o[LAYOUT.slices["ego"].start] = 0.11
+    (moving,), _ = policy.predict(o)
+    assert moving[1] == np.float32(-6.0 / VEHICLE1.a_max)
+
+
+def test_a_waypoint_half_a_metre_from_the_rear_axle_steers_by_its_true_distance():
+    p = VEHICLE1
+    o = np.zeros(LAYOUT.size)
+    # the nearest waypoint 0.5 m in front of the rear axle and 0.3 m to the left, the others far: its distance
+    # (0.58 m) is used, not a floor (the floor, 1e-3 m, only guards the division)
+    path = np.column_stack([[0.5 - p.b, 40.0, 41.0, 42.0, 43.0], [0.3, 0, 0, 0, 0], np.zeros(5)])
+    o[LAYOUT.slices["path"]] = path.ravel()
+    target = np.arctan2(2.0 * p.wheelbase * np.sin(np.arctan2(0.3, 0.5)), np.hypot(0.5, 0.3))
+    o[LAYOUT.slices["ego"]] = [0.0, 0.0, target - 0.01, 0.0]  # steering 0.01 rad short of it
+    (action,), _ = TTCPolicy(waypoint_offsets=(0.0, 40.0, 41.0, 42.0, 43.0)).predict(o)
+    assert action[0] == np.float32(0.01 / 0.1 / p.steer_rate_max)
