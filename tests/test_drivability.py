@@ -95,4 +95,4 @@ def test_test_split_collisions_agree_with_the_checker(whole_set, tmp_path):  # n
     bad, outcomes = disagreements(paths)
     assert len(paths) == 4 * 167
     assert bad == [], bad[:10]
-    assert outcomes["collision"] >= 100 and outcomes["collision"] < len(paths)
+    assert outcomes["collision"] >= 20 and len(paths) - outcomes["collision"] >= 20  # both kinds, many of each

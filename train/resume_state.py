@@ -25,6 +25,10 @@ import numpy as np
 _PARTS = ("engine", "core", "paths")
 
 
+#: env arrays that a fresh env holds as None until training sets them (the failure sampler's draw weights)
+OPTIONAL_ARRAYS = ("pool_p",)
+
+
 def _batched(venv):
     """The :class:`BatchedJunctionVecEnv` inside ``venv``'s wrappers, or None."""
     from env.adapters.vector import BatchedJunctionVecEnv
@@ -134,6 +138,8 @@ def restore(model, arrays: dict[str, np.ndarray], info: dict, where: str) -> lis
                 if key.startswith(prefix):
                     attr = key[len(prefix) :]
                     old = getattr(obj, attr, None)
+                    if old is None and attr in OPTIONAL_ARRAYS:  # set only once a run has drawn weights
+                        old = value
                     if not isinstance(old, np.ndarray) or old.dtype != value.dtype:
                         raise ValueError(f"array {key} does not fit this env ({value.dtype} {value.shape})")
                     setattr(obj, attr, value.copy())
