@@ -32,7 +32,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import io
-import json
 import logging
 import math
 import os
@@ -45,7 +44,6 @@ from pathlib import Path
 import numpy as np
 
 from generate.scenario import (
-    MANIFEST,
     MAP_FILE,
     NET_FILE,
     Ego,
@@ -418,7 +416,7 @@ def import_set(
     progress=None,
 ) -> Path:
     """Import CommonRoad files into the scenario set ``out`` (written whole or not at all)."""
-    from generate.writer import _swap_in, check_set_output
+    from generate.writer import check_set_output, publish_set
 
     files = list_files(sources)
     out = check_set_output(Path(out), force)
@@ -469,13 +467,7 @@ def import_set(
             "split_rule": "ids sorted, numpy.random.default_rng(seed).permutation, the first `train` in train",
             "time_out": round(step * 0.1, 6),
         }
-        manifest = manifest_dict(layout, settings, scenarios)
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
-        os.chmod(tmp, 0o755)
-        if out.exists():
-            _swap_in(tmp, out)
-        else:
-            os.replace(tmp, out)
+        publish_set(tmp, out, manifest_dict(layout, settings, scenarios))
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -115,13 +115,7 @@ def generate_set(settings: GeneratorSettings, out: Path, force: bool = False, pr
         scenarios = sample_set(settings, tmp / NET_FILE, indices)
         for sc in scenarios:
             write_routes(sc, tmp / sc.routes_file)
-        manifest = manifest_dict(layout, _jsonable(settings.to_dict()), scenarios)
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
-        os.chmod(tmp, 0o755)
-        if out.exists():
-            _swap_in(tmp, out)
-        else:
-            os.replace(tmp, out)
+        publish_set(tmp, out, manifest_dict(layout, _jsonable(settings.to_dict()), scenarios))
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -141,6 +135,17 @@ def _rename_exchange(a: Path, b: Path) -> bool:
         return False
     at_fdcwd, rename_exchange = -100, 2
     return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
+def publish_set(tmp: Path, out: Path, manifest: dict) -> None:
+    """Write ``manifest`` (last: a set without it is not a set) into the complete set ``tmp`` and put the
+    set at ``out`` (:func:`_swap_in` over a previous one), as generated and imported sets are published."""
+    (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    os.chmod(tmp, 0o755)
+    if out.exists():
+        _swap_in(tmp, out)
+    else:
+        os.replace(tmp, out)
 
 
 def _swap_in(tmp: Path, out: Path) -> None:
