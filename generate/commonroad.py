@@ -406,6 +406,18 @@ def default_kind(map_name: str) -> str:
     return base.replace("_", "-").lower()
 
 
+def require_reader() -> None:
+    """Refuse, with the command that installs it, when commonroad-io is missing (found without importing it:
+    the reader loads protobuf, which :func:`read_files` sets up per process)."""
+    import importlib.util
+
+    if importlib.util.find_spec("commonroad") is None:
+        raise CommonRoadError(
+            "commonroad-io is not installed: pip install --no-deps commonroad-io==2026.1 (--no-deps: it pins a "
+            "protobuf that Ray refuses; the rest of what it needs comes with this project)"
+        )
+
+
 def import_set(
     sources: list[Path],
     out: Path,
@@ -418,6 +430,7 @@ def import_set(
     """Import CommonRoad files into the scenario set ``out`` (written whole or not at all)."""
     from generate.writer import check_set_output, publish_set
 
+    require_reader()
     files = list_files(sources)
     out = check_set_output(Path(out), force)
     n_train = round(0.7 * len(files)) if n_train is None else n_train

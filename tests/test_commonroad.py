@@ -419,3 +419,13 @@ def test_exact_resume_restores_the_goal_regions(zam_set):
             assert np.array_equal(x, y)
     a.close()
     b.close()
+
+
+def test_a_missing_reader_names_the_install(monkeypatch, tmp_path):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "commonroad" else real(name, *a))
+    with pytest.raises(CommonRoadError, match=r"^commonroad-io is not installed: pip install --no-deps commonroad-io"):
+        import_set(FILES, tmp_path / "set", n_train=2, seed=0)
+    assert not (tmp_path / "set").exists()
