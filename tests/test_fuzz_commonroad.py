@@ -21,22 +21,15 @@ import shutil
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import assume, given
 from hypothesis import strategies as st
-from test_fuzz_loaders import bytes_mutation, mutate
+from test_fuzz_loaders import bytes_mutation, fuzz_settings, mutate
 
 from generate.commonroad import PROTOBUF_ENV, CommonRoadError, read_file
 
 pytestmark = pytest.mark.slow  # a worker process reading 300 kB XML files
 
-EXAMPLES = int(os.environ.get("JUNCTION_FUZZ_EXAMPLES", "10"))
-FUZZ = settings(
-    max_examples=EXAMPLES,
-    deadline=None,
-    derandomize=True,
-    database=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)
+FUZZ = fuzz_settings(10)
 FILES = sorted((Path(__file__).parent / "data" / "commonroad").glob("*.xml"))
 
 #: Elements the reader's own code reads (after commonroad-io has parsed the file), and a few it does not.

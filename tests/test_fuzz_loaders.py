@@ -29,13 +29,20 @@ from train.plot import PlotInputError, load_report
 
 pytestmark = pytest.mark.slow  # hundreds of derandomized examples per loader
 
-FUZZ = settings(
-    max_examples=int(os.environ.get("JUNCTION_FUZZ_EXAMPLES", "60")),
-    deadline=None,
-    derandomize=True,
-    database=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)
+
+def fuzz_settings(default_examples: int):
+    """The fuzz suites' hypothesis settings: derandomized, ``JUNCTION_FUZZ_EXAMPLES`` examples per test
+    (default ``default_examples``; 2000 for the long run in docs/reliability.md)."""
+    return settings(
+        max_examples=int(os.environ.get("JUNCTION_FUZZ_EXAMPLES", str(default_examples))),
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+    )
+
+
+FUZZ = fuzz_settings(60)
 
 JSON = st.recursive(
     st.none() | st.booleans() | st.integers(-(10**12), 10**12) | st.floats(allow_nan=False) | st.text(max_size=12),

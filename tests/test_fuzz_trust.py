@@ -21,29 +21,21 @@ import contextlib
 import dataclasses
 import hashlib
 import json
-import os
 import shutil
 import types
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import assume, given
 from hypothesis import strategies as st
-from test_fuzz_loaders import JSON, bytes_mutation, mutate
+from test_fuzz_loaders import JSON, bytes_mutation, episode_file, fuzz_settings, mutate  # noqa: F401 (a fixture)
 
 from sumo_net.errors import JunctionError
 
 pytestmark = pytest.mark.slow
 
-EXAMPLES = int(os.environ.get("JUNCTION_FUZZ_EXAMPLES", "30"))
-FUZZ = settings(
-    max_examples=EXAMPLES,
-    deadline=None,
-    derandomize=True,
-    database=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
-)
+FUZZ = fuzz_settings(30)
 CK_FILES = ["state.json", "policy.safetensors", "optimizer.safetensors", "normalizer.safetensors", "resume.safetensors"]
 AGENT_FILES = ["agent.json", "config.json", "run.json", "weights.npz"]
 
@@ -314,24 +306,9 @@ def test_fuzz_bank_cache_bytes(trained, bank_file, base_set, mutations):
         bank_file.write_bytes(original)
 
 
-@pytest.fixture(scope="module")
-def episode_file(base_set, tmp_path_factory) -> Path:
-    from env.adapters.junction_env import JunctionEnv
-    from env.playback.recording import EpisodeRecorder
-
-    env = EpisodeRecorder(JunctionEnv(base_set, split=None), tmp_path_factory.mktemp("ep"))
-    try:
-        env.reset(seed=0)
-        for _ in range(4):
-            env.step(np.zeros(2, dtype=np.float32))
-    finally:
-        env.close()
-    return env.last_path
-
-
 @FUZZ
 @given(mutations=st.lists(bytes_mutation(), min_size=1, max_size=4))
-def test_fuzz_episode_bytes_never_load(episode_file, tmp_path, mutations):
+def test_fuzz_episode_bytes_never_load(episode_file, tmp_path, mutations):  # noqa: F811 (the shared fixture)
     """Episodes are sealed with the SHA-256 of their bytes: every changed byte is refused by name."""
     from env.playback.recording import EpisodeFormatError, load_episode
 
@@ -341,7 +318,7 @@ def test_fuzz_episode_bytes_never_load(episode_file, tmp_path, mutations):
         load_episode(bad)
 
 
-def test_every_bit_of_an_episode_is_covered(episode_file, tmp_path):
+def test_every_bit_of_an_episode_is_covered(episode_file, tmp_path):  # noqa: F811 (the shared fixture)
     """All single-bit flips of the first 2 KiB and the last 200 bytes (zip's headers, numpy's header, the
     central directory, the seal) and 400 seeded ones elsewhere: none loads (the issue's 4 of 400 did)."""
     from env.playback.recording import EpisodeFormatError, load_episode
