@@ -65,25 +65,28 @@ def road_geometry(net_file: str, ego_lane: str, goal_lane: str, goal_s: tuple[fl
         raise GeometryError(f"goal lane unreachable: {exc}") from None
     raw = route_path(net_file, lanes)
     path = raw.resample(ds)
-    area = drivable_area(net_file)
-    left, right = lateral_clearance(path, area)
-    boundary = shapely.distance(area.boundary, shapely.points(path.xy))
-    lane_idx = raw.lane_index_at(path.s)
-    half_width = raw.width[lane_idx] / 2.0
-    curvature = _smooth(path.curvature, max(1, round(2.0 / ds)))  # 2 m moving average
+    half_width = raw.width[raw.lane_index_at(path.s)] / 2.0
     goal_start = float(raw.lane_start[-1])
+    goal = (goal_start + goal_s[0], goal_start + goal_s[1])
+    return _road(lanes, path, drivable_area(net_file), half_width, goal, float(raw.width[-1] / 2.0), ds)
+
+
+def _road(lanes, path, area, half_width, goal_s, goal_half_width: float, ds: float) -> RoadGeometry:
+    """A :class:`RoadGeometry` of the resampled ``path``: its clearances to ``area``'s boundary and its
+    curvature (2 m moving average), with the given lane widths and goal stretch."""
+    left, right = lateral_clearance(path, area)
     return RoadGeometry(
-        lanes=lanes,
+        lanes=tuple(lanes),
         ds=ds,
         xy=path.xy,
         heading=path.heading,
-        curvature=curvature,
+        curvature=_smooth(path.curvature, max(1, round(2.0 / ds))),
         half_width=half_width,
         clear_left=left,
         clear_right=right,
-        boundary=boundary,
-        goal_s=(goal_start + goal_s[0], goal_start + goal_s[1]),
-        goal_half_width=float(raw.width[-1] / 2.0),
+        boundary=shapely.distance(area.boundary, shapely.points(path.xy)),
+        goal_s=goal_s,
+        goal_half_width=goal_half_width,
     )
 
 
@@ -100,27 +103,12 @@ def lanelet_road(map_file: str, route: tuple[str, ...], goal_lane: str, ds: floa
     lmap = LaneletMap.read(map_file)
     raw = lmap.route_path(route)
     path = raw.resample(ds)
-    area = lmap.area
-    left, right = lateral_clearance(path, area)
-    boundary = shapely.distance(area.boundary, shapely.points(path.xy))
-    half_width = lmap.width_along(route, path.s) / 2.0
-    curvature = _smooth(path.curvature, max(1, round(2.0 / ds)))
     k = route.index(goal_lane)
     start = float(raw.lane_start[k])
     end = float(raw.lane_start[k + 1]) if k + 1 < len(route) else float(raw.length)
-    return RoadGeometry(
-        lanes=route,
-        ds=ds,
-        xy=path.xy,
-        heading=path.heading,
-        curvature=curvature,
-        half_width=half_width,
-        clear_left=left,
-        clear_right=right,
-        boundary=boundary,
-        goal_s=(start, end),
-        goal_half_width=float(lmap.get(goal_lane).widths.max() / 2.0),
-    )
+    half_width = lmap.width_along(route, path.s) / 2.0
+    goal_half_width = float(lmap.get(goal_lane).widths.max() / 2.0)
+    return _road(route, path, lmap.area, half_width, (start, end), goal_half_width, ds)
 
 
 def set_road(scenario_set: ScenarioSet, scenario: Scenario, ds: float) -> RoadGeometry:
