@@ -1,7 +1,6 @@
 """The packages' import graph: no cycles among the modules (function-level imports count too).
 
-A cycle makes the import order matter and hides which module owns what. One group is left, known and
-named here (issue 34's checkpoint code); a new cycle, or one more module joining it, fails this test.
+A cycle makes the import order matter and hides which module owns what; any cycle fails this test.
 """
 
 from __future__ import annotations
@@ -11,8 +10,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("sumo_net", "generate", "env", "train")
-#: the one cycle left: train.checkpoint imports train.run (build_model) to rebuild a legacy model
-KNOWN = [{"train.callbacks", "train.checkpoint", "train.run", "train.schedule"}]
+#: no cycle is left (the last, train.checkpoint -> train.run for build_model, ended with train.model)
+KNOWN: list[set[str]] = []
 
 
 def _graph() -> dict[str, set[str]]:

@@ -538,7 +538,7 @@ def load_model(run_dir: Path, venv, cfg=None, allow_pickle: bool = False):
             return PPO.load(ck / MODEL, env=venv, device="cpu")
         except Exception as exc:  # zip, pickle and torch errors of every kind: name the file
             raise CheckpointError(f"{ck / MODEL}: truncated or corrupt model ({type(exc).__name__}: {exc})") from None
-    from train.run import build_model
+    from train.model import build_model
 
     if cfg is None:
         from train.config import TrainConfig
