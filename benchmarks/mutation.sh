@@ -14,6 +14,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v mutmut >/dev/null || { echo "mutmut missing: pip install -e '.[test,mutation]'" >&2; exit 2; }
+# commonroad-io's generated protobuf modules need protobuf's pure-Python implementation, chosen when protobuf
+# is first imported: set for the whole run, the CommonRoad reader runs in the tests' own process (not in a
+# worker pool that mutmut cannot see), so its functions are credited to the tests that call them
+export PROTOCOL_BUFFERS_PYTHON_IMPLEMENTATION=python
 nice -n 19 mutmut run --max-children "${MUTATION_JOBS:-2}" "$@" || status=$?
 nice -n 19 python benchmarks/mutation_summary.py --survivors mutants/survivors.md "$@"
 exit "${status:-0}"
