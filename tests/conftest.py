@@ -113,3 +113,27 @@ def fw_env(fourway_set, closing):
     from env.adapters.junction_env import JunctionEnv
 
     return closing(JunctionEnv(fourway_set, split=None))
+
+
+#: CommonRoad's 547 ZAM_Tjunction-1 files (issue 32), where this machine has them
+ZAM_TAR = Path(
+    os.environ.get(
+        "JUNCTION_COMMONROAD_TAR", Path(__file__).parents[2] / "shared/data/commonroad/ZAM_Tjunction-1.tar.xz"
+    )
+)
+
+
+@pytest.fixture(scope="session")
+def zam_whole_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The whole ZAM_Tjunction-1 set imported as the README does (``--train 380 --seed 0``: the table's
+    set, hash c695a4f5...), once per session; skipped where ``ZAM_TAR`` is missing. Read only."""
+    import tarfile
+
+    from generate.commonroad import import_set
+
+    if not ZAM_TAR.exists():
+        pytest.skip(f"the whole ZAM_Tjunction-1 set is not here ({ZAM_TAR})")
+    src = tmp_path_factory.mktemp("zam-all")
+    with tarfile.open(ZAM_TAR) as tar:
+        tar.extractall(src, filter="data")
+    return import_set([src], tmp_path_factory.mktemp("zam-all-set") / "set", n_train=380, seed=0)

@@ -1,10 +1,11 @@
 """The committed agents reproduce their committed test reports, episode for episode.
 
 Every agent exported by ``junction reproduce --export`` under ``results/agents/`` (the 18 agents of
-the table in ``reproduce/``) has its run's test report beside the table
-(``reproduce/runs/<source>/eval-test.episodes.jsonl``). The archived tables' agents left the tree in
+the table in ``reproduce/``, the 9 of ``reproduce-zam/``) has its run's test report beside its table
+(``reproduce*/runs/<source>/eval-test.episodes.jsonl``). The archived tables' agents left the tree in
 issue 33 (commit 15e8300 holds them, with this test run over them too). On the scenario set that
-``junction generate`` makes on its defaults (the same content hash as the report's), the agent's
+``junction generate`` makes on its defaults (for the ZAM agents: the whole ZAM_Tjunction-1 set imported as
+the README does, where this machine has it, skipped elsewhere), with the report's content hash, the agent's
 first test episodes, run by the function ``junction eval AGENT --scenarios DIR`` runs (and once
 through that command itself), must end as the report says: same outcome, same length, the same reward.
 So a committed number cannot silently drift from the committed weights (a loader change, an env
@@ -28,7 +29,10 @@ pytestmark = pytest.mark.slow  # real SUMO and torch, every committed agent
 
 REPO = Path(__file__).resolve().parents[1]
 #: (agents directory, the runs directory holding their reports)
-ARCHIVES = [(REPO / "results" / "agents", REPO / "reproduce" / "runs")]
+ARCHIVES = [
+    (REPO / "results" / "agents", REPO / "reproduce" / "runs"),
+    (REPO / "results" / "agents", REPO / "reproduce-zam" / "runs"),
+]
 #: episodes checked per agent: the first ones of the test split
 LIMIT = 10
 LIMIT_2 = ("--limit", "2", "--out")  # the command-line check's episodes and its report flag
@@ -87,16 +91,30 @@ with open(out, "w") as f:
 
 
 @pytest.fixture(scope="module")
-def evaluated(default_sets, tmp_path_factory) -> dict[str, list[dict]]:
+def sets(default_sets, request) -> dict[str, Path]:
+    """Every layout's set: the generated defaults, and the imported ZAM set where its files are here."""
+    out = dict(default_sets)
+    if any(json.loads(r.read_text())["layout"] == "zam-tjunction" for _, r in AGENTS):
+        try:
+            out["zam-tjunction"] = request.getfixturevalue("zam_whole_set")
+        except pytest.skip.Exception:  # no ../shared here: the ZAM agents' tests skip, the others run
+            pass
+    return out
+
+
+@pytest.fixture(scope="module")
+def evaluated(sets, tmp_path_factory) -> dict[str, list[dict]]:
     """Agent directory -> its first LIMIT test episodes' rows, evaluated now."""
     by_layout: dict[str, list[str]] = {}
     for agent, report in AGENTS:
         by_layout.setdefault(json.loads(report.read_text())["layout"], []).append(str(agent))
     out, tmp = {}, tmp_path_factory.mktemp("evaluated")
     for layout, agents in by_layout.items():
+        if layout not in sets:
+            continue
         rows = tmp / f"{layout}.json"
         proc = subprocess.run(
-            [sys.executable, "-c", _EVAL, str(default_sets[layout]), str(LIMIT), str(rows), *agents],
+            [sys.executable, "-c", _EVAL, str(sets[layout]), str(LIMIT), str(rows), *agents],
             capture_output=True,
             text=True,
             check=False,
@@ -107,12 +125,14 @@ def evaluated(default_sets, tmp_path_factory) -> dict[str, list[dict]]:
 
 
 @pytest.mark.parametrize(("agent", "report"), AGENTS, ids=[f"{a.parent.parent.name}/{a.name}" for a, _ in AGENTS])
-def test_agent_reproduces_its_report(agent, report, default_sets, evaluated):
+def test_agent_reproduces_its_report(agent, report, sets, evaluated):
     summary = json.loads(report.read_text())
     layout = summary["layout"]
-    scenarios = default_sets[layout]
+    if layout not in sets:
+        pytest.skip(f"the {layout} set is not on this machine (see tests/conftest.py, ZAM_TAR)")
+    scenarios = sets[layout]
     assert scenario_set_hash(scenarios) == summary["scenario_hash"], (
-        f"{report}: made on another scenario set than `junction generate --layout {layout}` makes today"
+        f"{report}: made on another scenario set than this project makes of {layout} today"
     )
     committed = {row["scenario"]: row for row in read_report(report)["results"]}
     got = evaluated[str(agent)]

@@ -12,7 +12,6 @@ import json
 import os
 import subprocess
 import sys
-import tarfile
 from pathlib import Path
 
 import numpy as np
@@ -23,27 +22,12 @@ from generate.scenario import ScenarioError, load_scenario_set, read_tracks, sce
 
 FIXTURES = Path(__file__).parent / "data" / "commonroad"
 FILES = sorted(FIXTURES.glob("*.xml"))
-TAR = Path(
-    os.environ.get(
-        "JUNCTION_COMMONROAD_TAR", Path(__file__).parents[2] / "shared/data/commonroad/ZAM_Tjunction-1.tar.xz"
-    )
-)
 
 
 @pytest.fixture(scope="module")
 def zam_set(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("zam") / "set"
     return import_set(FILES, out, n_train=2, seed=0)
-
-
-@pytest.fixture(scope="module")
-def whole_set(tmp_path_factory) -> Path:
-    if not TAR.exists():
-        pytest.skip(f"the whole ZAM_Tjunction-1 set is not here ({TAR})")
-    src = tmp_path_factory.mktemp("zam-all")
-    with tarfile.open(TAR) as tar:
-        tar.extractall(src, filter="data")
-    return import_set([src], tmp_path_factory.mktemp("zam-all-set") / "set", n_train=380, seed=0)
 
 
 def _reference_states(files: list[Path]) -> dict:
@@ -176,7 +160,8 @@ def test_strict_goal_needs_the_time_window(zam_set):
 
 
 @pytest.mark.slow
-def test_whole_zam_set(whole_set):
+def test_whole_zam_set(zam_whole_set):
+    whole_set = zam_whole_set
     """All 547: 380 / 167 split, the constant-speed property, the goal lanelets (399 / 148)."""
     from env.adapters.junction_env import JunctionEnv
     from env.adapters.probes import constant_speed_outcome

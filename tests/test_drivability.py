@@ -20,7 +20,7 @@ import pytest
 from env.physics.dynamics import VEHICLE1
 from env.playback.recording import EpisodeRecorder, load_episode
 from generate.commonroad import import_set
-from tests.test_commonroad import FILES, TAR, whole_set  # noqa: F401  (the whole set's fixture)
+from tests.test_commonroad import FILES
 
 pycrcc = pytest.importorskip("commonroad_dc.pycrcc", reason="commonroad-drivability-checker is not installed")
 
@@ -87,7 +87,8 @@ def test_fixture_collisions_agree_with_the_checker(tmp_path):
 
 
 @pytest.mark.slow
-def test_test_split_collisions_agree_with_the_checker(whole_set, tmp_path):  # noqa: F811
+def test_test_split_collisions_agree_with_the_checker(zam_whole_set, tmp_path):
+    whole_set = zam_whole_set
     from generate.scenario import load_scenario_set
 
     ids = [s.id for s in load_scenario_set(whole_set).split("test")]
