@@ -7,6 +7,10 @@ lateral excursion from the through road (y: the stem is the ego's left turn, y >
 and for time-outs, the share of steps after step 60 with a target ahead of the ego within 20 m.
 
     python experiments/zam_timeouts.py DIR R.episodes.jsonl [DIR2 R2.episodes.jsonl ...]
+
+``--by-goal SET R.episodes.jsonl [R2.episodes.jsonl ...]`` instead counts the goals reached per goal
+lanelet of the set's manifest (no recordings needed): the ZAM goals are the stem's exit lanelet or the
+junction's turn lanelet.
 """
 
 from __future__ import annotations
@@ -63,10 +67,28 @@ def summarise(pairs: list[tuple[Path, Path]]) -> dict[str, dict]:
     return out
 
 
+def by_goal(scenarios: Path, rows_files: list[Path]) -> None:
+    manifest = json.loads((scenarios / "manifest.json").read_text(encoding="utf-8"))
+    lane = {s["id"]: s["goal"]["lane"] for s in manifest["scenarios"]}
+    for rows_file in rows_files:
+        won: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+        for line in rows_file.read_text(encoding="utf-8").splitlines():
+            row = json.loads(line)
+            counts = won[lane[row["scenario"]]]
+            counts[0] += row["outcome"] == "goal"
+            counts[1] += 1
+        cells = ", ".join(f"goal lanelet {k}: {a} of {n}" for k, (a, n) in sorted(won.items()))
+        print(f"{rows_file}: {cells}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("pairs", nargs="+", help="DIR ROWS.jsonl pairs")
+    ap.add_argument("pairs", nargs="+", help="DIR ROWS.jsonl pairs (with --by-goal: ROWS.jsonl files)")
+    ap.add_argument("--by-goal", type=Path, metavar="SET", help="goals reached per goal lanelet of SET")
     args = ap.parse_args(argv)
+    if args.by_goal:
+        by_goal(args.by_goal, [Path(p) for p in args.pairs])
+        return 0
     if len(args.pairs) % 2:
         ap.error("give DIR ROWS.jsonl pairs")
     pairs = [(Path(a), Path(b)) for a, b in zip(args.pairs[::2], args.pairs[1::2], strict=True)]
